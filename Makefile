@@ -1,0 +1,33 @@
+# Two entry points: `make demo` and `make test`. Both build the local venv on first use.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: demo test lint system-deps
+
+$(VENV)/.base: pyproject.toml
+	@$(MAKE) --no-print-directory system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.test: $(VENV)/.base
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@
+
+# Debian's PoCL measured 282 vs 36 GFLOP/s against the pip wheel here; install it where we can.
+system-deps:
+	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && ! dpkg -s pocl-opencl-icd >/dev/null 2>&1; then \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq pocl-opencl-icd >/dev/null) \
+		|| echo "note: could not install Debian's pocl-opencl-icd; using the pip PoCL wheel only"; \
+	fi
+
+demo: $(VENV)/.base
+	$(VENV)/bin/station demo --out out/demo
+
+test: $(VENV)/.test
+	$(PY) -m pytest -q
+
+lint: $(VENV)/.test
+	$(VENV)/bin/ruff check .
