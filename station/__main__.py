@@ -1,0 +1,5 @@
+"""`python -m station` runs the command-line interface."""
+
+from station.cli import main
+
+raise SystemExit(main())

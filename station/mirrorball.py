@@ -1,0 +1,137 @@
+"""Exact mirror-ball geometry for a pinhole camera at finite distance.
+
+A ray from the camera centre (the origin) hits the ball (centre ``centre_m``, radius
+``radius_m``) and reflects; the reflected direction is the world direction whose
+light reaches that pixel. The orthographic formula ignores the finite distance and
+misplaces directions by up to asin(R/d) (DESIGN.md), so it is not used anywhere.
+
+Directions within asin(R/d) of the camera-to-ball axis lie behind the ball: the
+blind cone, which no pixel sees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from station.errors import StationError
+
+__all__ = ["BallGeometry", "ball_points_for_directions", "reflect_view_rays"]
+
+
+@dataclass(frozen=True)
+class BallGeometry:
+    """A mirror ball in the camera frame: centre in metres (z < 0) and radius in metres."""
+
+    centre_m: tuple[float, float, float]
+    radius_m: float
+
+    def __post_init__(self) -> None:
+        distance = float(np.linalg.norm(self.centre_m))
+        if not (np.isfinite(self.radius_m) and self.radius_m > 0):
+            raise StationError(f"ball radius {self.radius_m} m must be positive and finite")
+        if not distance > self.radius_m:
+            raise StationError(
+                f"ball centre at {distance:.4g} m must be farther than its radius {self.radius_m} m"
+            )
+        if self.centre_m[2] >= 0:
+            raise StationError(f"ball centre {self.centre_m} must lie in front of the camera (z < 0)")
+
+    @property
+    def distance_m(self) -> float:
+        return float(np.linalg.norm(self.centre_m))
+
+    @property
+    def axis(self) -> np.ndarray:
+        """Unit direction from the camera to the ball centre."""
+        return np.asarray(self.centre_m, dtype=np.float64) / self.distance_m
+
+    @property
+    def blind_cone_half_angle_rad(self) -> float:
+        return float(np.arcsin(self.radius_m / self.distance_m))
+
+    def to_dict(self) -> dict:
+        return {"centre_m": list(self.centre_m), "radius_m": self.radius_m}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> BallGeometry:
+        try:
+            centre = tuple(float(c) for c in data["centre_m"])
+            radius = float(data["radius_m"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StationError(f"ball geometry {data!r} needs centre_m [x, y, z] and radius_m") from exc
+        if len(centre) != 3:
+            raise StationError(f"ball centre_m {data['centre_m']!r} needs three coordinates")
+        return cls(centre_m=centre, radius_m=radius)  # type: ignore[arg-type]
+
+
+def reflect_view_rays(rays: np.ndarray, ball: BallGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Reflected world directions of unit view rays (…, 3) and the mask of rays that hit the ball.
+
+    Rays that miss keep their own direction in the output (what the camera sees past the ball).
+    """
+    c = np.asarray(ball.centre_m, dtype=np.float64)
+    b = rays @ c
+    disc = b * b - (c @ c - ball.radius_m**2)
+    hit = disc >= 0.0
+    t = b - np.sqrt(np.where(hit, disc, 0.0))
+    points = rays * t[..., None]
+    normals = (points - c) / ball.radius_m
+    cos_in = np.sum(rays * normals, axis=-1, keepdims=True)
+    reflected = rays - 2.0 * cos_in * normals
+    reflected /= np.linalg.norm(reflected, axis=-1, keepdims=True)
+    return np.where(hit[..., None], reflected, rays), hit
+
+
+def ball_points_for_directions(
+    directions: np.ndarray, ball: BallGeometry, *, iterations: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the ball (…, 3) that reflect light from each unit world direction to the camera.
+
+    The inverse of :func:`reflect_view_rays`. The reflection point lies in the plane of the
+    camera, the ball centre and the direction; there the angle of the reflected ray grows
+    monotonically with the angle of the surface normal away from the camera, from 0 at the
+    ball's front to π − asin(R/d) at its rim, so bisection finds it to machine precision for
+    any d/R (a fixed-point iteration stalls near the rim, where the mapping is stiff).
+    Returns the points and a mask of directions outside the blind cone.
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    c = np.asarray(ball.centre_m, dtype=np.float64)
+    e1 = -ball.axis
+    cos_beta = np.clip(d @ e1, -1.0, 1.0)
+    target = np.arccos(cos_beta)
+    e2 = d - cos_beta[..., None] * e1
+    e2_norm = np.linalg.norm(e2, axis=-1, keepdims=True)
+    e2 = np.where(e2_norm > 1e-12, e2 / np.maximum(e2_norm, 1e-300), _any_perpendicular(e1))
+    visible = target < np.pi - ball.blind_cone_half_angle_rad
+    lo = np.zeros_like(target)
+    hi = np.full_like(target, np.arccos(ball.radius_m / ball.distance_m))
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        too_low = _reflected_angle(mid, ball.radius_m / ball.distance_m) < target
+        lo = np.where(too_low, mid, lo)
+        hi = np.where(too_low, hi, mid)
+    alpha = 0.5 * (lo + hi)[..., None]
+    normals = np.cos(alpha) * e1 + np.sin(alpha) * e2
+    return c + ball.radius_m * normals, visible
+
+
+def _reflected_angle(alpha: np.ndarray, r_over_d: float) -> np.ndarray:
+    """Angle from the ball-to-camera axis of the ray reflected where the normal is at ``alpha``.
+
+    Works in the plane's 2-D frame with the ball centre at the origin, the camera at
+    (1, 0) and radius r/d; only ratios matter.
+    """
+    nx, ny = np.cos(alpha), np.sin(alpha)
+    vx, vy = 1.0 - r_over_d * nx, -r_over_d * ny
+    norm = np.hypot(vx, vy)
+    vx, vy = vx / norm, vy / norm
+    dot = nx * vx + ny * vy
+    return np.arctan2(2.0 * dot * ny - vy, 2.0 * dot * nx - vx)
+
+
+def _any_perpendicular(axis: np.ndarray) -> np.ndarray:
+    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    perp = np.cross(axis, helper)
+    return perp / np.linalg.norm(perp)
