@@ -1,0 +1,121 @@
+"""The interfaces every source implements: :class:`Camera` for brackets, :class:`DepthSource` for the subject.
+
+A camera applies an exposure a few frames late (``exposure_latency``: frames after a
+change that still carry the old exposure). :meth:`Camera.capture_bracket` owns the
+logic that hides this: it drops the frames in flight and checks each frame it keeps
+against the exposure that was applied, so a bracket never holds a stale frame.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from fractions import Fraction
+
+from station.calibration import Calibration
+from station.errors import StaleFrameError, StationError
+from station.frames import Bracket, Frame, SubjectFrame
+
+__all__ = ["Camera", "DepthSource", "check_exposures", "parse_seconds"]
+
+EXPOSURE_MATCH_REL = 1e-3
+"""How close a frame's exposure must be to the applied one to count as taken with it."""
+
+
+def parse_seconds(text: str) -> float:
+    """An exposure time written as seconds (``0.004``) or a fraction (``1/250``)."""
+    try:
+        seconds = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise StationError(f"{text!r} is not an exposure time in seconds (like 0.004 or 1/250)") from None
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise StationError(f"exposure time {text!r} must be positive")
+    return seconds
+
+
+def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
+    """The exposures as floats, or a clear error for an empty list or a bad time."""
+    if len(exposures_s) == 0:
+        raise StationError("a bracket needs at least one exposure time")
+    out = []
+    for value in exposures_s:
+        seconds = float(value)
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise StationError(f"exposure time {value!r} s must be positive and finite")
+        out.append(seconds)
+    return tuple(out)
+
+
+class Camera(ABC):
+    """A camera that can change exposure and deliver frames; use it as a context manager."""
+
+    source_id: str = "camera"
+    exposure_latency: int = 0
+    max_stale_frames: int = 8
+    """Frames past the advertised latency that may still be stale before giving up."""
+
+    def __enter__(self) -> Camera:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:  # noqa: B027 - most cameras hold nothing to release
+        """Release the device."""
+
+    def factory_calibration(self) -> Calibration | None:
+        """A calibration the source itself knows (a fake's truth, a fixture's calib.json), if any."""
+        return None
+
+    @abstractmethod
+    def set_exposure(self, seconds: float) -> float:
+        """Ask for an exposure; return the exposure the camera actually applies."""
+
+    @abstractmethod
+    def grab(self) -> Frame:
+        """The next frame, with the settings it was really taken with."""
+
+    @abstractmethod
+    def default_exposures(self) -> tuple[float, ...]:
+        """A bracket that suits this camera's scene, shortest first."""
+
+    def capture_bracket(self, exposures_s: Sequence[float] | None = None) -> Bracket:
+        """One frame per exposure, each verified to carry the exposure that was applied."""
+        wanted = check_exposures(self.default_exposures() if exposures_s is None else exposures_s)
+        frames = []
+        for seconds in sorted(wanted):
+            applied = self.set_exposure(seconds)
+            for _ in range(self.exposure_latency):
+                self.grab()
+            frames.append(self._first_frame_with(applied))
+        return Bracket.of(frames)
+
+    def _first_frame_with(self, applied_s: float) -> Frame:
+        for _ in range(self.max_stale_frames + 1):
+            frame = self.grab()
+            if math.isclose(frame.exposure_s, applied_s, rel_tol=EXPOSURE_MATCH_REL):
+                return frame
+        raise StaleFrameError(
+            f"{self.source_id} still delivered frames at {frame.exposure_s:.6g} s "
+            f"{self.exposure_latency + self.max_stale_frames + 1} frames after switching to {applied_s:.6g} s"
+        )
+
+
+class DepthSource(ABC):
+    """A source of :class:`SubjectFrame`; use it as a context manager."""
+
+    source_id: str = "subject"
+
+    def __enter__(self) -> DepthSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:  # noqa: B027 - most sources hold nothing to release
+        """Release the device."""
+
+    @abstractmethod
+    def read(self) -> SubjectFrame:
+        """The next subject frame; raises :class:`station.errors.EndOfStream` when a finite source ends."""

@@ -1,0 +1,128 @@
+"""HDR environments for the fake mirror-ball camera: procedural scenes and lat-long files.
+
+Every map is a float32 lat-long array (H, 2H, 3) in the convention of
+:mod:`station.envmap`, in relative radiance units (sky ≈ 1).
+
+- ``sky``: a blue-to-white sky over brown ground with a small sun (angular radius 0.27°)
+  ``sun`` times brighter than the zenith sky (default 1e4); the stiff case of DESIGN.md.
+- ``panels``: a dim grey room with four coloured emissive panels at known directions.
+- ``rainbow``: the paper's demo, hues sweeping once around the azimuth, brighter above.
+- ``file:PATH``: any lat-long EXR or HDR image, read through OpenImageIO.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from station.envmap import latlong_directions, latlong_solid_angles
+from station.errors import StationError
+from station.imageio import read_image
+
+__all__ = ["ENVIRONMENTS", "PANELS", "SUN_DIRECTION", "load_environment", "panels", "rainbow", "sky"]
+
+SUN_DIRECTION = np.array([0.35, 0.6, 0.72]) / np.linalg.norm([0.35, 0.6, 0.72])
+"""Where the ``sky`` sun stands: up, to the right and behind the probe camera, so the ball shows it."""
+
+SUN_RADIUS_RAD = np.radians(0.27)
+
+
+def sky(height: int, sun: float = 1e4) -> np.ndarray:
+    """Sky gradient over ground, plus a sun disk of radiance ``sun`` × the zenith sky.
+
+    The disk is smaller than a texel at most sizes, so its power (radiance × its solid
+    angle) is spread over the texels it covers in proportion to their coverage: the map
+    then integrates to the true sun power at any resolution.
+    """
+    width = 2 * height
+    dirs = latlong_directions(width, height)
+    up = dirs[..., 1:2]
+    zenith = np.array([0.35, 0.55, 1.0])
+    haze = np.array([0.9, 0.95, 1.0])
+    ground = np.array([0.18, 0.12, 0.08])
+    env = np.where(up >= 0, haze + (zenith - haze) * np.sqrt(np.clip(up, 0.0, 1.0)), ground)
+    cover = _disk_coverage(dirs, SUN_DIRECTION, SUN_RADIUS_RAD, width, height)
+    disk_sr = 2.0 * np.pi * (1.0 - np.cos(SUN_RADIUS_RAD))
+    covered_sr = float((cover * latlong_solid_angles(width, height)).sum())
+    sun_rgb = sun * np.array([1.0, 0.95, 0.85])
+    env = env + cover[..., None] * sun_rgb * (disk_sr / covered_sr)
+    return env.astype(np.float32)
+
+
+def _disk_coverage(
+    dirs: np.ndarray, centre: np.ndarray, radius: float, width: int, height: int
+) -> np.ndarray:
+    """Fraction of each texel inside a small disk on the sphere, by 8×8 supersampling."""
+    near = dirs @ centre > np.cos(radius + 4.0 * np.pi / height)
+    cover = np.zeros(dirs.shape[:2])
+    offsets = (np.arange(8) + 0.5) / 8.0 - 0.5
+    for j, i in zip(*np.nonzero(near), strict=True):
+        uu, vv = np.meshgrid((i + 0.5 + offsets) / width, (j + 0.5 + offsets) / height)
+        phi, theta = 2.0 * np.pi * (uu - 0.5), np.pi * (0.5 - vv)
+        sub = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), -np.cos(theta) * np.cos(phi)], -1)
+        cover[j, i] = np.mean(sub @ centre >= np.cos(radius))
+    return cover
+
+
+PANELS = (
+    (np.array([1.0, 0.3, 0.2]), np.array([0.0, 0.2, 1.0]), 40.0),
+    (np.array([0.2, 1.0, 0.3]), np.array([1.0, 0.1, 0.0]), 25.0),
+    (np.array([0.3, 0.4, 1.0]), np.array([-1.0, 0.3, 0.2]), 30.0),
+    (np.array([1.0, 0.9, 0.6]), np.array([0.0, 1.0, 0.0]), 60.0),
+)
+"""(colour, direction, radiance) of the ``panels`` room's lights; each is a 20°-wide square."""
+
+
+def panels(height: int) -> np.ndarray:
+    """A dim grey room lit by the coloured square panels of :data:`PANELS`."""
+    dirs = latlong_directions(2 * height, height)
+    env = np.full(dirs.shape, 0.05) * (1.0 + 0.5 * dirs[..., 1:2])
+    half = np.radians(10.0)
+    for colour, direction, radiance in PANELS:
+        axis = direction / np.linalg.norm(direction)
+        helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        right = np.cross(helper, axis)
+        right /= np.linalg.norm(right)
+        up = np.cross(axis, right)
+        front = dirs @ axis
+        inside = (
+            (front > 0)
+            & (np.abs(np.arctan2(dirs @ right, front)) < half)
+            & (np.abs(np.arctan2(dirs @ up, front)) < half)
+        )
+        env[inside] = colour * radiance
+    return env.astype(np.float32)
+
+
+def rainbow(height: int) -> np.ndarray:
+    """The paper's demo: fully saturated hues once around the azimuth, brighter towards +Y."""
+    width = 2 * height
+    hue = ((np.arange(width) + 0.5) / width * 360.0).astype(np.float32)
+    hsv = np.stack([hue, np.ones_like(hue), np.ones_like(hue)], axis=-1)[None]
+    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    up = latlong_directions(width, height)[..., 1:2]
+    return (rgb * (1.0 + 4.0 * np.clip(up, 0.0, 1.0) ** 2)).astype(np.float32)
+
+
+ENVIRONMENTS = {"sky": sky, "panels": panels, "rainbow": rainbow}
+"""Procedural environments by name; each takes the map height in texels."""
+
+
+def load_environment(spec: str, height: int = 256, sun: float = 1e4) -> np.ndarray:
+    """The environment named by ``spec``: a key of :data:`ENVIRONMENTS` or ``file:PATH``."""
+    if spec.startswith("file:"):
+        path = Path(spec[len("file:") :])
+        env = read_image(path, np.float32)[..., :3]
+        if env.shape[1] != 2 * env.shape[0]:
+            raise StationError(f"environment {path} is {env.shape[1]}×{env.shape[0]}, not a 2:1 lat-long map")
+        if not np.all(np.isfinite(env)):
+            raise StationError(f"environment {path} holds NaN or inf texels")
+        return np.ascontiguousarray(env)
+    if spec == "sky":
+        return sky(height, sun)
+    if spec not in ENVIRONMENTS:
+        names = ", ".join([*ENVIRONMENTS, "file:PATH"])
+        raise StationError(f"unknown environment {spec!r}; choose one of {names}")
+    return ENVIRONMENTS[spec](height)

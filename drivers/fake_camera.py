@@ -1,0 +1,238 @@
+"""A simulated mirror-ball camera that knows the truth: radiance, response and geometry.
+
+It renders a perspective photo of a mirror ball (radius R, centre at distance d, possibly
+off the principal point) reflecting an HDR environment, by exact ray–sphere reflection
+with supersampling. Each frame then goes through a sensor model:
+
+    x = sensitivity · exposure_s · radiance                (1.0 = full well)
+    electrons = x · full_well + N(0, x · full_well) + N(0, read_noise²)   (shot + read noise)
+    code = round(response(clip(gain · electrons / full_well, 0, 1)) · (2**bits − 1))
+
+``response`` is a filmic curve with a different gamma and shoulder per channel, so a
+pixel is saturated exactly when gain · x ≥ 1. Exposure changes reach the frames
+``latency`` frames late. The rendering is done once at open; a frame costs only the
+sensor model, which is what lets the fake drive the live loop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.camera import Camera
+from drivers.environments import load_environment
+from station.calibration import Calibration, InverseResponse
+from station.envmap import sample_latlong
+from station.errors import StationError
+from station.frames import Frame, Intrinsics
+from station.mirrorball import BallGeometry, reflect_view_rays
+
+__all__ = ["FakeMirrorBallCamera", "FilmicResponse", "MirrorBallTruth"]
+
+MIN_EXPOSURE_S = 1e-6
+MAX_EXPOSURE_S = 1.0
+EXPOSURE_STEP_S = 1e-6
+"""The fake's shutter: 1 µs to 1 s in 1 µs steps; other requests are clamped and rounded."""
+
+
+@dataclass(frozen=True)
+class FilmicResponse:
+    """Per-channel camera response y = s(1 + a)/(s + a), s = x^(1/g), mapping [0, 1] onto [0, 1]."""
+
+    gamma: tuple[float, float, float] = (2.2, 1.9, 2.5)
+    shoulder: tuple[float, float, float] = (0.6, 1.0, 0.4)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Code fraction for sensor exposure fraction x (…, 3) in [0, 1]."""
+        g = np.asarray(self.gamma, dtype=np.float32)
+        a = np.asarray(self.shoulder, dtype=np.float32)
+        s = np.power(x, 1.0 / g)
+        return s * (1.0 + a) / (s + a)
+
+    def inverse(self, y: np.ndarray) -> np.ndarray:
+        """Sensor exposure fraction for code fraction y (…, 3) in [0, 1]; float64."""
+        g = np.asarray(self.gamma, dtype=np.float64)
+        a = np.asarray(self.shoulder, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        s = y * a / (1.0 + a - y)
+        return np.power(s, g)
+
+    def inverse_table(self, bit_depth: int) -> np.ndarray:
+        """Relative exposure of every code, shape (2**bit_depth, 3): the ideal calibration."""
+        codes = np.arange(1 << bit_depth, dtype=np.float64) / ((1 << bit_depth) - 1)
+        return self.inverse(np.repeat(codes[:, None], 3, axis=1))
+
+
+@dataclass(frozen=True)
+class MirrorBallTruth:
+    """What the fake knows and a real camera never tells: for tests and the recorded fixture."""
+
+    radiance: np.ndarray
+    """Per-pixel radiance seen by the camera (H, W, 3), float32, before any sensor effect."""
+    ball_mask: np.ndarray
+    environment: np.ndarray
+    response: FilmicResponse
+    ball: BallGeometry
+    intrinsics: Intrinsics
+    sensitivity: float
+    full_well: float
+    read_noise: float
+
+
+class FakeMirrorBallCamera(Camera):
+    """The simulated Site A camera; see the module docstring for its model."""
+
+    def __init__(
+        self,
+        *,
+        env: str = "sky",
+        sun: float = 1e4,
+        width: int = 400,
+        height: int = 400,
+        bits: int = 10,
+        noise: bool = True,
+        latency: int = 1,
+        seed: int = 0,
+        radius_m: float = 0.05,
+        distance_m: float = 0.5,
+        offset_x_px: float = 0.0,
+        offset_y_px: float = 0.0,
+        focal_px: float | None = None,
+        gain: float = 1.0,
+        sensitivity: float = 4.0,
+        full_well: float = 20000.0,
+        read_noise: float = 4.0,
+        env_height: int = 256,
+        supersample: int = 3,
+        response: FilmicResponse | None = None,
+        source_id: str = "fake-mirrorball",
+    ) -> None:
+        if bits not in (8, 10, 12, 16):
+            raise StationError(f"bits={bits} is not a sensor depth; use 8, 10, 12 or 16")
+        for name, value in (("width", width), ("height", height), ("env_height", env_height)):
+            if value < 8:
+                raise StationError(f"{name}={value} is too small; use at least 8")
+        if supersample < 1:
+            raise StationError(f"supersample={supersample} must be at least 1")
+        for name, value in (("gain", gain), ("sensitivity", sensitivity), ("full_well", full_well)):
+            if not (np.isfinite(value) and value > 0):
+                raise StationError(f"{name}={value} must be positive and finite")
+        if not (np.isfinite(read_noise) and read_noise >= 0 and np.isfinite(sun) and sun >= 0):
+            raise StationError(f"read_noise={read_noise} and sun={sun} must be finite and not negative")
+        if latency < 0:
+            raise StationError(f"latency={latency} frames must not be negative")
+        if not distance_m > radius_m > 0:
+            raise StationError(f"the ball needs 0 < radius_m ({radius_m}) < distance_m ({distance_m})")
+        if focal_px is None:
+            # Fill 90% of the shorter side with the ball.
+            focal_px = 0.45 * min(width, height) / np.tan(np.arcsin(radius_m / distance_m))
+        intrinsics = Intrinsics(focal_px, focal_px, width / 2, height / 2, width, height)
+        towards = np.array([offset_x_px / focal_px, -offset_y_px / focal_px, -1.0])
+        ball = BallGeometry(tuple(distance_m * towards / np.linalg.norm(towards)), radius_m)
+        environment = load_environment(env, env_height, sun)
+        radiance, ball_mask = _render(environment, intrinsics, ball, supersample)
+        self.truth = MirrorBallTruth(
+            radiance=radiance,
+            ball_mask=ball_mask,
+            environment=environment,
+            response=response or FilmicResponse(),
+            ball=ball,
+            intrinsics=intrinsics,
+            sensitivity=sensitivity,
+            full_well=full_well,
+            read_noise=read_noise,
+        )
+        self.source_id = source_id
+        self.exposure_latency = latency
+        self.bits = bits
+        self.noise = noise
+        self.gain = gain
+        self._rng = np.random.default_rng(seed)
+        self._current_s = 1.0 / 60.0
+        self._in_flight: deque[float] = deque()
+        self._sequence = 0
+
+    def factory_calibration(self) -> Calibration:
+        """The true response and geometry: what a perfect ``station calibrate`` would find."""
+        t = self.truth
+        return Calibration(
+            response=InverseResponse(self.bits, t.response.inverse_table(self.bits) / t.sensitivity),
+            ball=t.ball,
+            intrinsics=t.intrinsics,
+            source=f"ground truth of {self.source_id}",
+        )
+
+    def default_exposures(self) -> tuple[float, ...]:
+        """Five exposures three stops apart, 1/30 s down to about 8 µs."""
+        return tuple(self._applied(1.0 / 30.0 / 8.0**k) for k in reversed(range(5)))
+
+    def set_exposure(self, seconds: float) -> float:
+        applied = self._applied(seconds)
+        self._in_flight = deque(
+            (list(self._in_flight) + [self._current_s] * self.exposure_latency)[: self.exposure_latency]
+        )
+        self._current_s = applied
+        return applied
+
+    @staticmethod
+    def _applied(seconds: float) -> float:
+        if not (np.isfinite(seconds) and seconds > 0):
+            raise StationError(f"exposure time {seconds!r} s must be positive and finite")
+        steps = round(min(max(seconds, MIN_EXPOSURE_S), MAX_EXPOSURE_S) / EXPOSURE_STEP_S)
+        return steps * EXPOSURE_STEP_S
+
+    def grab(self) -> Frame:
+        exposure_s = self._in_flight.popleft() if self._in_flight else self._current_s
+        pixels = self.expose(exposure_s)
+        self._sequence += 1
+        return Frame(
+            pixels=pixels,
+            bit_depth=self.bits,
+            exposure_s=exposure_s,
+            gain=self.gain,
+            timestamp_s=time.monotonic(),
+            sequence=self._sequence,
+            source_id=self.source_id,
+        )
+
+    def expose(self, exposure_s: float) -> np.ndarray:
+        """Integer codes for one exposure of the scene through the sensor model."""
+        t = self.truth
+        x = (t.sensitivity * exposure_s) * t.radiance
+        if self.noise:
+            electrons = x * t.full_well
+            shot = np.sqrt(np.maximum(electrons, 0.0))
+            noise = shot * self._rng.standard_normal(x.shape, dtype=np.float32)
+            noise += t.read_noise * self._rng.standard_normal(x.shape, dtype=np.float32)
+            x = (electrons + noise) / t.full_well
+        x = np.clip(self.gain * x, 0.0, 1.0)
+        max_code = (1 << self.bits) - 1
+        codes = np.rint(t.response.forward(x) * max_code)
+        return codes.astype(np.uint8 if self.bits == 8 else np.uint16)
+
+
+def _render(
+    environment: np.ndarray, intrinsics: Intrinsics, ball: BallGeometry, supersample: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Radiance per pixel, averaged over supersample² rays, and the mask of pixels on the ball."""
+    n = supersample
+    offsets = (np.arange(n) + 0.5) / n - 0.5
+    total = np.zeros((intrinsics.height, intrinsics.width, 3))
+    hits = np.zeros((intrinsics.height, intrinsics.width))
+    for dy in offsets:
+        for dx in offsets:
+            shifted = Intrinsics(
+                intrinsics.fx,
+                intrinsics.fy,
+                intrinsics.cx - dx,
+                intrinsics.cy - dy,
+                intrinsics.width,
+                intrinsics.height,
+            )
+            directions, hit = reflect_view_rays(shifted.view_rays(), ball)
+            total += sample_latlong(environment, directions)
+            hits += hit
+    return (total / n**2).astype(np.float32), hits == n**2

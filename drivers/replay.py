@@ -1,0 +1,114 @@
+"""``replay://DIR``: a recorded fixture played back as a camera or a subject source.
+
+``?stream=NAME`` picks a stream when the fixture holds several of a kind. ``?pace=1``
+plays at the recorded pace (sleeping to match the recorded timestamps); the default
+plays as fast as the reader asks. ``?loop=1`` starts again at the end instead of
+ending the stream. Frames come back with their recorded metadata, unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from drivers.camera import Camera, DepthSource
+from drivers.fixture import CALIBRATION_FILE, Fixture
+from station.calibration import Calibration
+from station.errors import EndOfStream, StationError
+from station.frames import Bracket, Frame, SubjectFrame
+
+__all__ = ["ReplayCamera", "ReplaySubject"]
+
+
+class _Cursor:
+    """Position in a stream, with optional looping and recorded-pace sleeping."""
+
+    def __init__(self, timestamps: list[float], *, pace: bool, loop: bool) -> None:
+        self.timestamps = timestamps
+        self.pace = pace
+        self.loop = loop
+        self.index = 0
+        self._start_wall: float | None = None
+
+    def next_index(self) -> int:
+        if self.index >= len(self.timestamps):
+            if not self.loop or not self.timestamps:
+                raise EndOfStream
+            self.index = 0
+            self._start_wall = None
+        k = self.index
+        if self.pace:
+            now = time.monotonic()
+            if self._start_wall is None or k == 0:
+                self._start_wall = now
+            due = self._start_wall + (self.timestamps[k] - self.timestamps[0])
+            if due > now:
+                time.sleep(due - now)
+        self.index += 1
+        return k
+
+
+class ReplayCamera(Camera):
+    """A camera stream of a fixture; each capture returns the next recorded bracket."""
+
+    def __init__(
+        self, folder: str, *, stream: str | None = None, pace: bool = False, loop: bool = False
+    ) -> None:
+        self.fixture = Fixture(folder)
+        self.stream = self.fixture.pick_stream("camera", stream)
+        info = self.fixture.streams[self.stream]
+        self.source_id = f"replay:{self.stream}"
+        self.exposure_latency = 0
+        self._cursor = _Cursor(self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+        self._pending: list[Frame] = []
+        self._recorded = sorted({float(f["exposure_s"]) for b in info["brackets"] for f in b})
+
+    def factory_calibration(self) -> Calibration | None:
+        """The fixture's ``calib.json``, when the recording kept one."""
+        path = self.fixture.path / CALIBRATION_FILE
+        return Calibration.load(path) if path.is_file() else None
+
+    def default_exposures(self) -> tuple[float, ...]:
+        k = self._cursor.index % max(len(self._cursor.timestamps), 1)
+        return tuple(sorted(float(f["exposure_s"]) for f in self.fixture.streams[self.stream]["brackets"][k]))
+
+    def set_exposure(self, seconds: float) -> float:
+        if not any(math.isclose(seconds, t, rel_tol=1e-9) for t in self._recorded):
+            raise StationError(
+                f"{self.source_id} holds no frame at {seconds:.6g} s (it has {self._recorded})"
+            )
+        return seconds
+
+    def capture_bracket(self, exposures_s=None) -> Bracket:
+        """The next recorded bracket; ``exposures_s``, when given, must be the recorded ones."""
+        bracket = self.fixture.bracket(self.stream, self._cursor.next_index())
+        if exposures_s is not None:
+            wanted = sorted(float(t) for t in exposures_s)
+            if len(wanted) != len(bracket.exposures_s) or not all(
+                math.isclose(a, b, rel_tol=1e-9) for a, b in zip(wanted, bracket.exposures_s, strict=True)
+            ):
+                raise StationError(
+                    f"{self.source_id} recorded exposures {list(bracket.exposures_s)}, not {wanted}"
+                )
+        return bracket
+
+    def grab(self) -> Frame:
+        """Frames one by one, in recorded order."""
+        if not self._pending:
+            self._pending = list(self.capture_bracket().frames)
+        return self._pending.pop(0)
+
+
+class ReplaySubject(DepthSource):
+    """A subject stream of a fixture."""
+
+    def __init__(
+        self, folder: str, *, stream: str | None = None, pace: bool = False, loop: bool = False
+    ) -> None:
+        self.fixture = Fixture(folder)
+        self.stream = self.fixture.pick_stream("subject", stream)
+        self.source_id = f"replay:{self.stream}"
+        self._cursor = _Cursor(self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+
+    def read(self) -> SubjectFrame:
+        return self.fixture.subject_frame(self.stream, self._cursor.next_index())

@@ -1,0 +1,93 @@
+"""Open any camera or subject source by its URI.
+
+=========================  ==========================================================
+``fake://mirrorball?…``    :class:`drivers.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
+``fake://subject?…``       :class:`drivers.fake_subject.FakeSubject`
+``replay://DIR?…``         :class:`drivers.replay.ReplayCamera` / :class:`drivers.replay.ReplaySubject`
+``files://DIR``            :class:`drivers.files.FilesCamera` (cameras only)
+=========================  ==========================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from drivers.camera import Camera, DepthSource
+from drivers.fake_camera import FakeMirrorBallCamera
+from drivers.fake_subject import FakeSubject
+from drivers.files import FilesCamera
+from drivers.fixture import Fixture
+from drivers.replay import ReplayCamera, ReplaySubject
+from drivers.uri import SourceUri, keyword_arguments, parse_uri
+from station.errors import StationError
+
+__all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
+
+_HIDDEN = ("response", "source_id")
+
+
+def _fake(expected: str, factory: Callable) -> Callable[[SourceUri], object]:
+    def open_fake(uri: SourceUri) -> object:
+        if uri.target != expected:
+            raise StationError(f"{uri.text!r}: the fake here is fake://{expected}, not fake://{uri.target}")
+        return factory(**keyword_arguments(uri, factory, hidden=_HIDDEN))
+
+    return open_fake
+
+
+def _with_folder(factory: Callable) -> Callable[[SourceUri], object]:
+    def open_folder(uri: SourceUri) -> object:
+        if not uri.target:
+            raise StationError(f"{uri.text!r} names no folder")
+        return factory(uri.target, **keyword_arguments(uri, factory))
+
+    return open_folder
+
+
+CAMERA_SCHEMES: dict[str, Callable[[SourceUri], Camera]] = {
+    "fake": _fake("mirrorball", FakeMirrorBallCamera),
+    "replay": _with_folder(ReplayCamera),
+    "files": _with_folder(FilesCamera),
+}
+SUBJECT_SCHEMES: dict[str, Callable[[SourceUri], DepthSource]] = {
+    "fake": _fake("subject", FakeSubject),
+    "replay": _with_folder(ReplaySubject),
+}
+
+
+def open_source(text: str) -> Camera | DepthSource:
+    """A camera or a subject source, whichever ``text`` names (a replay goes by its stream's kind)."""
+    uri = parse_uri(text)
+    if uri.scheme == "fake":
+        return open_subject(text) if uri.target == "subject" else open_camera(text)
+    if uri.scheme == "replay" and uri.target:
+        fixture = Fixture(uri.target)
+        stream = uri.params.get("stream")
+        kinds = (
+            {fixture.streams[stream]["kind"]}
+            if stream in fixture.streams
+            else {s["kind"] for s in fixture.streams.values()}
+        )
+        if kinds == {"subject"}:
+            return open_subject(text)
+        if len(kinds) > 1:
+            raise StationError(f"{text!r} holds camera and subject streams; pick one with ?stream=NAME")
+    return open_camera(text)
+
+
+def open_camera(text: str) -> Camera:
+    """A camera for ``text``, or a one-sentence error naming what is wrong with it."""
+    return _open(text, CAMERA_SCHEMES, "camera")
+
+
+def open_subject(text: str) -> DepthSource:
+    """A subject source for ``text``, or a one-sentence error naming what is wrong with it."""
+    return _open(text, SUBJECT_SCHEMES, "subject")
+
+
+def _open(text: str, schemes: dict[str, Callable], kind: str):
+    uri = parse_uri(text)
+    if uri.scheme not in schemes:
+        known = ", ".join(f"{s}://" for s in schemes)
+        raise StationError(f"{text!r} is not a {kind} source; {kind} URIs start with {known}")
+    return schemes[uri.scheme](uri)

@@ -1,0 +1,171 @@
+"""Pick the OpenCL device: a GPU first, then the fastest CPU platform, unless told otherwise.
+
+``STATION_CL_DEVICE`` (or the config key ``kernels.device``) overrides the choice with
+a case-insensitive piece of the platform or device name, optionally followed by
+``:N`` for the N-th matching device, e.g. ``PoCL 3.1`` or ``NVIDIA:0``. CPU platforms
+are ranked by a measured FMA throughput (``fma_probe.cl``), which is cached per
+platform/driver signature in ``$XDG_CACHE_HOME/station/opencl-rank.json``. The choice
+is printed once per process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from station.errors import StationError
+
+__all__ = ["ENV_VAR", "DeviceInfo", "choose_device", "list_devices", "measure_fma_gflops", "select_device"]
+
+ENV_VAR = "STATION_CL_DEVICE"
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """One OpenCL device, identified by its platform and device indices."""
+
+    platform_index: int
+    device_index: int
+    platform: str
+    platform_version: str
+    device: str
+    kind: str
+    compute_units: int
+
+    @property
+    def signature(self) -> str:
+        return f"{self.platform}|{self.platform_version}|{self.device}"
+
+    def describe(self) -> str:
+        kind = self.kind.split("|")[-1].strip()
+        return f"{self.device} ({kind}) on {self.platform_version.split('  ')[0].strip()}"
+
+    def open(self):
+        import pyopencl as cl
+
+        return cl.get_platforms()[self.platform_index].get_devices()[self.device_index]
+
+
+def list_devices() -> list[DeviceInfo]:
+    """Every OpenCL device pyopencl can see; an empty list when there is no OpenCL at all."""
+    try:
+        import pyopencl as cl
+
+        platforms = cl.get_platforms()
+    except Exception:
+        return []
+    found = []
+    for p, platform in enumerate(platforms):
+        try:
+            devices = platform.get_devices()
+        except Exception:
+            continue
+        for d, device in enumerate(devices):
+            found.append(
+                DeviceInfo(
+                    platform_index=p,
+                    device_index=d,
+                    platform=platform.name,
+                    platform_version=platform.version,
+                    device=device.name.strip(),
+                    kind=cl.device_type.to_string(device.type),
+                    compute_units=int(device.max_compute_units),
+                )
+            )
+    return found
+
+
+def measure_fma_gflops(info: DeviceInfo, *, global_size: int = 4096, iterations: int = 2048) -> float:
+    """Single-precision FMA GFLOP/s of a device, best of three runs after a warm-up."""
+    import pyopencl as cl
+
+    context = cl.Context([info.open()])
+    queue = cl.CommandQueue(context)
+    source = resources.files("kernels").joinpath("fma_probe.cl").read_text()
+    program = cl.Program(context, source).build()
+    kernel = cl.Kernel(program, "fma_probe")
+    out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4 * global_size)
+    kernel.set_args(out, np.float32(0.999), np.float32(0.001), np.int32(iterations))
+    best = np.inf
+    for _ in range(4):
+        start = time.perf_counter()
+        cl.enqueue_nd_range_kernel(queue, kernel, (global_size,), None).wait()
+        best = min(best, time.perf_counter() - start)
+    return global_size * iterations * 4 * 8 * 2 / best / 1e9
+
+
+def _ranking_cache() -> Path:
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "station" / "opencl-rank.json"
+
+
+def cached_gflops(info: DeviceInfo) -> float:
+    """:func:`measure_fma_gflops`, remembered across runs for the same platform and driver."""
+    path = _ranking_cache()
+    try:
+        cache = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        cache = {}
+    if info.signature not in cache:
+        try:
+            cache[info.signature] = measure_fma_gflops(info)
+        except Exception:
+            cache[info.signature] = 0.0
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(cache, indent=1))
+        except OSError:
+            pass
+    return float(cache[info.signature])
+
+
+def choose_device(
+    devices: list[DeviceInfo], preference: str | None, speed: Callable[[DeviceInfo], float] = cached_gflops
+) -> tuple[DeviceInfo, str]:
+    """The device to use and why, from ``devices`` and an optional override."""
+    if not devices:
+        raise StationError("no OpenCL device found; install pocl-binary-distribution or a GPU driver")
+    if preference:
+        text, _, index = preference.partition(":")
+        matches = [
+            d for d in devices if text.lower() in f"{d.platform} {d.platform_version} {d.device}".lower()
+        ]
+        if not matches:
+            names = "; ".join(d.describe() for d in devices)
+            raise StationError(f"no OpenCL device matches {preference!r}; there are: {names}")
+        try:
+            chosen = matches[int(index) if index else 0]
+        except (ValueError, IndexError):
+            raise StationError(
+                f"{preference!r}: there are {len(matches)} matching devices, numbered from 0"
+            ) from None
+        return chosen, f"chosen by {preference!r}"
+    gpus = [d for d in devices if "GPU" in d.kind]
+    if gpus:
+        return max(gpus, key=lambda d: d.compute_units), "first choice: a GPU"
+    if len(devices) == 1:
+        return devices[0], "the only device"
+    rated = [(speed(d), d) for d in devices]
+    gflops, best = max(rated, key=lambda pair: pair[0])
+    return best, f"fastest CPU platform, {gflops:.0f} GFLOP/s FMA"
+
+
+_selected: DeviceInfo | None = None
+
+
+def select_device(preference: str | None = None) -> DeviceInfo:
+    """The process-wide device, chosen on first call and announced once on stderr."""
+    global _selected
+    if _selected is None:
+        chosen, reason = choose_device(list_devices(), preference or os.environ.get(ENV_VAR))
+        print(f"OpenCL: {chosen.describe()} ({reason})", file=sys.stderr)
+        _selected = chosen
+    return _selected
