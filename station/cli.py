@@ -1,0 +1,269 @@
+"""The ``station`` command: devices, record, replay, run, demo.
+
+Every failure caused by input (a bad URI, a missing file, a bad config or value) is
+printed as one sentence on stderr with exit code 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from contextlib import ExitStack
+from pathlib import Path
+
+from station.errors import StationError
+
+__all__ = ["main"]
+
+DEMO_FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "demo"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage mistake as one sentence and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise StationError(f"{message} (see {self.prog} --help)")
+
+
+def _exposures(text: str) -> list[float]:
+    from drivers.camera import parse_seconds
+
+    return [parse_seconds(part) for part in text.split(",") if part.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="station", description="Capture station for real-time image-based relighting.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("devices", help="list OpenCL devices, cameras and fake sources")
+
+    rec = sub.add_parser("record", help="record sources into a fixture folder")
+    rec.add_argument("sources", nargs="+", metavar="SOURCE", help="source URIs, then the output folder")
+    rec.add_argument("--frames", type=int, required=True, help="frames per subject (and brackets per camera)")
+    rec.add_argument("--brackets", type=int, help="brackets per camera, when not --frames")
+    rec.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
+    rec.add_argument("--overwrite", action="store_true", help="replace an existing folder")
+
+    rep = sub.add_parser("replay", help="check a fixture by reading every frame, and describe it")
+    rep.add_argument("fixture", help="fixture folder")
+    rep.add_argument("--pace", action="store_true", help="read at the recorded pace")
+
+    run = sub.add_parser("run", help="run the capture-and-relight loop")
+    run.add_argument("--config", help="TOML file with options (see station.config)")
+    run.add_argument("--camera", help="probe camera URI")
+    run.add_argument("--subject", help="subject depth+texture URI")
+    run.add_argument("--wall", action="append", help="wall output URI (files:DIR, null:); repeatable")
+    run.add_argument("--frames", type=int, help="stop after N subject frames")
+    run.add_argument("--calib", help="calib.json; default: the camera's own, if it has one")
+    run.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
+    run.add_argument("--summary", help="write the run summary JSON here")
+
+    demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
+    demo.add_argument("--config", help="TOML file with options (see station.config)")
+    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    demo.add_argument(
+        "--fixture", default=str(DEMO_FIXTURE), help="fixture folder (default: the bundled one)"
+    )
+    demo.add_argument("--frames", type=int, help="stop after N subject frames")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        parser = build_parser()
+        args, extra = parser.parse_known_args(argv)
+        if args.command == "record" and not any(e.startswith("-") for e in extra):
+            args.sources += extra  # the output folder may follow --frames N
+        elif extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        return COMMANDS[args.command](args)
+    except StationError as exc:
+        print(f"station: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"station: error: {exc.strerror or exc}{':' if where else ''}{where}", file=sys.stderr)
+        return 2
+
+
+def cmd_devices(args: argparse.Namespace) -> int:
+    from kernels.device import choose_device, list_devices
+
+    devices = list_devices()
+    print("OpenCL devices:")
+    if not devices:
+        print("  none (no OpenCL platform is installed)")
+    else:
+        chosen, reason = choose_device(devices, os.environ.get("STATION_CL_DEVICE"))
+        for d in devices:
+            mark = "*" if d == chosen else " "
+            print(f" {mark} {d.describe()}")
+        print(f"  (* = used: {reason})")
+    video = sorted(Path("/dev").glob("video*"))
+    print("V4L2 cameras:")
+    print("\n".join(f"  {p}" for p in video) if video else "  none found under /dev/video*")
+    print("Simulated sources:")
+    print("  fake://mirrorball?env=sky|panels|rainbow|file:PATH   probe camera with ground truth")
+    print(
+        "  fake://subject?noise=0|1                             512×512 depth + texture of a synthetic user"
+    )
+    print("  replay://DIR   files://DIR                           recorded fixtures and image folders")
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from station.recording import record
+
+    if len(args.sources) < 2:
+        raise StationError("station record needs at least one SOURCE and an output folder")
+    *sources, out = args.sources
+    path = record(
+        sources,
+        args.frames,
+        out,
+        brackets=args.brackets,
+        exposures_s=args.exposures,
+        overwrite=args.overwrite,
+    )
+    print(f"recorded {len(sources)} source(s) into {path}")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from station.recording import verify_fixture
+
+    for line in verify_fixture(args.fixture, pace=args.pace):
+        print(line)
+    return 0
+
+
+def _run(
+    config: dict,
+    camera_uri: str | None,
+    subject_uri: str | None,
+    walls: list[str],
+    frames: int | None,
+    calib: str | None,
+    exposures: list[float] | None,
+    on_status=None,
+):
+    from drivers.sources import open_camera, open_subject
+    from station.calibration import Calibration
+    from station.config import pipeline_settings
+    from station.live import run_loop
+    from station.pipeline import Pipeline
+    from station.wall import open_wall
+
+    if not camera_uri or not subject_uri:
+        raise StationError(
+            "station run needs --camera URI and --subject URI (or [run] camera/subject in --config)"
+        )
+    if frames is not None and frames < 1:
+        raise StationError(f"--frames {frames} must be at least 1")
+    lighting_every = config["run"].get("lighting_every", 1)
+    if lighting_every < 1:
+        raise StationError(f"lighting_every = {lighting_every} must be at least 1")
+    settings = pipeline_settings(config)
+    with ExitStack() as stack:
+        camera = stack.enter_context(open_camera(camera_uri))
+        subject = stack.enter_context(open_subject(subject_uri))
+        calibration = Calibration.load(calib) if calib else camera.factory_calibration()
+        if calibration is None:
+            raise StationError(f"{camera_uri} has no calibration of its own; pass --calib calib.json")
+        pipeline = Pipeline(calibration, settings)
+        opened = [open_wall(text) for text in walls]
+        for wall in opened:
+            stack.callback(wall.close)
+        return run_loop(
+            camera,
+            subject,
+            opened,
+            pipeline,
+            frames=frames,
+            exposures_s=exposures,
+            lighting_every=lighting_every,
+            on_status=on_status,
+        )
+
+
+def _status(line: str) -> None:
+    print(f"\r{line}", end="", file=sys.stderr, flush=True)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from station.config import load_config
+
+    config = load_config(args.config)
+    run_cfg = config["run"]
+    exposures = args.exposures or (
+        [float(t) for t in run_cfg["exposures_s"]] if "exposures_s" in run_cfg else None
+    )
+    result = _run(
+        config,
+        args.camera or run_cfg.get("camera"),
+        args.subject or run_cfg.get("subject"),
+        args.wall or run_cfg.get("wall", []),
+        args.frames or run_cfg.get("frames"),
+        args.calib or run_cfg.get("calib"),
+        exposures,
+        on_status=_status,
+    )
+    summary = result.summary()
+    print(
+        f"\rdone: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}",
+        file=sys.stderr,
+    )
+    if args.summary:
+        _write_json(args.summary, summary)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from station.config import load_config
+    from station.contact_sheet import write_contact_sheet
+
+    fixture = Path(args.fixture)
+    if not (fixture / "manifest.json").is_file():
+        raise StationError(f"demo fixture {fixture} is missing; regenerate it as the README says")
+    out = Path(args.out)
+    uri = f"replay://{fixture}"
+    result = _run(
+        load_config(args.config),
+        uri,
+        uri,
+        [f"files:{out / 'frames'}"],
+        args.frames,
+        None,
+        None,
+        on_status=_status,
+    )
+    if result.last is None:
+        raise StationError(f"the fixture {fixture} has no subject frames to relight")
+    write_contact_sheet(out / "contact_sheet.png", result.last)
+    summary = result.summary()
+    _write_json(out / "summary.json", summary)
+    print(
+        f"\rdemo: {summary['frames']} frames at {summary['fps']} fps into {out / 'frames'}; "
+        f"contact sheet {out / 'contact_sheet.png'}; summary {out / 'summary.json'}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _write_json(path: str | Path, data: dict) -> None:
+    from station.imageio import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1))
+
+
+COMMANDS = {
+    "devices": cmd_devices,
+    "record": cmd_record,
+    "replay": cmd_replay,
+    "run": cmd_run,
+    "demo": cmd_demo,
+}

@@ -1,0 +1,106 @@
+"""Relight the subject with the Phong model of the paper's eq. 4, under Site A's lights.
+
+    I = texture · ( k_a I_a + Σ_i P_i (k_d max(0, L_i·N) + k_s max(0, R_i·V)^n) / (r_i + k) )
+
+P_i is a light's RGB power (∫ L dΩ, see :mod:`station.stages.lights`) and I_a = π · the
+light set's ambient radiance. Lights are distant, so r_i = 0 and the attenuation is the
+constant 1/k (``attenuation_k``, default 1). V points from the surface to the subject
+camera, per pixel; R_i reflects L_i about N. With k_d = 1/π a white Lambertian surface
+returns radiance E/π. Lights are turned from the probe's world frame into the subject
+camera's frame by ``rotation`` (default: the two frames coincide).
+
+Only pixels with a valid normal are shaded; the others are 0 and masked.
+This numpy version is the float64 reference; the OpenCL kernels replace it for speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from station.errors import StationError
+from station.frames import SubjectFrame
+from station.stages.lights import LightSet
+from station.stages.normals import NormalMap
+
+__all__ = ["Material", "RelightStage", "RelitFrame", "phong"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Phong coefficients of eq. 4; ``shininess`` is the exponent n."""
+
+    ka: float = 1.0
+    kd: float = 1.0 / np.pi
+    ks: float = 0.05
+    shininess: float = 20.0
+    attenuation_k: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("ka", "kd", "ks", "shininess", "attenuation_k"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise StationError(f"material {name}={value} must be finite and not negative")
+        if self.attenuation_k == 0:
+            raise StationError("material attenuation_k=0 divides by zero for distant lights (r = 0)")
+
+
+@dataclass(frozen=True)
+class RelitFrame:
+    """Linear relit radiance (H, W, 3) float32, 0 outside ``mask``."""
+
+    linear_rgb: np.ndarray
+    mask: np.ndarray
+    sequence: int
+    timestamp_s: float
+
+
+def phong(
+    normals: np.ndarray,
+    view: np.ndarray,
+    albedo: np.ndarray,
+    lights: LightSet,
+    material: Material,
+    rotation: np.ndarray,
+) -> np.ndarray:
+    """Eq. 4 at M pixels: unit normals and view vectors (M, 3), albedo (M, 3) → radiance (M, 3)."""
+    directions = lights.directions @ rotation.T
+    cos_nl = normals @ directions.T
+    diffuse = np.maximum(cos_nl, 0.0)
+    shaded = material.kd * diffuse
+    if material.ks > 0:
+        cos_nv = np.sum(normals * view, axis=-1, keepdims=True)
+        # R·V = 2 (N·L)(N·V) − L·V, without forming R.
+        cos_rv = 2.0 * cos_nl * cos_nv - view @ directions.T
+        lobe = np.where(cos_nl > 0, np.maximum(cos_rv, 0.0), 0.0) ** material.shininess
+        shaded = shaded + material.ks * lobe
+    light = shaded @ lights.power_rgb / material.attenuation_k
+    light = light + material.ka * np.pi * lights.ambient_rgb
+    return albedo * light
+
+
+class RelightStage:
+    """(SubjectFrame, NormalMap, LightSet) → :class:`RelitFrame`, in float64 numpy."""
+
+    name = "relight"
+
+    def __init__(self, material: Material | None = None, rotation: np.ndarray | None = None) -> None:
+        self.material = material or Material()
+        self.rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
+        if self.rotation.shape != (3, 3) or not np.allclose(
+            self.rotation @ self.rotation.T, np.eye(3), atol=1e-6
+        ):
+            raise StationError("the probe-to-subject rotation must be a 3×3 rotation matrix")
+
+    def __call__(self, frame: SubjectFrame, normals: NormalMap, lights: LightSet) -> RelitFrame:
+        mask = normals.valid
+        n = normals.normals[mask].astype(np.float64)
+        points = normals.points_m[mask].astype(np.float64)
+        view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+        albedo = frame.texture_rgb[mask].astype(np.float64)
+        out = np.zeros((*mask.shape, 3), dtype=np.float32)
+        out[mask] = phong(n, view, albedo, lights, self.material, self.rotation)
+        if not np.all(np.isfinite(out)):
+            raise StationError("relighting produced NaN or inf; check the lights and material")
+        return RelitFrame(linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s)
