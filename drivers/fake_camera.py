@@ -147,6 +147,7 @@ class FakeMirrorBallCamera(Camera):
         )
         self.source_id = source_id
         self.exposure_latency = latency
+        self._pipeline_depth = latency  # the true latency, whatever a driver is told
         self.bits = bits
         self.noise = noise
         self.gain = gain
@@ -171,9 +172,8 @@ class FakeMirrorBallCamera(Camera):
 
     def set_exposure(self, seconds: float) -> float:
         applied = self._applied(seconds)
-        self._in_flight = deque(
-            (list(self._in_flight) + [self._current_s] * self.exposure_latency)[: self.exposure_latency]
-        )
+        depth = self._pipeline_depth
+        self._in_flight = deque((list(self._in_flight) + [self._current_s] * depth)[:depth])
         self._current_s = applied
         return applied
 

@@ -148,22 +148,28 @@ class FakeSubject(DepthSource):
         return rows, cols
 
     def texture(self, part: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        """Linear RGB albedo per pixel: the part's colour, with horizontal stripes on the torso."""
-        albedo = np.zeros((*part.shape, 3), dtype=np.float32)
-        for k, piece in enumerate(BODY):
-            albedo[part == k] = piece.albedo_rgb
-        points = self.intrinsics.back_project(np.nan_to_num(depth))
-        stripes = (np.floor(points[..., 1] / 0.04) % 2 == 0) & (part == 0)
-        albedo[stripes] *= np.float32(1.8)
+        """Linear RGB albedo per pixel: the part's colour, with 4 cm horizontal stripes on the torso."""
+        palette = np.array([piece.albedo_rgb for piece in BODY] + [(0.0, 0.0, 0.0)], dtype=np.float32)
+        albedo = palette[part]  # part −1 (no subject) picks the final black entry
+        torso = part == 0
+        rows = np.nonzero(torso)[0]
+        k = self.intrinsics
+        height_m = -(rows + 0.5 - k.cy) / k.fy * depth[torso].astype(np.float64)
+        stripes = np.floor(height_m / 0.04) % 2 == 0
+        albedo[torso] *= np.where(stripes, np.float32(1.8), np.float32(1.0))[:, None]
         return albedo
 
     def _add_sensor_noise(self, depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        noisy = depth + self.noise_scale * depth**2 * self._rng.standard_normal(depth.shape).astype(
-            np.float32
-        )
-        grazing = np.abs(np.sum(normals * self._rays, axis=-1)) < 0.2
-        holes = grazing & (self._rng.random(depth.shape) < 0.5)
-        return np.where(holes, np.float32(np.nan), noisy).astype(np.float32)
+        noisy = depth.copy()
+        present = np.isfinite(depth)
+        z = depth[present]
+        sigma = np.float32(self.noise_scale) * z * z
+        noisy[present] = z + sigma * self._rng.standard_normal(z.size, np.float32)
+        grazing = present & (np.abs(np.sum(normals * self._rays, axis=-1)) < 0.2)
+        holes = np.zeros_like(present)
+        holes[grazing] = self._rng.random(int(grazing.sum())) < 0.5
+        noisy[holes] = np.nan
+        return noisy
 
 
 def _rotation_y(angle: float) -> np.ndarray:

@@ -22,8 +22,6 @@ import hashlib
 import json
 import shutil
 import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +39,29 @@ VERSION = 1
 MANIFEST = "manifest.json"
 CALIBRATION_FILE = "calib.json"
 """A camera calibration recorded beside the streams (for fakes, their ground truth)."""
+
+
+_NUMBER = (int, float)
+_RECORD_FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
+    "camera": {
+        "file": str,
+        "exposure_s": _NUMBER,
+        "gain": _NUMBER,
+        "timestamp_s": _NUMBER,
+        "sequence": int,
+        "bit_depth": int,
+        "source_id": str,
+    },
+    "subject": {
+        "depth": str,
+        "texture": str,
+        "mask": str,
+        "timestamp_s": _NUMBER,
+        "sequence": int,
+        "source_id": str,
+    },
+}
+"""The fields every frame record carries, by stream kind."""
 
 
 class FixtureWriter:
@@ -153,6 +174,31 @@ class Fixture:
         except (KeyError, TypeError, ValueError):
             raise FixtureError(f"{manifest_path} lacks its streams or files table") from None
         self.manifest_path = manifest_path
+        for name, stream in self.streams.items():
+            self._check_stream(name, stream)
+
+    def _check_stream(self, name: str, stream: Any) -> None:
+        """Refuse a manifest whose records lack a field or hold the wrong type, naming the record."""
+        where = f"{self.manifest_path}: stream {name!r}"
+        kind = stream.get("kind") if isinstance(stream, dict) else None
+        if kind not in _RECORD_FIELDS:
+            raise FixtureError(f"{where} has unknown kind {kind!r}")
+        key = "brackets" if kind == "camera" else "frames"
+        records = stream.get(key)
+        if not isinstance(records, list):
+            raise FixtureError(f"{where} has no {key!r} list")
+        if kind == "subject":
+            if records:
+                Intrinsics.from_dict(stream.get("intrinsics", {}))
+        else:
+            if not all(isinstance(b, list) and b for b in records):
+                raise FixtureError(f"{where}: every bracket must be a non-empty list of frames")
+            records = [frame for bracket in records for frame in bracket]
+        for index, record in enumerate(records):
+            for field, kinds in _RECORD_FIELDS[kind].items():
+                value = record.get(field) if isinstance(record, dict) else None
+                if not isinstance(value, kinds) or isinstance(value, bool):
+                    raise FixtureError(f"{where}: record {index} lacks a valid {field!r}")
 
     def stream_names(self, kind: str) -> list[str]:
         return [name for name, s in self.streams.items() if s.get("kind") == kind]
@@ -194,23 +240,6 @@ class Fixture:
             raise FixtureError(str(exc)) from None
 
     def bracket(self, stream: str, index: int) -> Bracket:
-        with self._record_errors(stream, index):
-            return self._bracket(stream, index)
-
-    def subject_frame(self, stream: str, index: int) -> SubjectFrame:
-        with self._record_errors(stream, index):
-            return self._subject_frame(stream, index)
-
-    @contextmanager
-    def _record_errors(self, stream: str, index: int) -> Iterator[None]:
-        try:
-            yield
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise FixtureError(
-                f"{self.manifest_path}: record {index} of stream {stream!r} is malformed ({exc!r})"
-            ) from None
-
-    def _bracket(self, stream: str, index: int) -> Bracket:
         records = self._field(stream, "brackets")[index]
         frames = []
         for record in records:
@@ -228,7 +257,7 @@ class Fixture:
             )
         return Bracket.of(frames)
 
-    def _subject_frame(self, stream: str, index: int) -> SubjectFrame:
+    def subject_frame(self, stream: str, index: int) -> SubjectFrame:
         record = self._field(stream, "frames")[index]
         return SubjectFrame(
             depth_m=self.read(record["depth"], np.float32)[..., 0],
@@ -250,10 +279,4 @@ class Fixture:
         return [float(f["timestamp_s"]) for f in self._field(stream, "frames")]
 
     def _field(self, stream: str, key: str) -> list:
-        try:
-            value = self.streams[stream][key]
-        except KeyError:
-            raise FixtureError(f"{self.manifest_path}: stream {stream!r} has no {key!r} list") from None
-        if not isinstance(value, list):
-            raise FixtureError(f"{self.manifest_path}: stream {stream!r} field {key!r} is not a list")
-        return value
+        return self.streams[stream][key]

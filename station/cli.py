@@ -198,17 +198,20 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     config = load_config(args.config)
     run_cfg = config["run"]
-    exposures = args.exposures or (
-        [float(t) for t in run_cfg["exposures_s"]] if "exposures_s" in run_cfg else None
-    )
+
+    def option(name: str, key: str | None = None):
+        given = getattr(args, name)
+        return given if given is not None else run_cfg.get(key or name)
+
+    exposures = option("exposures", "exposures_s")
     result = _run(
         config,
-        args.camera or run_cfg.get("camera"),
-        args.subject or run_cfg.get("subject"),
-        args.wall or run_cfg.get("wall", []),
-        args.frames or run_cfg.get("frames"),
-        args.calib or run_cfg.get("calib"),
-        exposures,
+        option("camera"),
+        option("subject"),
+        option("wall") or [],
+        option("frames"),
+        option("calib"),
+        None if exposures is None else [float(t) for t in exposures],
         on_status=_status,
     )
     summary = result.summary()

@@ -98,13 +98,8 @@ def verify_fixture(path: str | Path, *, pace: bool = False) -> list[str]:
     fixture = Fixture(path)
     lines = []
     for name, stream in fixture.streams.items():
-        kind = stream.get("kind")
-        if kind == "camera":
-            lines.append(f"{name}: {_describe_camera(fixture, name, pace)}, from {stream.get('uri')}")
-        elif kind == "subject":
-            lines.append(f"{name}: {_describe_subject(fixture, name, pace)}, from {stream.get('uri')}")
-        else:
-            raise StationError(f"{fixture.manifest_path}: stream {name!r} has unknown kind {kind!r}")
+        describe = _describe_camera if stream["kind"] == "camera" else _describe_subject
+        lines.append(f"{name}: {describe(fixture, name, pace)}, from {stream.get('uri')}")
     return lines
 
 

@@ -1,7 +1,9 @@
 """Merge an exposure bracket into linear HDR radiance (Debevec & Malik 1997, eq. 6).
 
 This is the spine's simple merger: per-channel hat weights over the usable code
-range, through a calibrated inverse response table. Radiance is relative sensor
+range, times the exposure time (longer exposures carry more photons, so less relative
+noise; plain hat weights let the noisy short frames dominate), through a calibrated
+inverse response table. Radiance is relative sensor
 exposure per second. A channel saturated in every exposure gets the lower bound
 from the shortest one, a channel dark in every exposure the upper bound from the
 longest one; both are flagged, never left as a silent 0 or inf.
@@ -59,7 +61,7 @@ class MergeStage:
         channel = np.arange(3)
         for frame in bracket.frames:
             codes = frame.pixels
-            w = self.weights[codes]
+            w = self.weights[codes] * np.float32(frame.exposure_s * frame.gain)
             total += w * (self.exposure[codes, channel] / np.float32(frame.exposure_s * frame.gain))
             weight_sum += w
         shortest, longest = bracket.frames[0], bracket.frames[-1]

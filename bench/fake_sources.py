@@ -1,0 +1,49 @@
+"""How fast the simulated sources run: frames per second of the fake camera and fake subject.
+
+    .venv/bin/python bench/fake_sources.py [--repeats 5]
+
+Prints the median of repeats (each repeat times 30 grabs or reads) for the fake camera at
+its default settings and at the bundled fixture's settings, a full 5-exposure bracket, and
+the fake subject with and without noise. No OpenCL is involved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from drivers.fake_camera import FakeMirrorBallCamera
+from drivers.fake_subject import FakeSubject
+
+
+def _rate(work, count: int, repeats: int) -> float:
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(count):
+            work()
+        rates.append(count / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    repeats = parser.parse_args().repeats
+    cases = {
+        "fake camera 400x400 10-bit, grab": (FakeMirrorBallCamera().grab, 30),
+        "fake camera 360x360 8-bit (fixture), grab": (
+            FakeMirrorBallCamera(width=360, height=360, bits=8).grab,
+            30,
+        ),
+        "fake camera 400x400, 5-exposure bracket (latency 1)": (FakeMirrorBallCamera().capture_bracket, 5),
+        "fake subject 512x512, clean": (FakeSubject().read, 30),
+        "fake subject 512x512, Kinect-like noise": (FakeSubject(noise=True).read, 30),
+    }
+    for name, (work, count) in cases.items():
+        print(f"{name:55s} {_rate(work, count, repeats):7.1f} per s (median of {repeats})")
+
+
+if __name__ == "__main__":
+    main()

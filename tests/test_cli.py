@@ -1,0 +1,161 @@
+"""The station command end to end: help, the loop on fakes, the demo, and one-sentence errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from station.cli import main
+from station.imageio import read_image
+
+from .conftest import DEMO_FIXTURE, ROOT, SMALL_CAMERA, SMALL_SUBJECT
+
+
+def test_help_works_as_a_module_and_a_script():
+    for command in (
+        [sys.executable, "-m", "station", "--help"],
+        [sys.executable, "-m", "station", "run", "-h"],
+    ):
+        done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, check=False)
+        assert done.returncode == 0
+        assert "station" in done.stdout
+
+
+def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
+    code = main(
+        [
+            "run",
+            "--camera",
+            SMALL_CAMERA,
+            "--subject",
+            SMALL_SUBJECT,
+            "--wall",
+            f"files:{tmp_path / 'wall'}",
+            "--wall",
+            "null:",
+            "--frames",
+            "3",
+            "--summary",
+            str(tmp_path / "summary.json"),
+        ]
+    )
+    assert code == 0
+    pngs = sorted((tmp_path / "wall").glob("frame_*.png"))
+    exrs = sorted((tmp_path / "wall").glob("frame_*.exr"))
+    assert len(pngs) == 3 and len(exrs) == 3
+    assert not list((tmp_path / "wall").glob(".*"))  # no temporary leftovers
+    linear = read_image(exrs[0])
+    assert np.all(np.isfinite(linear)) and linear.max() > 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["frames"] == 3 and summary["lighting_updates"] == 3
+    assert {"merge", "unwrap", "lights", "normals", "relight", "wall"} <= set(summary["stage_ms"])
+    assert "done: 3 frames" in capsys.readouterr().err
+
+
+def test_run_reads_options_from_a_config_file(tmp_path):
+    config = tmp_path / "station.toml"
+    config.write_text(
+        f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'
+        "lighting_every = 2\n[lights]\ncount = 32\n"
+    )
+    assert main(["run", "--config", str(config), "--summary", str(tmp_path / "s.json")]) == 0
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["frames"] == 2 and summary["lights"] == 32 and summary["lighting_updates"] == 1
+
+
+def test_demo_writes_frames_summary_and_contact_sheet(tmp_path):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert len(list((tmp_path / "frames").glob("*.png"))) >= 2
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["frames"] >= 2 and summary["fps"] > 0
+    sheet = read_image(tmp_path / "contact_sheet.png")
+    assert sheet.shape[0] == 280 and sheet.shape[1] > 4 * 200 and sheet.dtype == np.uint8
+
+
+def test_record_then_replay_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "fx"
+    assert (
+        main(["record", SMALL_CAMERA, SMALL_SUBJECT, "--frames", "2", "--exposures", "1/1000,1/60", str(out)])
+        == 0
+    )
+    assert main(["replay", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "camera0: 2 brackets of 2 exposures" in printed and "subject0: 2 subject frames" in printed
+    wall = tmp_path / "wall"
+    assert (
+        main(
+            ["run", "--camera", f"replay://{out}", "--subject", f"replay://{out}", "--wall", f"files:{wall}"]
+        )
+        == 0
+    )
+    assert len(list(wall.glob("*.png"))) == 2
+
+
+def test_devices_lists_what_there_is(capsys):
+    assert main(["devices"]) == 0
+    printed = capsys.readouterr().out
+    assert "OpenCL devices:" in printed and "fake://mirrorball" in printed and "V4L2 cameras:" in printed
+
+
+def _corrupt_copy(tmp_path):
+    import shutil
+
+    copy = tmp_path / "demo"
+    shutil.copytree(DEMO_FIXTURE, copy)
+    victim = copy / "subject0" / "000001_depth.exr"
+    victim.write_bytes(victim.read_bytes()[:1000])
+    return copy
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["run", "--camera", "fake://ball", "--subject", SMALL_SUBJECT],
+            "fake://mirrorball, not fake://ball",
+        ),
+        (["run", "--camera", SMALL_CAMERA], "needs --camera URI and --subject URI"),
+        (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--wall", "screen:"], "is not one of"),
+        (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--frames", "0"], "--frames 0"),
+        (
+            ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--calib", "none.json"],
+            "does not exist",
+        ),
+        (
+            ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--exposures", "1/0"],
+            "not an exposure",
+        ),
+        (["run", "--config", "none.toml"], "config file none.toml does not exist"),
+        (["run", "--frames", "many"], "invalid int value"),
+        (["record", SMALL_CAMERA, "--frames", "1"], "needs at least one SOURCE and an output folder"),
+        (["replay", "no/such/fixture"], "fixture folder no/such/fixture does not exist"),
+        (["demo", "--fixture", "no/such/fixture"], "demo fixture no/such/fixture is missing"),
+        (["fly"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_sentence_and_exit_code_2(argv, message, tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "station", *argv], capture_output=True, text=True, cwd=tmp_path, check=False
+    )
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    lines = [line for line in done.stderr.strip().splitlines() if not line.startswith("OpenCL:")]
+    assert len(lines) == 1 and lines[0].startswith("station: error:"), done.stderr
+    assert message in lines[0]
+
+
+def test_a_corrupt_fixture_is_named_and_nothing_half_written(tmp_path):
+    fixture = _corrupt_copy(tmp_path)
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "station", "demo", "--fixture", str(fixture), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert "000001_depth.exr" in done.stderr and "Traceback" not in done.stderr
+    assert not (out / "summary.json").exists() and not (out / "contact_sheet.png").exists()

@@ -1,0 +1,82 @@
+"""Exact mirror-ball geometry: the law of reflection, the inverse map and the blind cone."""
+
+import numpy as np
+import pytest
+
+from station.errors import StationError
+from station.frames import Intrinsics
+from station.mirrorball import BallGeometry, ball_points_for_directions, reflect_view_rays
+
+
+def _setup(d_over_r: float):
+    radius = 0.05
+    focal = 0.45 * 200 / np.tan(np.arcsin(1 / d_over_r))
+    k = Intrinsics(focal, focal, 100.0, 100.0, 200, 200)
+    ball = BallGeometry((0.1 * radius, -0.05 * radius, -radius * d_over_r), radius)
+    return k, ball
+
+
+@pytest.mark.parametrize("d_over_r", [1.5, 8.0, 1000.0])
+def test_reflection_obeys_the_law_of_reflection(d_over_r):
+    k, ball = _setup(d_over_r)
+    rays = k.view_rays()
+    reflected, hit = reflect_view_rays(rays, ball)
+    assert hit.sum() > 1000
+    r, d = rays[hit], reflected[hit]
+    b = r @ np.asarray(ball.centre_m)
+    t = b - np.sqrt(b * b - (np.sum(np.square(ball.centre_m)) - ball.radius_m**2))
+    n = (r * t[:, None] - ball.centre_m) / ball.radius_m
+    np.testing.assert_allclose(np.sum(-r * n, axis=1), np.sum(d * n, axis=1), atol=1e-9)  # equal angles
+    np.testing.assert_allclose(np.einsum("ij,ij->i", np.cross(-r, n), d), 0.0, atol=1e-9)  # coplanar
+
+
+@pytest.mark.parametrize("d_over_r", [1.5, 8.0, 1000.0])
+def test_inverse_map_finds_the_pixel_again(d_over_r):
+    k, ball = _setup(d_over_r)
+    reflected, hit = reflect_view_rays(k.view_rays(), ball)
+    points, visible = ball_points_for_directions(reflected[hit], ball)
+    assert visible.all()
+    jj, ii = np.nonzero(hit)
+    pixels = k.project(points)
+    np.testing.assert_allclose(pixels[:, 0], ii + 0.5, atol=1e-4)
+    np.testing.assert_allclose(pixels[:, 1], jj + 0.5, atol=1e-4)
+
+
+def test_blind_cone_is_behind_the_ball():
+    _, ball = _setup(8.0)
+    half = ball.blind_cone_half_angle_rad
+    assert half == pytest.approx(np.arcsin(ball.radius_m / ball.distance_m))
+    axis = ball.axis
+    helper = np.cross(axis, [0.0, 1.0, 0.0])
+    helper /= np.linalg.norm(helper)
+    inside = np.cos(0.9 * half) * axis + np.sin(0.9 * half) * helper
+    outside = np.cos(1.1 * half) * axis + np.sin(1.1 * half) * helper
+    _, visible = ball_points_for_directions(np.array([inside, outside, -axis]), ball)
+    assert visible.tolist() == [False, True, True]
+
+
+def test_orthographic_formula_would_be_wrong_by_about_the_cone_angle():
+    """At d/R = 8 the finite-distance model differs from the orthographic one by up to ~asin(R/d)."""
+    k, ball = _setup(8.0)
+    rays = k.view_rays()
+    exact, hit = reflect_view_rays(rays, ball)
+    # orthographic: every ray parallel to the axis
+    parallel = np.broadcast_to(ball.axis, rays.shape)
+    b = rays @ np.asarray(ball.centre_m)
+    t = b - np.sqrt(np.maximum(b * b - (np.sum(np.square(ball.centre_m)) - ball.radius_m**2), 0))
+    n = (rays * t[..., None] - ball.centre_m) / ball.radius_m
+    ortho = parallel - 2 * np.sum(parallel * n, axis=-1, keepdims=True) * n
+    error = np.degrees(np.arccos(np.clip(np.sum(exact * ortho, axis=-1), -1, 1)))[hit]
+    assert (
+        0.8 * np.degrees(ball.blind_cone_half_angle_rad)
+        < error.max()
+        < 1.2 * np.degrees(ball.blind_cone_half_angle_rad)
+    )
+
+
+@pytest.mark.parametrize(
+    "centre, radius", [((0, 0, -0.5), 0.0), ((0, 0, -0.04), 0.05), ((0, 0, 0.5), 0.05), ((0, 0, -1), np.nan)]
+)
+def test_impossible_balls_are_refused(centre, radius):
+    with pytest.raises(StationError):
+        BallGeometry(centre, radius)
