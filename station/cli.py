@@ -161,6 +161,8 @@ def _run(
         raise StationError(
             "station run needs --camera URI and --subject URI (or [run] camera/subject in --config)"
         )
+    if not walls:
+        raise StationError("station run needs at least one --wall, such as files:out/frames or null:")
     if frames is not None and frames < 1:
         raise StationError(f"--frames {frames} must be at least 1")
     lighting_every = config["run"].get("lighting_every", 1)
@@ -190,7 +192,16 @@ def _run(
 
 
 def _status(line: str) -> None:
-    print(f"\r{line}", end="", file=sys.stderr, flush=True)
+    """The once-a-second status: rewritten in place on a terminal, one line each in a log."""
+    if sys.stderr.isatty():
+        print(f"\r{line}\x1b[K", end="", file=sys.stderr, flush=True)
+    else:
+        print(line, file=sys.stderr, flush=True)
+
+
+def _final(line: str) -> None:
+    """The closing line, replacing a status line left on a terminal."""
+    print("\r\x1b[K" * sys.stderr.isatty() + line, file=sys.stderr)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -215,10 +226,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         on_status=_status,
     )
     summary = result.summary()
-    print(
-        f"\rdone: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}",
-        file=sys.stderr,
-    )
+    _final(f"done: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}")
     if args.summary:
         _write_json(args.summary, summary)
     return 0
@@ -248,10 +256,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_contact_sheet(out / "contact_sheet.png", result.last)
     summary = result.summary()
     _write_json(out / "summary.json", summary)
-    print(
-        f"\rdemo: {summary['frames']} frames at {summary['fps']} fps into {out / 'frames'}; "
-        f"contact sheet {out / 'contact_sheet.png'}; summary {out / 'summary.json'}",
-        file=sys.stderr,
+    _final(
+        f"demo: {summary['frames']} frames at {summary['fps']} fps into {out / 'frames'}; "
+        f"contact sheet {out / 'contact_sheet.png'}; summary {out / 'summary.json'}"
     )
     return 0
 

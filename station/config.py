@@ -8,7 +8,6 @@ Sections and keys (every key optional)::
     [lights]   method, count
     [normals]  method, edge_threshold
     [material] ka, kd, ks, shininess, attenuation_k
-    [kernels]  device
 
 Command-line options override the file.
 """
@@ -39,7 +38,6 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     "lights": {"method": str, "count": int},
     "normals": {"method": str, "edge_threshold": (int, float)},
     "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
-    "kernels": {"device": str},
 }
 
 

@@ -12,6 +12,8 @@ from station.imageio import read_image
 
 from .conftest import DEMO_FIXTURE, ROOT, SMALL_CAMERA, SMALL_SUBJECT
 
+NULL_WALL = ["--wall", "null:"]
+
 
 def test_help_works_as_a_module_and_a_script():
     for command in (
@@ -112,16 +114,17 @@ def _corrupt_copy(tmp_path):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (
-            ["run", "--camera", "fake://ball", "--subject", SMALL_SUBJECT],
-            "fake://mirrorball, not fake://ball",
-        ),
+        (["run", "--camera", "fake://ball", "--subject", SMALL_SUBJECT, *NULL_WALL], "not fake://ball"),
+        (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT], "needs at least one --wall"),
         (["run", "--camera", SMALL_CAMERA], "needs --camera URI and --subject URI"),
         (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--wall", "screen:"], "is not one of"),
-        (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--frames", "0"], "--frames 0"),
         (
-            ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--calib", "none.json"],
-            "does not exist",
+            ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, *NULL_WALL, "--frames", "0"],
+            "--frames 0",
+        ),
+        (
+            ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, *NULL_WALL, "--calib", "no.json"],
+            "calibration file no.json does not exist",
         ),
         (
             ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--exposures", "1/0"],
