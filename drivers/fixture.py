@@ -125,6 +125,7 @@ class FixtureWriter:
 
     def add_subject_frame(self, stream: str, frame: SubjectFrame, truth_normals: np.ndarray | None) -> None:
         index = len(self.streams[stream]["frames"])
+        self.streams[stream].setdefault("intrinsics", frame.intrinsics.to_dict())
         stem = f"{stream}/{index:06d}"
         record = {
             "depth": self._write(f"{stem}_depth.exr", frame.depth_m.astype(np.float32)),

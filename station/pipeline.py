@@ -7,7 +7,7 @@ The pipeline holds no frame state; the loop decides when lighting is refreshed.
 from __future__ import annotations
 
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TypeVar
@@ -50,10 +50,13 @@ class Lighting:
 
 
 class StageTimes:
-    """Wall-clock milliseconds per stage, for the status line and the summary."""
+    """Wall-clock milliseconds per stage over the last ``window`` calls, for the status line and summary.
 
-    def __init__(self) -> None:
-        self.ms: dict[str, list[float]] = defaultdict(list)
+    The window keeps a long-running loop's memory flat.
+    """
+
+    def __init__(self, window: int = 600) -> None:
+        self.ms: dict[str, deque[float]] = defaultdict(lambda: deque(maxlen=window))
 
     def run(self, name: str, work: Callable[[], T]) -> T:
         start = time.perf_counter()

@@ -82,13 +82,11 @@ def _record_camera(
 
 def _record_subject(writer: FixtureWriter, name: str, uri: str, source, frames: int) -> None:
     writer.add_stream(name, "subject", uri, source_id=source.source_id)
-    for k in range(frames):
+    for _ in range(frames):
         try:
             frame = source.read()
         except EndOfStream:
             break
-        if k == 0:
-            writer.streams[name]["intrinsics"] = frame.intrinsics.to_dict()
         truth = getattr(source, "truth", None)
         writer.add_subject_frame(name, frame, None if truth is None else truth.normals)
 

@@ -62,10 +62,11 @@ def _tangent(
     return ends[0] - ends[1], found
 
 
-def central4_normals(depth_m: np.ndarray, frame: SubjectFrame, edge_threshold: float) -> np.ndarray:
-    """Normals (H, W, 3) float64 from the 4-neighbour stencil; NaN where there is none."""
-    z = np.where(frame.mask, depth_m, np.nan).astype(np.float64)
-    points = frame.intrinsics.back_project(z)
+def central4_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> np.ndarray:
+    """Normals (H, W, 3) float64 from the 4-neighbour stencil; NaN where there is none.
+
+    ``points`` are camera-space points (H, W, 3) and ``z`` their depth (NaN = none), float64.
+    """
     du, along_u = _tangent(points, z, 1, edge_threshold)
     dv, along_v = _tangent(points, z, 0, edge_threshold)
     normals = np.cross(dv, du)
@@ -76,7 +77,7 @@ def central4_normals(depth_m: np.ndarray, frame: SubjectFrame, edge_threshold: f
     return np.where(good[..., None], normals, np.nan)
 
 
-NORMAL_METHODS: dict[str, Callable[[np.ndarray, SubjectFrame, float], np.ndarray]] = {
+NORMAL_METHODS: dict[str, Callable[[np.ndarray, np.ndarray, float], np.ndarray]] = {
     "central4": central4_normals,
 }
 
@@ -95,10 +96,14 @@ class NormalsStage:
         self.edge_threshold = edge_threshold
 
     def __call__(self, frame: SubjectFrame) -> NormalMap:
-        depth = np.where(np.isfinite(frame.depth_m) & (frame.depth_m > 0), frame.depth_m, np.nan)
-        normals = self.method(depth, frame, self.edge_threshold)
+        present = frame.mask & np.isfinite(frame.depth_m) & (frame.depth_m > 0)
+        z = np.where(present, frame.depth_m, np.nan).astype(np.float64)
+        points = frame.intrinsics.back_project(z)
+        normals = self.method(points, z, self.edge_threshold)
         valid = np.all(np.isfinite(normals), axis=-1)
-        points = frame.intrinsics.back_project(depth).astype(np.float32)
         return NormalMap(
-            normals=normals.astype(np.float32), valid=valid, points_m=points, sequence=frame.sequence
+            normals=normals.astype(np.float32),
+            valid=valid,
+            points_m=points.astype(np.float32),
+            sequence=frame.sequence,
         )
