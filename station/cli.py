@@ -83,6 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StationError as exc:
         print(f"station: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader (e.g. `| head`) has gone; that is not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         where = f" {exc.filename}" if exc.filename else ""
         print(f"station: error: {exc.strerror or exc}{':' if where else ''}{where}", file=sys.stderr)
