@@ -15,9 +15,9 @@ from fractions import Fraction
 
 from station.calibration import Calibration
 from station.errors import StaleFrameError, StationError
-from station.frames import Bracket, Frame, SubjectFrame
+from station.frames import Bracket, Frame, SubjectFrame, check_exposures
 
-__all__ = ["Camera", "DepthSource", "check_exposures", "parse_seconds"]
+__all__ = ["Camera", "DepthSource", "parse_seconds"]
 
 EXPOSURE_MATCH_REL = 1e-3
 """How close a frame's exposure must be to the applied one to count as taken with it."""
@@ -32,19 +32,6 @@ def parse_seconds(text: str) -> float:
     if not (math.isfinite(seconds) and seconds > 0):
         raise StationError(f"exposure time {text!r} must be positive")
     return seconds
-
-
-def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
-    """The exposures as floats, or a clear error for an empty list or a bad time."""
-    if len(exposures_s) == 0:
-        raise StationError("a bracket needs at least one exposure time")
-    out = []
-    for value in exposures_s:
-        seconds = float(value)
-        if not (math.isfinite(seconds) and seconds > 0):
-            raise StationError(f"exposure time {value!r} s must be positive and finite")
-        out.append(seconds)
-    return tuple(out)
 
 
 class Camera(ABC):

@@ -3,8 +3,10 @@
 Every map is a float32 lat-long array (H, 2H, 3) in the convention of
 :mod:`station.envmap`, in relative radiance units (sky ≈ 1).
 
-- ``sky``: a blue-to-white sky over brown ground with a small sun (angular radius 0.27°)
-  ``sun`` times brighter than the zenith sky (default 1e4); the stiff case of DESIGN.md.
+- ``sky``: a blue-to-white sky over brown ground (darkening to the nadir) with a small sun
+  (angular radius 0.27°) ``sun`` times brighter than the zenith sky (default 1e4), the
+  stiff case of DESIGN.md, and a neutral grey card ahead of the camera
+  (:data:`GREY_CARD_DEG`).
 - ``panels``: a dim grey room with four coloured emissive panels at known directions.
 - ``rainbow``: the paper's demo, hues sweeping once around the azimuth, brighter above.
 - ``file:PATH``: any lat-long EXR or HDR image, read through OpenImageIO.
@@ -21,12 +23,35 @@ from station.envmap import latlong_directions, latlong_solid_angles
 from station.errors import StationError
 from station.imageio import read_image
 
-__all__ = ["ENVIRONMENTS", "PANELS", "SUN_DIRECTION", "load_environment", "panels", "rainbow", "sky"]
+__all__ = [
+    "ENVIRONMENTS",
+    "GREY_CARD_DEG",
+    "GREY_CARD_RADIANCE",
+    "PANELS",
+    "SUN_DIRECTION",
+    "load_environment",
+    "panels",
+    "rainbow",
+    "sky",
+]
 
 SUN_DIRECTION = np.array([0.35, 0.6, 0.72]) / np.linalg.norm([0.35, 0.6, 0.72])
 """Where the ``sky`` sun stands: up, to the right and behind the probe camera, so the ball shows it."""
 
 SUN_RADIUS_RAD = np.radians(0.27)
+
+GREY_CARD_RADIANCE = 0.18
+GREY_CARD_DEG = (-12.0, 12.0, -9.0, -1.0)
+"""A neutral grey card in the ``sky`` scene, straight ahead of the probe camera and just below
+the horizon (azimuth from, to; elevation from, to; degrees): the camera sees it past the
+ball in the lower corners of its image, as a card placed for white balance would be."""
+
+
+def _in_grey_card(dirs: np.ndarray) -> np.ndarray:
+    azimuth = np.degrees(np.arctan2(dirs[..., 0], -dirs[..., 2]))
+    elevation = np.degrees(np.arcsin(np.clip(dirs[..., 1], -1.0, 1.0)))
+    a0, a1, e0, e1 = GREY_CARD_DEG
+    return (azimuth >= a0) & (azimuth <= a1) & (elevation >= e0) & (elevation <= e1)
 
 
 def sky(height: int, sun: float = 1e4) -> np.ndarray:
@@ -42,7 +67,12 @@ def sky(height: int, sun: float = 1e4) -> np.ndarray:
     zenith = np.array([0.35, 0.55, 1.0])
     haze = np.array([0.9, 0.95, 1.0])
     ground = np.array([0.18, 0.12, 0.08])
-    env = np.where(up >= 0, haze + (zenith - haze) * np.sqrt(np.clip(up, 0.0, 1.0)), ground)
+    # Ground darkens towards the nadir (shadow) and carries a gentle pattern: real
+    # surroundings span many brightness levels, which calibration needs.
+    azimuth = np.arctan2(dirs[..., 0:1], -dirs[..., 2:3])
+    shade = np.exp(4.0 * np.clip(up, -1.0, 0.0)) * (1.0 + 0.3 * np.sin(5.0 * azimuth))
+    env = np.where(up >= 0, haze + (zenith - haze) * np.sqrt(np.clip(up, 0.0, 1.0)), ground * shade)
+    env = np.where(_in_grey_card(dirs)[..., None], GREY_CARD_RADIANCE, env)
     cover = _disk_coverage(dirs, SUN_DIRECTION, SUN_RADIUS_RAD, width, height)
     disk_sr = 2.0 * np.pi * (1.0 - np.cos(SUN_RADIUS_RAD))
     covered_sr = float((cover * latlong_solid_angles(width, height)).sum())

@@ -24,7 +24,7 @@ import numpy as np
 
 from drivers.camera import Camera
 from drivers.environments import load_environment
-from station.calibration import Calibration, InverseResponse
+from station.calibration import Calibration, InverseResponse, NoiseModel
 from station.envmap import sample_latlong
 from station.errors import StationError
 from station.frames import Frame, Intrinsics
@@ -164,6 +164,9 @@ class FakeMirrorBallCamera(Camera):
             ball=t.ball,
             intrinsics=t.intrinsics,
             source=f"ground truth of {self.source_id}",
+            noise=NoiseModel(t.full_well / self.gain, t.read_noise),
+            method="truth",
+            camera_id=self.source_id,
         )
 
     def default_exposures(self) -> tuple[float, ...]:

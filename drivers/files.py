@@ -7,6 +7,7 @@ file-name order; ``0.004`` or ``1/250``), or else from each image's EXIF Exposur
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from pathlib import Path
@@ -36,6 +37,11 @@ def read_times_file(path: Path) -> list[float]:
             times.append(parse_seconds(text))
         except StationError as exc:
             raise StationError(f"{path} line {number}: {exc}") from None
+    steps = [b - a for a, b in itertools.pairwise(times)]
+    if any(step == 0 for step in steps):
+        raise StationError(f"{path} lists the same exposure time twice")
+    if not (all(step > 0 for step in steps) or all(step < 0 for step in steps)):
+        raise StationError(f"{path}: exposure times must run in one direction in file-name order")
     return times
 
 

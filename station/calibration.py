@@ -2,10 +2,13 @@
 
 Format (``format`` "station-calibration", ``version`` 1)::
 
-    {"format": ..., "version": 1, "source": "how it was made",
+    {"format": ..., "version": 1, "source": "how it was made", "method": "debevec",
+     "camera_id": "...", "date": "ISO 8601", "latency_frames": 1 or null,
+     "quality": {"residual_stops": [r, g, b], "monotonic": [...], "constrained_codes": [[lo, hi], ...], ...},
+     "noise": {"full_well_e": N, "read_noise_e": s},
      "response": {"bit_depth": 10, "inverse": [[x_r, x_g, x_b], ...]},   # one row per code
-     "ball": {"centre_m": [x, y, z], "radius_m": R},                      # camera frame
-     "intrinsics": {"fx": ..., "fy": ..., "cx": ..., "cy": ..., "width": ..., "height": ...}}
+     "ball": {"centre_m": [x, y, z], "radius_m": R} or null,              # camera frame
+     "intrinsics": {"fx": ..., "fy": ..., "cx": ..., "cy": ..., "width": ..., "height": ...} or null}
 
 ``inverse[code]`` is the exposure (radiance × seconds, in relative radiance units) that
 produced ``code``, per channel; radiance follows by dividing by exposure time and gain.
@@ -14,8 +17,9 @@ produced ``code``, per channel; radiance follows by dividing by exposure time an
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +28,7 @@ from station.frames import Intrinsics
 from station.imageio import atomic_path
 from station.mirrorball import BallGeometry
 
-__all__ = ["FORMAT", "VERSION", "Calibration", "InverseResponse"]
+__all__ = ["FORMAT", "VERSION", "Calibration", "InverseResponse", "NoiseModel"]
 
 FORMAT = "station-calibration"
 VERSION = 1
@@ -55,22 +59,70 @@ class InverseResponse:
 
 
 @dataclass(frozen=True)
+class NoiseModel:
+    """Sensor noise in electrons: full-well capacity at the saturation code, and read noise.
+
+    In exposure units (x = the inverse response) the variance of one code's value is
+    x · x_sat / N + (σ_read · x_sat / N)² plus quantisation (dx/dz)² / 12, where x_sat is the
+    exposure at the top code and N the full well: shot noise, read noise and rounding.
+    """
+
+    full_well_e: float = 10000.0
+    read_noise_e: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.full_well_e) and self.full_well_e > 0):
+            raise StationError(f"full well {self.full_well_e} e- must be positive")
+        if not (np.isfinite(self.read_noise_e) and self.read_noise_e >= 0):
+            raise StationError(f"read noise {self.read_noise_e} e- must not be negative")
+
+    def exposure_variance(self, response: InverseResponse) -> np.ndarray:
+        """Variance of the exposure value of every code, per channel (2**bits, 3), float64."""
+        x = response.table
+        electrons_per_x = self.full_well_e / np.maximum(x[-1], 1e-300)
+        shot = x / electrons_per_x
+        read = (self.read_noise_e / electrons_per_x) ** 2
+        step = np.gradient(x, axis=0)
+        return np.maximum(shot + read + step**2 / 12.0, 1e-300)
+
+
+@dataclass(frozen=True)
 class Calibration:
-    """Everything the lighting stages need to know about the Site A camera."""
+    """Everything the lighting stages need to know about the Site A camera.
+
+    ``quality`` holds what ``station calibrate`` measured (residuals, monotonicity, the
+    code range the data constrained); ``ball`` and ``intrinsics`` come from the ball
+    calibration and may be absent until it has run.
+    """
 
     response: InverseResponse
-    ball: BallGeometry
-    intrinsics: Intrinsics
+    ball: BallGeometry | None = None
+    intrinsics: Intrinsics | None = None
     source: str = ""
+    noise: NoiseModel = field(default_factory=NoiseModel)
+    method: str = ""
+    quality: dict[str, Any] = field(default_factory=dict)
+    latency_frames: int | None = None
+    camera_id: str = ""
+    date: str = ""
+
+    def with_ball(self, ball: BallGeometry, intrinsics: Intrinsics) -> Calibration:
+        return replace(self, ball=ball, intrinsics=intrinsics)
 
     def save(self, path: str | Path) -> None:
         data = {
             "format": FORMAT,
             "version": VERSION,
             "source": self.source,
+            "method": self.method,
+            "camera_id": self.camera_id,
+            "date": self.date,
+            "latency_frames": self.latency_frames,
+            "quality": self.quality,
+            "noise": {"full_well_e": self.noise.full_well_e, "read_noise_e": self.noise.read_noise_e},
             "response": {"bit_depth": self.response.bit_depth, "inverse": self.response.table.tolist()},
-            "ball": self.ball.to_dict(),
-            "intrinsics": self.intrinsics.to_dict(),
+            "ball": None if self.ball is None else self.ball.to_dict(),
+            "intrinsics": None if self.intrinsics is None else self.intrinsics.to_dict(),
         }
         with atomic_path(path) as tmp:
             tmp.write_text(json.dumps(data))
@@ -92,11 +144,18 @@ class Calibration:
             response = InverseResponse(
                 int(data["response"]["bit_depth"]), np.asarray(data["response"]["inverse"], dtype=np.float64)
             )
+            noise = NoiseModel(**data["noise"]) if data.get("noise") else NoiseModel()
             return cls(
                 response=response,
-                ball=BallGeometry.from_dict(data["ball"]),
-                intrinsics=Intrinsics.from_dict(data["intrinsics"]),
+                ball=BallGeometry.from_dict(data["ball"]) if data.get("ball") else None,
+                intrinsics=Intrinsics.from_dict(data["intrinsics"]) if data.get("intrinsics") else None,
                 source=str(data.get("source", "")),
+                noise=noise,
+                method=str(data.get("method", "")),
+                quality=dict(data.get("quality") or {}),
+                latency_frames=data.get("latency_frames"),
+                camera_id=str(data.get("camera_id", "")),
+                date=str(data.get("date", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise StationError(f"calibration file {path} is missing or has a bad field ({exc})") from None

@@ -7,6 +7,8 @@ DESIGN.md: right-handed, +Y up, the camera looks down −Z; image rows grow down
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -14,7 +16,20 @@ import numpy as np
 
 from station.errors import StationError
 
-__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame"]
+__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame", "check_exposures"]
+
+
+def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
+    """The exposures as floats, or a clear error for an empty list or a bad time."""
+    if len(exposures_s) == 0:
+        raise StationError("a bracket needs at least one exposure time")
+    out = []
+    for value in exposures_s:
+        seconds = float(value)
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise StationError(f"exposure time {value!r} s must be positive and finite")
+        out.append(seconds)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -119,9 +134,17 @@ class Bracket:
                 raise StationError(
                     f"bracket frames differ in bit depth: {frame.bit_depth} against {first.bit_depth}"
                 )
-        times = [f.exposure_s for f in self.frames]
-        if times != sorted(times):
-            object.__setattr__(self, "frames", tuple(sorted(self.frames, key=lambda f: f.exposure_s)))
+        check_exposures([f.exposure_s for f in self.frames])
+        for frame in self.frames:
+            if not (math.isfinite(frame.gain) and frame.gain > 0):
+                raise StationError(f"frame {frame.sequence} has gain {frame.gain!r}; it must be positive")
+        ordered = tuple(sorted(self.frames, key=lambda f: f.exposure_s * f.gain))
+        for a, b in itertools.pairwise(ordered):
+            if a.exposure_s * a.gain == b.exposure_s * b.gain:
+                raise StationError(
+                    f"the bracket holds exposure {a.exposure_s:.6g} s twice; each frame needs its own"
+                )
+        object.__setattr__(self, "frames", ordered)
 
     @classmethod
     def of(cls, frames: Sequence[Frame]) -> Bracket:

@@ -15,6 +15,7 @@ from typing import TypeVar
 import numpy as np
 
 from station.calibration import Calibration
+from station.errors import StationError
 from station.frames import Bracket, SubjectFrame
 from station.stages.lights import LightSet, LightsStage
 from station.stages.merge import HdrImage, MergeStage
@@ -31,6 +32,8 @@ T = TypeVar("T")
 class PipelineSettings:
     """The knobs of every stage; the config file's sections map onto these fields."""
 
+    merge_weighting: str = "noise"
+    merge_backend: str = "opencl"
     env_width: int = 360
     env_height: int = 180
     light_method: str = "latlong"
@@ -74,7 +77,12 @@ class Pipeline:
     def __init__(self, calibration: Calibration, settings: PipelineSettings | None = None) -> None:
         self.settings = settings or PipelineSettings()
         s = self.settings
-        self.merge = MergeStage(calibration.response)
+        if calibration.ball is None or calibration.intrinsics is None:
+            raise StationError(
+                f"the calibration ({calibration.source or calibration.method}) has no mirror-ball "
+                "geometry yet; add it before running the loop"
+            )
+        self.merge = MergeStage(calibration.response, calibration.noise, s.merge_weighting, s.merge_backend)
         self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.env_width, s.env_height)
         self.sample_lights = LightsStage(s.light_method, s.light_count)
         self.normals = NormalsStage(s.normal_method, s.edge_threshold)

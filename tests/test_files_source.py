@@ -19,7 +19,7 @@ def _folder(tmp_path, times_text=None, count=3, dtype=np.uint8):
 
 
 def test_times_file_with_fractions_gives_a_sorted_bracket(tmp_path):
-    folder = _folder(tmp_path, "1/30\n# comment\n1/1024\n0.004\n")
+    folder = _folder(tmp_path, "1/30\n# comment\n0.004\n1/1024\n")
     camera = open_camera(f"files://{folder}")
     bracket = camera.capture_bracket()
     assert bracket.exposures_s == pytest.approx((1 / 1024, 0.004, 1 / 30))

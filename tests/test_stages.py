@@ -17,23 +17,27 @@ from station.tonemap import MID_GREY, auto_exposure, tonemap_srgb8
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 BRACKET = (1 / 120000, 1 / 7500, 1 / 480, 1 / 30)
+TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)  # the issue's calibration bracket: 3 exposures, 2 stops apart
 
 
 def _angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
 
 
-@pytest.mark.parametrize("noise, median_tol, p99_tol", [(False, 0.005, 0.02), (True, 0.03, 0.15)])
-def test_merge_recovers_true_radiance(noise, median_tol, p99_tol):
-    """Noise-free the error is 10-bit quantisation (~0.3%); with noise, ~ the longest frame's shot noise."""
+@pytest.mark.parametrize("noise, median_tol", [(False, 0.005), (True, 0.025)])
+def test_merge_recovers_true_radiance_with_honest_variance(noise, median_tol):
+    """Noise-free the error is 10-bit quantisation; with noise it is shot noise, and the variance says so."""
     camera = FakeMirrorBallCamera(**PROBE, noise=noise, bits=10)
-    hdr = MergeStage(camera.factory_calibration().response)(camera.capture_bracket(BRACKET))
+    calibration = camera.factory_calibration()
+    hdr = MergeStage(calibration.response, calibration.noise)(camera.capture_bracket(TWO_STOPS))
     truth = camera.truth.radiance
     measured = ~(hdr.saturated | hdr.dark)
-    assert measured.mean() > 0.99
+    assert measured.mean() > 0.98
     relative = np.abs(hdr.radiance - truth)[measured] / truth[measured]
     assert np.median(relative) < median_tol
-    assert np.percentile(relative, 99) < p99_tol
+    if noise:
+        z = (hdr.radiance - truth)[measured] / np.sqrt(hdr.variance[measured])
+        assert 0.85 < z.std() < 1.2
 
 
 def test_merge_flags_a_sun_saturated_in_every_exposure_with_a_lower_bound():
