@@ -24,6 +24,7 @@ white balance (every channel's top code maps to exposure 1, i.e. equal full well
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -38,6 +39,8 @@ __all__ = [
     "RESPONSE_METHODS",
     "ChannelFit",
     "ResponseFit",
+    "black_level",
+    "cross_exposure_consistency",
     "debevec_1997",
     "mitsunaga_nayar_1999",
     "recover_response",
@@ -107,7 +110,13 @@ def _interpolation(codes: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np
 
 
 def debevec_1997(
-    codes: np.ndarray, log_t: np.ndarray, max_code: int, *, smoothness: float | None = None, **_: object
+    codes: np.ndarray,
+    log_t: np.ndarray,
+    max_code: int,
+    *,
+    smoothness: float | None = None,
+    black: float = 0.0,
+    **_: object,
 ) -> ChannelFit:
     """g(z) = ln exposure on knots; ``codes`` (N, P) samples × exposures, ``log_t`` (P,) natural logs.
 
@@ -118,8 +127,8 @@ def debevec_1997(
 
     The penalty is on the third difference of g against log code (see
     :func:`_log_code_curvature`). Without ``smoothness`` λ follows the discrepancy
-    principle: a first solve at λ₀ = 300 measures the fit residual r (stops), and the final
-    λ = λ₀ √(1 + r / 0.005), so noisy data (larger r) are smoothed more than clean data.
+    principle: a first solve at λ₀ = 300 measures the weighted RMS misfit r (stops), and
+    the final λ = λ₀ √(1 + r / 0.005): noisy data are smoothed more than clean data.
     """
     if smoothness is not None and not 1e-3 <= smoothness <= 1e7:
         raise StationError(f"smoothness λ={smoothness} is outside 1e-3 to 1e7")
@@ -144,18 +153,19 @@ def debevec_1997(
     used = weights > 0
 
     def solve(lam: float) -> tuple[np.ndarray, float]:
-        penalty = _log_code_curvature(knots, max_code, lam)
+        penalty = _log_code_curvature(knots, max_code, lam, black)
         system = normal / data_weight + penalty.T @ penalty / len(penalty)
         system[k // 2, k // 2] += 1.0  # fix the free offset: g(middle) = 0
         g, *_ = np.linalg.lstsq(system, rhs / data_weight, rcond=None)  # SVD: knots without data stay finite
         g_at = g[lower] * w0 + g[lower + 1] * w1
         log_e = (share * (g_at - log_t)).sum(axis=1, keepdims=True)
-        residual = float(np.sqrt(np.mean(((g_at - log_e - log_t)[used]) ** 2)) / np.log(2))
+        misfit = (g_at - log_e - log_t)[used]
+        residual = float(np.sqrt(np.average(misfit**2, weights=weights[used])) / np.log(2))
         return g, residual
 
     if smoothness is None:
         _, first = solve(AUTO_SMOOTHNESS)
-        smoothness = AUTO_SMOOTHNESS * np.sqrt(1.0 + first / AUTO_RESIDUAL_STOPS)
+        smoothness = AUTO_SMOOTHNESS * float(np.sqrt(1.0 + first / AUTO_RESIDUAL_STOPS))
     g, residual = solve(smoothness)
     constrained = _constrained_knots(codes[used], weights[used], knots)
     return ChannelFit(
@@ -165,19 +175,21 @@ def debevec_1997(
     )
 
 
-def _log_code_curvature(knots: np.ndarray, max_code: int, smoothness: float) -> np.ndarray:
-    """Rows λ w(z) of the third difference of g against u = ln z, over knots.
+def _log_code_curvature(knots: np.ndarray, max_code: int, smoothness: float, black: float) -> np.ndarray:
+    """Rows λ w(z) of the third difference of g against u = ln(z − black), over knots.
 
-    Measured against log code, a gamma curve g = γ ln z + c is a straight line, so the
+    Measured against log code above the black level (the code of zero exposure, see
+    :func:`black_level`), a gamma curve g = γ ln(z − black) + c is a straight line, so the
     penalty leaves a camera's power-law shape alone. Equal exposure ratios leave g
     undetermined up to a wiggle periodic in log exposure; the third difference damps
     such wiggles while letting a filmic shoulder keep its steadily changing curvature
     (a second difference bent the shoulders and left more wiggle on the fake's curves).
     """
-    u = np.log(np.maximum(knots, 0.5))
+    u = np.log(np.maximum(knots - black, 0.5))
     k = len(knots)
-    second = np.zeros((k - 3, k))
-    for r, c in enumerate(range(2, k - 1)):
+    first = max(2, int(np.searchsorted(knots, black + 1.0)) + 1)  # u is flat at and below black
+    second = np.zeros((k - 1 - first, k))
+    for r, c in enumerate(range(first, k - 1)):
         left, right = u[c] - u[c - 1], u[c + 1] - u[c]
         span = 0.5 * (left + right)
         weight = smoothness * (_hat(knots[c : c + 1], max_code)[0] + 1e-3) * span
@@ -232,6 +244,7 @@ def mitsunaga_nayar_1999(
     *,
     max_degree: int = 10,
     degree: int | None = None,
+    black: float = 0.0,
     **_: object,
 ) -> ChannelFit:
     """f(M) = Σ c_k T_k(2M − 1) with f(0) = 0, f(1) = 1, from pairs of consecutive exposures."""
@@ -250,7 +263,7 @@ def mitsunaga_nayar_1999(
     span = np.linspace(inside.argmax(), max_code - inside[::-1].argmax(), 257) / max_code
     fits = []
     for d in candidates:
-        coefficients = _constrained_fit(m_short, m_long, ratio, d)
+        coefficients = _constrained_fit(m_short, m_long, ratio, d, black / max_code)
         rising = bool(np.all(np.diff(_chebyshev(span, d) @ coefficients) > 0))
         fits.append((d, coefficients, _ratio_residual(coefficients, d, m_short, m_long, ratio), rising))
     pool = [f for f in fits if f[3]] or fits
@@ -271,8 +284,10 @@ def _pair_weights(m_short: np.ndarray, m_long: np.ndarray) -> np.ndarray:
     return (1.0 - np.abs(2.0 * m_short - 1.0)) * (1.0 - np.abs(2.0 * m_long - 1.0))
 
 
-def _constrained_fit(m_short: np.ndarray, m_long: np.ndarray, ratio: np.ndarray, degree: int) -> np.ndarray:
-    """Chebyshev coefficients of f with f(0) = 0 minimising Σ trust² (f(M_s) − R f(M_l))² / Σ trust² f(M_l)².
+def _constrained_fit(
+    m_short: np.ndarray, m_long: np.ndarray, ratio: np.ndarray, degree: int, m_black: float
+) -> np.ndarray:
+    """Chebyshev coefficients of f, f(m_black) = 0, minimising Σ t² (f(M_s) − R f(M_l))² / Σ t² f(M_l)².
 
     The data equations are homogeneous, so f ≡ 0 would satisfy them; normalising by the
     data's own energy (a generalised eigenproblem, solved through a Cholesky factor)
@@ -280,8 +295,8 @@ def _constrained_fit(m_short: np.ndarray, m_long: np.ndarray, ratio: np.ndarray,
     Rows are divided by f(M_l) of the previous pass, so each pair counts by its relative
     error, over three passes; the result is scaled so that max f over the data is 1.
     """
-    _, _, vt = np.linalg.svd(_chebyshev(np.array([0.0]), degree))
-    null = vt[1:].T  # coefficients with f(0) = 0
+    _, _, vt = np.linalg.svd(_chebyshev(np.array([m_black]), degree))
+    null = vt[1:].T  # coefficients with f(black) = 0
     trust = _pair_weights(m_short, m_long)
     short_basis, long_basis = _chebyshev(m_short, degree) @ null, _chebyshev(m_long, degree) @ null
     level = np.ones(len(m_long))
@@ -324,6 +339,7 @@ def robertson_2003(
     iterations: int = 100,
     tolerance: float = 1e-7,
     smoothing: float = 2.0,
+    black: float = 0.0,
     **_: object,
 ) -> ChannelFit:
     """Alternating ML updates of radiance E and response x(z) with Robertson's Gaussian weights.
@@ -339,7 +355,7 @@ def robertson_2003(
     z = codes / max_code
     weights = np.exp(-4.0 * (z - 0.5) ** 2 / 0.25)
     weights = np.where((codes <= 0) | (codes >= saturation_of(max_code)), 0.0, weights)
-    x = np.maximum((knots / max_code) ** 2.2, 1e-9)  # start from a typical gamma, not a line
+    x = np.maximum((np.clip(knots - black, 0, None) / max_code) ** 2.2, 1e-9)  # a typical gamma start
     counts = np.bincount(index.ravel(), weights=(weights > 0).ravel().astype(float), minlength=k)
     for _ in range(iterations):
         num = (weights * t * x[index]).sum(axis=1)
@@ -365,7 +381,8 @@ def robertson_2003(
     used = weights > 0
     predicted = np.log(np.maximum(x[index][used], 1e-300))
     observed = np.log(np.maximum((radiance[:, None] * t)[used], 1e-300))
-    residual = float(np.sqrt(np.mean((predicted - observed) ** 2)) / np.log(2)) if used.any() else 0.0
+    misfit = predicted - observed
+    residual = float(np.sqrt(np.average(misfit**2, weights=weights[used])) / np.log(2)) if used.any() else 0.0
     constrained = _constrained_knots(codes[used], weights[used], knots)
     log_x = np.where(constrained, np.log(np.maximum(x, 1e-300)), np.nan)
     return ChannelFit(_on_codes(_bridge(log_x), knots, max_code), residual)
@@ -403,6 +420,23 @@ RESPONSE_METHODS: dict[str, Callable[..., ChannelFit]] = {
     "mitsunaga": mitsunaga_nayar_1999,
     "robertson": robertson_2003,
 }
+
+
+def black_level(bracket: Bracket) -> tuple[float, float, float]:
+    """The code that zero exposure produces, per channel (0 unless the data show a pedestal).
+
+    Scanned or processed images often sit on a pedestal (Memorial's darkest codes are ~17);
+    fitting as if black were code 0 bends every curve near the bottom. A pixel at black
+    keeps its code (within one step) between the two shortest exposures although they
+    differ in exposure, so when at least 1% of pixels do that in the lowest quarter of
+    the code range, the median of their codes is the black level.
+    """
+    first, second = (f.pixels.reshape(-1, 3).astype(np.int64) for f in bracket.frames[:2])
+    quarter = bracket.frames[0].max_code // 4
+    still = np.all(np.abs(second - first) <= 1, axis=1) & np.all(first < quarter, axis=1)
+    if still.mean() < 0.01:
+        return (0.0, 0.0, 0.0)
+    return tuple(float(np.median(first[still, c])) for c in range(3))  # type: ignore[return-value]
 
 
 def select_samples(bracket: Bracket, count: int, *, seed: int = 0) -> np.ndarray:
@@ -459,12 +493,14 @@ def recover_response(
     picked = select_samples(bracket, samples or DEFAULT_SAMPLES)
     log_t = np.log(np.array([f.exposure_s * f.gain for f in bracket.frames]))
     flat = np.stack([f.pixels.reshape(-1, 3)[picked] for f in bracket.frames], axis=1)  # (N, P, 3)
+    blacks = black_level(bracket)
     fits = [
-        RESPONSE_METHODS[method](flat[..., c].astype(np.int64), log_t, max_code, **options) for c in range(3)
+        RESPONSE_METHODS[method](flat[..., c].astype(np.int64), log_t, max_code, black=blacks[c], **options)
+        for c in range(3)
     ]
     tables, monotonic, ranges = [], [], []
     for fit in fits:
-        table, was_monotonic, span = _complete(fit.log_exposure, max_code)
+        table, was_monotonic, span = _complete(fit.log_exposure, max_code, blacks[len(tables)])
         tables.append(table)
         monotonic.append(was_monotonic)
         ranges.append(span)
@@ -491,7 +527,9 @@ def recover_response(
     )
 
 
-def _complete(log_exposure: np.ndarray, max_code: int) -> tuple[np.ndarray, bool, tuple[int, int]]:
+def _complete(
+    log_exposure: np.ndarray, max_code: int, black: float
+) -> tuple[np.ndarray, bool, tuple[int, int]]:
     """A full, finite, non-decreasing exposure table from a partly constrained log curve."""
     known = np.nonzero(np.isfinite(log_exposure))[0]
     if known.size < 2:
@@ -504,7 +542,8 @@ def _complete(log_exposure: np.ndarray, max_code: int) -> tuple[np.ndarray, bool
     codes = np.arange(max_code + 1, dtype=np.float64)
     out = np.empty(max_code + 1)
     out[lo : hi + 1] = x[lo : hi + 1]
-    out[:lo] = x[lo] * codes[:lo] / max(lo, 1)  # linear towards 0 below the data
+    below = np.clip((codes[:lo] - black) / max(lo - black, 1.0), 0.0, 1.0)
+    out[:lo] = x[lo] * below  # linear towards 0 at the black level below the data
     if hi < max_code:
         tail = max(hi - max(int(0.03 * max_code), 2), lo)
         slope = (log_x[hi] - log_x[tail]) / max(hi - tail, 1)
@@ -527,3 +566,32 @@ def _balance_on_patch(bracket: Bracket, table: np.ndarray, grey: tuple[int, int,
         raise StationError(f"grey patch {grey} is saturated or black in every exposure")
     means = np.array([patch[..., c][measured.all(axis=-1)].mean() for c in range(3)])
     return table * (means[1] / means)
+
+
+def cross_exposure_consistency(bracket: Bracket, response: InverseResponse) -> tuple[float, float, float]:
+    """Per channel, the RMS in stops of (g(Z_a) − g(Z_b)) − log(t_a / t_b) over well-exposed pixel pairs.
+
+    Pairs are the same pixel in consecutive exposures with both codes between 10% and 95% of
+    full scale (10% clears black pedestals such as Memorial's ~17 of 255); g = log of the
+    inverse response. A perfect response leaves only noise, flare and misregistration.
+    """
+    max_code = bracket.frames[0].max_code
+    log_table = np.log2(np.maximum(response.table, 1e-300))
+    channel = np.arange(3)
+    errors: list[list[np.ndarray]] = [[], [], []]
+    for a, b in itertools.pairwise(bracket.frames):
+        za, zb = a.pixels.reshape(-1, 3), b.pixels.reshape(-1, 3)
+        low, high = 0.10 * max_code, 0.95 * max_code
+        good = (za > low) & (za < high) & (zb > low) & (zb < high)
+        diff = (
+            log_table[za, channel]
+            - log_table[zb, channel]
+            - np.log2((a.exposure_s * a.gain) / (b.exposure_s * b.gain))
+        )
+        for c in range(3):
+            errors[c].append(diff[good[:, c], c])
+    rms = []
+    for c in range(3):
+        values = np.concatenate(errors[c]) if errors[c] else np.zeros(0)
+        rms.append(float(np.sqrt(np.mean(values**2))) if values.size else float("nan"))
+    return tuple(rms)  # type: ignore[return-value]
