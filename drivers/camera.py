@@ -38,6 +38,8 @@ class Camera(ABC):
     """A camera that can change exposure and deliver frames; use it as a context manager."""
 
     source_id: str = "camera"
+    live: bool = False
+    """True for a device that captures now (a step test and repeated brackets make sense)."""
     exposure_latency: int = 0
     max_stale_frames: int = 8
     """Frames past the advertised latency that may still be stale before giving up."""

@@ -146,6 +146,7 @@ class FakeMirrorBallCamera(Camera):
             read_noise=read_noise,
         )
         self.source_id = source_id
+        self.live = True
         self.exposure_latency = latency
         self._pipeline_depth = latency  # the true latency, whatever a driver is told
         self.bits = bits

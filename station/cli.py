@@ -34,6 +34,15 @@ def _exposures(text: str) -> list[float]:
     return [parse_seconds(part) for part in text.split(",") if part.strip()]
 
 
+def _region(text: str) -> tuple[int, int, int, int]:
+    parts = text.split(",")
+    try:
+        x, y, w, h = (int(p) for p in parts)
+    except ValueError:
+        raise StationError(f"--grey {text!r} is not x,y,w,h in whole pixels") from None
+    return x, y, w, h
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="station", description="Capture station for real-time image-based relighting.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -60,6 +69,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--calib", help="calib.json; default: the camera's own, if it has one")
     run.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     run.add_argument("--summary", help="write the run summary JSON here")
+
+    cal = sub.add_parser("calibrate", help="fit the camera response on site and write calib.json")
+    cal.add_argument(
+        "--camera", required=True, help="camera URI (a live camera, files://DIR or replay://DIR)"
+    )
+    cal.add_argument("--out", required=True, help="calib.json to write (a .png plot goes beside it)")
+    cal.add_argument("--method", default="debevec", help="debevec (default), mitsunaga or robertson")
+    cal.add_argument("--grey", type=_region, help="neutral patch x,y,w,h in pixels, for white balance")
+    cal.add_argument("--exposures", type=_exposures, help="sweep times, e.g. 1/1000,1/250,1/60")
+
+    mer = sub.add_parser("merge", help="merge one bracket into linear HDR radiance (EXR)")
+    mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
+    mer.add_argument("--calib", required=True, help="calib.json, or 'linear' for RAW/linear data")
+    mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
+    mer.add_argument("--weights", default="noise", help="noise (default) or hat")
+    mer.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
 
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
@@ -266,6 +291,62 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from drivers.sources import open_camera
+    from station.calibrate import calibrate
+    from station.response import RESPONSE_METHODS
+
+    if args.method not in RESPONSE_METHODS:
+        raise StationError(f"--method {args.method!r} is not one of {', '.join(RESPONSE_METHODS)}")
+    with open_camera(args.camera) as camera:
+        calibration, fit, consistency = calibrate(
+            camera, args.out, method=args.method, grey=args.grey, exposures_s=args.exposures
+        )
+    print(f"calibrated {calibration.camera_id} with {fit.method} from {fit.samples} samples:")
+    for c, name in enumerate("RGB"):
+        lo, hi = fit.constrained_codes[c]
+        print(
+            f"  {name}: residual {fit.residual_stops[c]:.4f} stops, "
+            f"cross-exposure {consistency[c]:.4f} stops, codes {lo}-{hi} constrained, "
+            f"{'monotonic' if fit.monotonic[c] else 'made monotonic'}"
+        )
+    latency = "not measured" if calibration.latency_frames is None else f"{calibration.latency_frames} frames"
+    print(f"  white balance: {fit.white}; exposure latency: {latency}")
+    print(f"wrote {args.out} and {Path(args.out).with_suffix('.png')}")
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from drivers.sources import open_camera
+    from station.calibration import Calibration, InverseResponse
+    from station.imageio import write_image
+    from station.stages.merge import MergeStage
+
+    with open_camera(args.source) as camera:
+        bracket = camera.capture_bracket(args.exposures)
+    if args.calib == "linear":
+        calibration = Calibration(InverseResponse.linear(bracket.bit_depth), source="linear")
+    else:
+        calibration = Calibration.load(args.calib)
+    hdr = MergeStage(calibration.response, calibration.noise, args.weights)(bracket)
+    flags = np.where(hdr.saturated, 1.0, np.where(hdr.dark, 2.0, 0.0)).astype(np.float32)
+    layers = np.concatenate([hdr.radiance, hdr.variance, flags], axis=-1).astype(np.float32)
+    names = ["R", "G", "B", "variance.R", "variance.G", "variance.B", "flag.R", "flag.G", "flag.B"]
+    write_image(args.out, layers, names)
+    measured = ~(hdr.saturated | hdr.dark)
+    span = hdr.radiance[measured]
+    print(
+        f"merged {len(bracket.frames)} exposures into {args.out}: "
+        f"{hdr.saturated.mean():.2%} saturated, {hdr.dark.mean():.2%} dark, "
+        f"measured radiance {span.min():.4g} to {span.max():.4g}"
+        if span.size
+        else "nothing measured"
+    )
+    return 0
+
+
 def _write_json(path: str | Path, data: dict) -> None:
     from station.imageio import atomic_path
 
@@ -279,4 +360,6 @@ COMMANDS = {
     "replay": cmd_replay,
     "run": cmd_run,
     "demo": cmd_demo,
+    "calibrate": cmd_calibrate,
+    "merge": cmd_merge,
 }

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +51,10 @@ class atomic_path:  # noqa: N801 - used like a function: `with atomic_path(p) as
             self.tmp.unlink(missing_ok=True)
 
 
-def write_image(path: str | os.PathLike, pixels: np.ndarray) -> None:
-    """Write an (H, W) or (H, W, C) array; the file type follows the suffix."""
+def write_image(
+    path: str | os.PathLike, pixels: np.ndarray, channel_names: Sequence[str] | None = None
+) -> None:
+    """Write an (H, W) or (H, W, C) array; the file type follows the suffix; EXR may name its channels."""
     array = np.ascontiguousarray(pixels)
     if array.dtype not in _OIIO_TYPES:
         raise StationError(f"cannot write {array.dtype} pixels to {path}")
@@ -59,6 +62,10 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray) -> None:
         array = array[..., None]
     height, width, channels = array.shape
     spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[array.dtype])
+    if channel_names is not None:
+        if len(channel_names) != channels:
+            raise StationError(f"{len(channel_names)} channel names for {channels} channels in {path}")
+        spec.channelnames = tuple(channel_names)
     if Path(path).suffix.lower() == ".exr":
         spec.attribute("compression", "zip")
     with atomic_path(path) as tmp:

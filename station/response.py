@@ -48,7 +48,6 @@ __all__ = [
     "select_samples",
 ]
 
-HAT_POWER = 1.0
 AUTO_SMOOTHNESS = 300.0
 AUTO_RESIDUAL_STOPS = 0.005
 MAX_KNOTS = 256
@@ -90,11 +89,11 @@ class ResponseFit:
         }
 
 
-def _hat(codes: np.ndarray, max_code: int, power: float = 1.0) -> np.ndarray:
-    """Debevec's triangle weight, 0 at code 0 and at saturation, 1 in the middle."""
-    z = codes / max_code
-    w = (1.0 - np.abs(2.0 * z - 1.0)) ** power
-    return np.where((codes <= 0) | (codes >= max_code), 0.0, w)
+def _hat(codes: np.ndarray, max_code: int, black: float = 0.0) -> np.ndarray:
+    """Debevec's triangle weight over [black, max]: 0 at the black level and at saturation."""
+    z = (codes - black) / (max_code - black)
+    w = 1.0 - np.abs(2.0 * z - 1.0)
+    return np.where((codes <= black) | (codes >= max_code), 0.0, w)
 
 
 def _knots(max_code: int) -> np.ndarray:
@@ -134,7 +133,7 @@ def debevec_1997(
         raise StationError(f"smoothness λ={smoothness} is outside 1e-3 to 1e7")
     knots = _knots(max_code)
     k = len(knots)
-    weights = _hat(codes, max_code, HAT_POWER)
+    weights = _hat(codes, max_code, black)
     keep = (weights > 0).sum(axis=1) >= 2  # a sample seen once says nothing about ratios
     codes, weights = codes[keep], weights[keep]
     if len(codes) == 0:
