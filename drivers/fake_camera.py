@@ -110,8 +110,8 @@ class FakeMirrorBallCamera(Camera):
         response: FilmicResponse | None = None,
         source_id: str = "fake-mirrorball",
     ) -> None:
-        if bits not in (8, 10, 12, 16):
-            raise StationError(f"bits={bits} is not a sensor depth; use 8, 10, 12 or 16")
+        if bits not in (8, 10, 12, 14, 16):
+            raise StationError(f"bits={bits} is not a sensor depth; use 8, 10, 12, 14 or 16")
         for name, value in (("width", width), ("height", height), ("env_height", env_height)):
             if value < 8:
                 raise StationError(f"{name}={value} is too small; use at least 8")

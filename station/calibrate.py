@@ -20,7 +20,7 @@ import numpy as np
 from drivers.camera import Camera
 from station.calibration import Calibration, InverseResponse, NoiseModel
 from station.errors import StationError
-from station.frames import Bracket
+from station.frames import Bracket, check_exposures
 from station.imageio import write_image
 from station.progress import Progress
 from station.response import ResponseFit, cross_exposure_consistency, recover_response
@@ -134,9 +134,15 @@ def calibrate(
     live = camera.live
     with Progress(5 if live else 3, "calibrate") as bar:
         latency = None
-        sweep = tuple(exposures_s) if exposures_s is not None else camera.default_exposures()
+        sweep = tuple(
+            sorted(check_exposures(camera.default_exposures() if exposures_s is None else exposures_s))
+        )
+        if len(set(sweep)) != len(sweep):
+            raise StationError(f"the sweep {list(sweep)} lists an exposure time twice")
+        if len(sweep) < 2:
+            raise StationError(f"calibration needs at least two exposures, not {len(sweep)}")
         if live:
-            latency = measure_latency(camera, short_s=sweep[len(sweep) // 2], long_s=sweep[-1])
+            latency = measure_latency(camera, short_s=sweep[0], long_s=sweep[-1])
             camera.exposure_latency = latency
             bar.step(f"exposure latency {latency} frames")
         bracket = camera.capture_bracket(sweep)

@@ -541,8 +541,14 @@ def _complete(
     codes = np.arange(max_code + 1, dtype=np.float64)
     out = np.empty(max_code + 1)
     out[lo : hi + 1] = x[lo : hi + 1]
-    below = np.clip((codes[:lo] - black) / max(lo - black, 1.0), 0.0, 1.0)
-    out[:lo] = x[lo] * below  # linear towards 0 at the black level below the data
+    # Below the data, continue as a power law of (z − black) with the exponent the data
+    # show at their dark end: a camera curve is near-gamma there, and a straight line to
+    # zero overstated dark codes' exposure by 2× or more.
+    head = min(lo + max(int(0.03 * max_code), 2), hi)
+    rise = np.log(max(head - black, 0.5)) - np.log(max(lo - black, 0.5))
+    gamma = float(np.clip((log_x[head] - log_x[lo]) / rise, 1.0, 4.0)) if rise > 0 else 1.0
+    below = np.clip((codes[:lo] - black) / max(lo - black, 0.5), 0.0, 1.0)
+    out[:lo] = x[lo] * below**gamma
     if hi < max_code:
         tail = max(hi - max(int(0.03 * max_code), 2), lo)
         slope = (log_x[hi] - log_x[tail]) / max(hi - tail, 1)

@@ -14,7 +14,7 @@ SMALL_CAMERA = "fake://mirrorball?width=96&height=96&env_height=64&supersample=1
 SMALL_SUBJECT = "fake://subject?width=96&height=96"
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data``; tests using it skip, saying why, where it is absent."""
     if not SHARED_DATA.is_dir():
