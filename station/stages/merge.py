@@ -137,7 +137,7 @@ class MergeStage:
         self.noise = noise or NoiseModel()
         self.weighting = weighting
         self.backend = backend
-        self._tables: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
+        self._tables: dict[tuple[float, ...], np.ndarray] = {}
         self._kernel = None
 
     def _check(self, bracket: Bracket) -> None:
@@ -153,19 +153,19 @@ class MergeStage:
     def _key(bracket: Bracket) -> tuple[float, ...]:
         return tuple(v for f in bracket.frames for v in (f.exposure_s, f.gain))
 
-    def tables(self, bracket: Bracket) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stacked float32 tables (frames, codes, 3) for the bracket's exposures, cached per exposure set."""
+    def tables(self, bracket: Bracket) -> np.ndarray:
+        """(frames, codes, 3, 3) float32: (w·L, w, w²σ²) per code and channel, cached per exposure set."""
         key = self._key(bracket)
         if key not in self._tables:
             if len(self._tables) > 16:
                 self._tables.clear()
             per_frame = [
-                merge_tables(self.response, self.noise, self.weighting, f.exposure_s, f.gain)
+                np.stack(
+                    merge_tables(self.response, self.noise, self.weighting, f.exposure_s, f.gain), axis=-1
+                )
                 for f in bracket.frames
             ]
-            self._tables[key] = tuple(
-                np.ascontiguousarray(np.stack([t[k] for t in per_frame]), dtype=np.float32) for k in range(3)
-            )
+            self._tables[key] = np.ascontiguousarray(np.stack(per_frame), dtype=np.float32)
         return self._tables[key]
 
     def __call__(self, bracket: Bracket) -> HdrImage:
@@ -182,15 +182,11 @@ class MergeStage:
         if self._kernel is None:
             from kernels.merge import MergeKernel
 
-            self._kernel = MergeKernel(self.response.bit_depth)
-        value, weight, spread = self.tables(bracket)
+            self._kernel = MergeKernel(self.response.bit_depth, saturation_code(self.response.bit_depth))
         radiance, variance, flags = self._kernel(
             [f.pixels for f in bracket.frames],
-            value,
-            weight,
-            spread,
-            saturation_code(self.response.bit_depth),
-            _bounds(self.response, bracket).astype(np.float32),
+            self.tables(bracket),
+            _bounds(self.response, bracket),
             self._key(bracket),
         )
         return HdrImage(radiance, flags == 1, flags == 2, bracket.sequence, variance)

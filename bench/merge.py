@@ -1,0 +1,87 @@
+"""Merge time and accuracy: ours (OpenCL table lookup, and the numpy reference) against OpenCV.
+
+    .venv/bin/python bench/merge.py [--repeats 30]
+
+On a 360×360 probe crop from the fake camera (8-bit, noisy), for 3 and 5 exposures, it
+prints the median time over repeats of ``MergeStage`` on the selected OpenCL device, the
+float64 numpy reference, ``cv2.createMergeDebevec`` and ``cv2.createMergeRobertson`` on
+the same bracket with the same (true) response, and each one's median relative radiance
+error against the fake's true radiance over pixels that every method measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from functools import partial
+
+import cv2
+import numpy as np
+
+from drivers.fake_camera import FakeMirrorBallCamera
+from kernels.runtime import runtime
+from station.stages.merge import MergeStage, merge_reference
+
+BRACKETS = {3: (1 / 7680, 1 / 480, 1 / 30), 5: (1 / 30720, 1 / 7680, 1 / 1920, 1 / 480, 1 / 30)}
+
+
+def _median_ms(work, repeats: int) -> float:
+    work()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times)
+
+
+def _ours(stage: MergeStage, bracket) -> np.ndarray:
+    return stage(bracket).radiance
+
+
+def _reference(bracket, calibration) -> np.ndarray:
+    return merge_reference(bracket, calibration.response, calibration.noise).radiance
+
+
+def _opencv(merger, images, times, crf) -> np.ndarray:
+    return merger.process(images, times, crf)[..., ::-1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    repeats = parser.parse_args().repeats
+    camera = FakeMirrorBallCamera(width=360, height=360, bits=8)
+    calibration = camera.factory_calibration()
+    truth = camera.truth.radiance
+    print(f"OpenCL device: {runtime().device.describe()}")
+    crf = calibration.response.table[:, None, ::-1].astype(np.float32)  # OpenCV wants BGR, (256, 1, 3)
+    for count, exposures in BRACKETS.items():
+        bracket = camera.capture_bracket(exposures)
+        images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in bracket.frames]
+        times = np.array(bracket.exposures_s, np.float32)
+        stage = MergeStage(calibration.response, calibration.noise)
+        debevec, robertson = cv2.createMergeDebevec(), cv2.createMergeRobertson()
+        results = {
+            "ours, OpenCL": partial(_ours, stage, bracket),
+            "ours, numpy float64": partial(_reference, bracket, calibration),
+            "cv2 MergeDebevec": partial(_opencv, debevec, images, times, crf),
+            "cv2 MergeRobertson": partial(_opencv, robertson, images, times, crf),
+        }
+        measured = ~(merge_reference(bracket, calibration.response).saturated.any(axis=-1))
+        print(f"\n{count} exposures, 360x360, 8-bit, noisy:")
+        base = None
+        for name, work in results.items():
+            ms = _median_ms(work, repeats)
+            radiance = np.asarray(work(), np.float64)
+            error = np.abs(radiance - truth)[measured] / truth[measured]
+            base = base or ms
+            print(
+                f"  {name:22s} {ms:8.2f} ms  ({ms / base:5.1f}x ours)  "
+                f"median rel. error {np.median(error):.4f}"
+            )
+
+
+if __name__ == "__main__":
+    main()
