@@ -3,6 +3,15 @@
 Images (PNG, TIFF, JPEG) are read through OpenImageIO in file-name order. Exposure
 times come from ``times.txt`` or ``shutter_times.txt`` in the folder (one per line, in
 file-name order; ``0.004`` or ``1/250``), or else from each image's EXIF ExposureTime.
+
+RAW files (DNG, CR2, NEF, ARW, RAF, ORF, RW2) are decoded by rawpy (LibRaw) into linear
+16-bit RGB with ``postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
+adjust_maximum_thr=0, use_camera_wb=True, user_flip=0)``: LibRaw subtracts the black
+level and scales the white level to 65535, the camera's white balance puts the channels
+on one scale, and ``adjust_maximum_thr=0`` keeps LibRaw from rescaling each frame by its
+own brightest pixels (which broke linearity between exposures, DESIGN.md). Such frames
+need no response curve: merge them with ``--calib linear``. RAW brackets take their
+times from the times file.
 """
 
 from __future__ import annotations
@@ -20,9 +29,10 @@ from station.errors import EndOfStream, StationError
 from station.frames import Bracket, Frame
 from station.imageio import read_image
 
-__all__ = ["FilesCamera", "read_times_file"]
+__all__ = ["FilesCamera", "read_raw", "read_times_file"]
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
+RAW_SUFFIXES = (".dng", ".cr2", ".nef", ".arw", ".raf", ".orf", ".rw2")
 TIMES_FILES = ("times.txt", "shutter_times.txt")
 
 
@@ -45,6 +55,24 @@ def read_times_file(path: Path) -> list[float]:
     return times
 
 
+def read_raw(path: Path) -> np.ndarray:
+    """Linear 16-bit RGB from a RAW file (see the module docstring for the decode settings)."""
+    import rawpy
+
+    try:
+        with rawpy.imread(str(path)) as raw:
+            return raw.postprocess(
+                gamma=(1, 1),
+                no_auto_bright=True,
+                output_bps=16,
+                adjust_maximum_thr=0,
+                use_camera_wb=True,
+                user_flip=0,
+            )
+    except (rawpy.LibRawError, OSError) as exc:
+        raise StationError(f"cannot decode RAW file {path}: {exc}") from None
+
+
 class FilesCamera(Camera):
     """A folder of images as a camera that yields its one bracket, then ends."""
 
@@ -52,9 +80,10 @@ class FilesCamera(Camera):
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise StationError(f"files://{folder}: folder {self.folder} does not exist")
-        self.paths = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        suffixes = IMAGE_SUFFIXES + RAW_SUFFIXES
+        self.paths = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in suffixes)
         if not self.paths:
-            raise StationError(f"files://{folder}: no PNG, TIFF or JPEG images in {self.folder}")
+            raise StationError(f"files://{folder}: no PNG, TIFF, JPEG or RAW images in {self.folder}")
         self.times_s = self._exposure_times()
         self.source_id = f"files:{self.folder.name}"
         self._served = False
@@ -69,6 +98,8 @@ class FilesCamera(Camera):
                         f"{path} gives {len(times)} exposure times for {len(self.paths)} images"
                     )
                 return times
+        if any(p.suffix.lower() in RAW_SUFFIXES for p in self.paths):
+            raise StationError(f"files://{self.folder} holds RAW files; give their times in times.txt")
         times = []
         for path in self.paths:
             image = oiio.ImageInput.open(str(path))
@@ -102,7 +133,7 @@ class FilesCamera(Camera):
         for sequence, (path, seconds) in enumerate(zip(self.paths, self.times_s, strict=True)):
             if not any(math.isclose(seconds, w, rel_tol=1e-6) for w in wanted):
                 continue
-            pixels = read_image(path)[..., :3]
+            pixels = read_raw(path) if path.suffix.lower() in RAW_SUFFIXES else read_image(path)[..., :3]
             if pixels.dtype not in (np.uint8, np.uint16):
                 raise StationError(f"{path} holds {pixels.dtype} pixels, not 8- or 16-bit codes")
             if pixels.shape[2] != 3:

@@ -53,7 +53,7 @@ def test_no_times_and_no_exif_is_refused(tmp_path):
 
 
 def test_empty_folder_is_refused(tmp_path):
-    with pytest.raises(StationError, match="no PNG, TIFF or JPEG"):
+    with pytest.raises(StationError, match="no PNG, TIFF, JPEG or RAW"):
         FilesCamera(str(tmp_path))
 
 
