@@ -16,10 +16,11 @@ Methods (``RESPONSE_METHODS``), each fitting one channel's samples:
   likelihood updates of radiance and response, with every division guarded.
 
 :func:`recover_response` picks smooth, motion-free sample pixels that cover the code
-range, runs a method on each channel, fills codes the data did not constrain (linearly to
-0 below, by the end slope above), enforces monotonicity (reporting whether it had to),
-and puts the channels on one scale: by a grey patch when given, else by the camera's
-white balance (every channel's top code maps to exposure 1, i.e. equal full wells).
+range, runs a method on each channel, fills codes the data did not constrain (a power
+law to the black level below, the end slope above), enforces monotonicity (reporting
+whether it had to), and puts the channels on one scale: by a grey patch when given,
+else by the camera's own balance (every channel clips at exposure 1, i.e. equal full
+wells, with the clipping point measured from pixels that clip between two frames).
 """
 
 from __future__ import annotations
@@ -504,7 +505,7 @@ def recover_response(
         monotonic.append(was_monotonic)
         ranges.append(span)
     table = np.stack(tables, axis=1)
-    table = table / table[-1]  # the camera's white balance: equal exposure at the top code
+    table = table / _saturation_exposure(bracket, table)  # the camera's balance: equal full wells
     white = "camera"
     if grey is not None:
         table = _balance_on_patch(bracket, table, grey)
@@ -554,6 +555,35 @@ def _complete(
         slope = (log_x[hi] - log_x[tail]) / max(hi - tail, 1)
         out[hi + 1 :] = np.exp(max(slope, 0.0) * (codes[hi + 1 :] - hi))
     return out, was_monotonic, (lo, hi)
+
+
+def _saturation_exposure(bracket: Bracket, table: np.ndarray) -> np.ndarray:
+    """Per channel, the exposure at which the sensor clips, measured rather than extrapolated.
+
+    A pixel clipped in a longer frame but measured in the shorter one before it had at
+    least x(z_short) · t_long / t_short of exposure in the longer one; the lowest such
+    values (5th percentile) mark where clipping starts. Putting every channel's clipping
+    point at 1 is the camera's own balance when its channels have equal full wells. A
+    channel that never clips in the bracket falls back to its (extrapolated) top code.
+    """
+    from station.stages.merge import saturation_code
+
+    clip = saturation_code(bracket.bit_depth)
+    max_code = bracket.frames[0].max_code
+    channel = np.arange(3)
+    found: list[list[np.ndarray]] = [[], [], []]
+    for short, long in itertools.pairwise(bracket.frames):
+        zs, zl = short.pixels.reshape(-1, 3), long.pixels.reshape(-1, 3)
+        exposure = table[zs, channel] * (long.exposure_s * long.gain) / (short.exposure_s * short.gain)
+        clipped = (zl >= clip) & (zs > 0.10 * max_code) & (zs < clip) & (exposure > 0)
+        for c in range(3):
+            found[c].append(exposure[clipped[:, c], c])
+    out = table[-1].copy()
+    for c in range(3):
+        values = np.concatenate(found[c])
+        if values.size >= 20 and np.percentile(values, 5) > 0:
+            out[c] = np.percentile(values, 5)
+    return out
 
 
 def _balance_on_patch(bracket: Bracket, table: np.ndarray, grey: tuple[int, int, int, int]) -> np.ndarray:

@@ -18,6 +18,7 @@ from station.stages.merge import merge_reference
 
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
 GREY = (0, 388, 12, 12)  # the sky scene's grey card, seen past the ball in the lower-left corner
+CHECK = (388, 388, 12, 12)  # the same card in the lower-right corner: pixels the balance never saw
 
 
 def _stops_error(fit, truth_table) -> np.ndarray:
@@ -60,11 +61,11 @@ def test_robertson_is_within_its_known_bias():
 
 
 def test_grey_patch_balance_removes_the_colour_cast(fake_bracket):
-    """Merged with the recovered curves, the grey card's channel ratios are 1 within 1%."""
+    """Balanced on one view of the grey card, another view of it has channel ratios 1 within 1%."""
     bracket = fake_bracket[2]
     fit = recover_response(bracket, "debevec", grey=GREY)
     hdr = merge_reference(bracket, fit.response, NoiseModel())
-    x, y, w, h = GREY
+    x, y, w, h = CHECK
     patch = hdr.radiance[y : y + h, x : x + w].reshape(-1, 3).mean(axis=0)
     np.testing.assert_allclose(patch / patch[1], 1.0, atol=0.01)
 
@@ -81,11 +82,16 @@ def test_merged_radiance_with_recovered_curves_matches_truth(fake_bracket):
     assert np.median(relative) <= (0.025 if noisy else 0.005)
 
 
-def test_the_camera_white_balance_needs_no_patch_but_is_less_exact():
-    camera = FakeMirrorBallCamera(width=400, height=400, noise=False, bits=10, env="sky")
-    fit = recover_response(camera.capture_bracket(TWO_STOPS), "debevec")
-    np.testing.assert_allclose(fit.response.table[-1], 1.0)
+def test_the_camera_balance_leaves_no_colour_cast_without_a_patch(fake_bracket):
+    """Balanced at their measured clipping points, R/G and B/G of the whole merge are within 1% of truth."""
+    _, camera, bracket = fake_bracket
+    fit = recover_response(bracket, "debevec")
     assert fit.white == "camera"
+    hdr = merge_reference(bracket, fit.response, NoiseModel())
+    measured = ~(hdr.saturated | hdr.dark)
+    truth = camera.truth.radiance
+    scale = [np.median((hdr.radiance[..., c] / truth[..., c])[measured[..., c]]) for c in range(3)]
+    assert abs(scale[0] / scale[1] - 1) < 0.01 and abs(scale[2] / scale[1] - 1) < 0.01
 
 
 @pytest.mark.parametrize("method", list(RESPONSE_METHODS))

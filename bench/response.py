@@ -1,0 +1,134 @@
+"""Response recovery figures against the fake's truth, and Memorial consistency; each method and OpenCV.
+
+    .venv/bin/python bench/response.py
+
+Fake camera (400×400, 10-bit, sky with an 18% grey card), 3 exposures 2 stops apart,
+clean and noisy: the RMS error in stops of log2(recovered inverse response) − log2(true)
+over the codes the data constrained, after removing each channel's free scale; the
+merged radiance's median relative error (curves balanced on one view of the grey card,
+one global scale removed); R/G and B/G on another view of the card; and the fit time. OpenCV's
+CalibrateDebevec and CalibrateRobertson run on the same brackets.
+
+Memorial (``../shared/data/memorial``, when present): the cross-exposure consistency
+RMS of (g(Za) − g(Zb)) − log2(ta/tb) per channel for each method and for OpenCV.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivers.fake_camera import FakeMirrorBallCamera
+from drivers.files import FilesCamera
+from station.calibration import InverseResponse, NoiseModel
+from station.response import RESPONSE_METHODS, cross_exposure_consistency, recover_response
+from station.stages.merge import merge_reference
+
+TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
+GREY = (0, 388, 12, 12)  # balance on the card's lower-left view ...
+CHECK = (388, 388, 12, 12)  # ... and judge on its lower-right one, pixels the balance never saw
+MEMORIAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "memorial"
+
+
+def _stops_error(table: np.ndarray, truth: np.ndarray, spans) -> np.ndarray:
+    errors = []
+    for c, (lo, hi) in enumerate(spans):
+        d = np.log2(np.maximum(table[lo : hi + 1, c], 1e-300)) - np.log2(truth[lo : hi + 1, c])
+        errors.append(np.sqrt(np.mean((d - d.mean()) ** 2)))
+    return np.array(errors)
+
+
+def _opencv_response(calibrator, bracket) -> InverseResponse:
+    images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in bracket.frames]
+    times = np.array(bracket.exposures_s, np.float32)
+    curve = calibrator.process(images, times)[:, 0, ::-1].astype(np.float64)
+    curve = np.where(np.isfinite(curve), curve, 1e-12)  # OpenCV's Robertson leaves NaN codes
+    curve = np.maximum.accumulate(np.maximum(curve, 1e-12), axis=0)
+    return InverseResponse(bracket.bit_depth, curve / curve[-1])
+
+
+def _radiance_error(bracket, response, truth) -> tuple[float, np.ndarray]:
+    hdr = merge_reference(bracket, response, NoiseModel())
+    measured = ~(hdr.saturated | hdr.dark)
+    scale = np.median(hdr.radiance[measured] / truth[measured])
+    relative = np.abs(hdr.radiance / scale - truth)[measured] / truth[measured]
+    x, y, w, h = CHECK
+    patch = hdr.radiance[y : y + h, x : x + w].reshape(-1, 3).mean(axis=0)
+    return float(np.median(relative)), patch / patch[1]
+
+
+def fake_figures() -> None:
+    for noise in (False, True):
+        camera = FakeMirrorBallCamera(width=400, height=400, bits=10, noise=noise, env="sky")
+        truth_table = camera.factory_calibration().response.table
+        bracket = camera.capture_bracket(TWO_STOPS)
+        print(f"\nfake camera, 3 exposures 2 stops apart, {'noisy' if noise else 'clean'}:")
+        spans = None
+        for method in RESPONSE_METHODS:
+            start = time.perf_counter()
+            fit = recover_response(bracket, method, grey=GREY)
+            seconds = time.perf_counter() - start
+            spans = spans or fit.constrained_codes
+            stops = _stops_error(fit.response.table, truth_table, fit.constrained_codes)
+            error, grey = _radiance_error(bracket, fit.response, camera.truth.radiance)
+            print(
+                f"  {method:10s} stops RMS {np.round(stops, 4)}  radiance median {error:.4f}  "
+                f"grey R/G B/G {grey[0]:.4f} {grey[2]:.4f}  {seconds:.2f} s"
+            )
+        for name, calibrator in [
+            ("cv2 Debevec", cv2.createCalibrateDebevec()),
+            ("cv2 Robertson", cv2.createCalibrateRobertson()),
+        ]:
+            if bracket.bit_depth != 8:
+                converted = _as_8bit(bracket)
+                response = _opencv_response(calibrator, converted)
+                codes = np.round(np.arange(1024) * 255 / 1023).astype(int)
+                table = response.table[codes]
+            else:
+                table = _opencv_response(calibrator, bracket).table
+            stops = _stops_error(table, truth_table, spans)
+            print(f"  {name:10s} stops RMS {np.round(stops, 4)}  (on the bracket cut to 8 bits)")
+
+
+def _as_8bit(bracket):
+    from station.frames import Bracket, Frame
+
+    return Bracket.of(
+        [
+            Frame(
+                np.rint(f.pixels * (255 / f.max_code)).astype(np.uint8),
+                8,
+                f.exposure_s,
+                f.gain,
+                f.timestamp_s,
+                f.sequence,
+                f.source_id,
+            )
+            for f in bracket.frames
+        ]
+    )
+
+
+def memorial_figures() -> None:
+    if not MEMORIAL.is_dir():
+        print(f"\nMemorial: skipped, {MEMORIAL} is absent")
+        return
+    bracket = FilesCamera(str(MEMORIAL)).capture_bracket()
+    print("\nMemorial, cross-exposure consistency RMS (stops) per channel:")
+    for method in RESPONSE_METHODS:
+        fit = recover_response(bracket, method)
+        print(f"  {method:14s} {np.round(cross_exposure_consistency(bracket, fit.response), 4)}")
+    for name, calibrator in [
+        ("cv2 Debevec", cv2.createCalibrateDebevec()),
+        ("cv2 Robertson", cv2.createCalibrateRobertson()),
+    ]:
+        response = _opencv_response(calibrator, bracket)
+        print(f"  {name:14s} {np.round(cross_exposure_consistency(bracket, response), 4)}")
+
+
+if __name__ == "__main__":
+    fake_figures()
+    memorial_figures()
