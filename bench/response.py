@@ -18,13 +18,18 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from drivers.fake_camera import FakeMirrorBallCamera
 from drivers.files import FilesCamera
-from station.calibration import InverseResponse, NoiseModel
-from station.response import RESPONSE_METHODS, cross_exposure_consistency, recover_response
+from station.calibration import NoiseModel
+from station.response import (
+    OPENCV_CALIBRATORS,
+    RESPONSE_METHODS,
+    cross_exposure_consistency,
+    opencv_response,
+    recover_response,
+)
 from station.stages.merge import merge_reference
 
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
@@ -39,15 +44,6 @@ def _stops_error(table: np.ndarray, truth: np.ndarray, spans) -> np.ndarray:
         d = np.log2(np.maximum(table[lo : hi + 1, c], 1e-300)) - np.log2(truth[lo : hi + 1, c])
         errors.append(np.sqrt(np.mean((d - d.mean()) ** 2)))
     return np.array(errors)
-
-
-def _opencv_response(calibrator, bracket) -> InverseResponse:
-    images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in bracket.frames]
-    times = np.array(bracket.exposures_s, np.float32)
-    curve = calibrator.process(images, times)[:, 0, ::-1].astype(np.float64)
-    curve = np.where(np.isfinite(curve), curve, 1e-12)  # OpenCV's Robertson leaves NaN codes
-    curve = np.maximum.accumulate(np.maximum(curve, 1e-12), axis=0)
-    return InverseResponse(bracket.bit_depth, curve / curve[-1])
 
 
 def _radiance_error(bracket, response, truth) -> tuple[float, np.ndarray]:
@@ -78,19 +74,11 @@ def fake_figures() -> None:
                 f"  {method:10s} stops RMS {np.round(stops, 4)}  radiance median {error:.4f}  "
                 f"grey R/G B/G {grey[0]:.4f} {grey[2]:.4f}  {seconds:.2f} s"
             )
-        for name, calibrator in [
-            ("cv2 Debevec", cv2.createCalibrateDebevec()),
-            ("cv2 Robertson", cv2.createCalibrateRobertson()),
-        ]:
-            if bracket.bit_depth != 8:
-                converted = _as_8bit(bracket)
-                response = _opencv_response(calibrator, converted)
-                codes = np.round(np.arange(1024) * 255 / 1023).astype(int)
-                table = response.table[codes]
-            else:
-                table = _opencv_response(calibrator, bracket).table
+        for method in OPENCV_CALIBRATORS:
+            response = opencv_response(_as_8bit(bracket), method)
+            table = response.table[np.round(np.arange(1024) * 255 / 1023).astype(int)]
             stops = _stops_error(table, truth_table, spans)
-            print(f"  {name:10s} stops RMS {np.round(stops, 4)}  (on the bracket cut to 8 bits)")
+            print(f"  cv2 {method:6s} stops RMS {np.round(stops, 4)}  (on the bracket cut to 8 bits)")
 
 
 def _as_8bit(bracket):
@@ -121,12 +109,9 @@ def memorial_figures() -> None:
     for method in RESPONSE_METHODS:
         fit = recover_response(bracket, method)
         print(f"  {method:14s} {np.round(cross_exposure_consistency(bracket, fit.response), 4)}")
-    for name, calibrator in [
-        ("cv2 Debevec", cv2.createCalibrateDebevec()),
-        ("cv2 Robertson", cv2.createCalibrateRobertson()),
-    ]:
-        response = _opencv_response(calibrator, bracket)
-        print(f"  {name:14s} {np.round(cross_exposure_consistency(bracket, response), 4)}")
+    for method in OPENCV_CALIBRATORS:
+        response = opencv_response(bracket, method)
+        print(f"  cv2 {method:10s} {np.round(cross_exposure_consistency(bracket, response), 4)}")
 
 
 if __name__ == "__main__":

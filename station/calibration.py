@@ -28,10 +28,27 @@ from station.frames import Intrinsics
 from station.imageio import atomic_path
 from station.mirrorball import BallGeometry
 
-__all__ = ["FORMAT", "VERSION", "Calibration", "InverseResponse", "NoiseModel"]
+__all__ = [
+    "FORMAT",
+    "SATURATION_FRACTION",
+    "VERSION",
+    "Calibration",
+    "InverseResponse",
+    "NoiseModel",
+    "saturation_code",
+]
 
 FORMAT = "station-calibration"
 VERSION = 1
+
+
+SATURATION_FRACTION = 0.99
+"""Codes at or above this fraction of full scale count as clipped, in fitting and merging alike."""
+
+
+def saturation_code(bit_depth: int) -> int:
+    """The lowest code of a ``bit_depth``-bit camera that counts as clipped."""
+    return int(np.ceil(SATURATION_FRACTION * ((1 << bit_depth) - 1)))
 
 
 @dataclass(frozen=True)

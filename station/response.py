@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from station.calibration import InverseResponse, NoiseModel
+from station.calibration import InverseResponse, NoiseModel, saturation_code
 from station.errors import StationError
 from station.frames import Bracket
 
@@ -44,6 +44,7 @@ __all__ = [
     "cross_exposure_consistency",
     "debevec_1997",
     "mitsunaga_nayar_1999",
+    "opencv_response",
     "recover_response",
     "robertson_2003",
     "select_samples",
@@ -250,7 +251,7 @@ def mitsunaga_nayar_1999(
     """f(M) = Σ c_k T_k(2M − 1) with f(0) = 0, f(1) = 1, from pairs of consecutive exposures."""
     if not 1 <= max_degree <= 15:
         raise StationError(f"polynomial degree up to {max_degree} is outside 1 to 15")
-    usable = (codes > 0) & (codes < saturation_of(max_code))
+    usable = (codes > 0) & (codes < _clip_code(max_code))
     pairs_i, pairs_j = np.nonzero(usable[:, :-1] & usable[:, 1:])
     if len(pairs_i) < 3:
         raise StationError("too few pixels are well exposed in two consecutive exposures to fit a polynomial")
@@ -354,7 +355,7 @@ def robertson_2003(
     index = np.rint(codes * (k - 1) / max_code).astype(np.int64)
     z = codes / max_code
     weights = np.exp(-4.0 * (z - 0.5) ** 2 / 0.25)
-    weights = np.where((codes <= 0) | (codes >= saturation_of(max_code)), 0.0, weights)
+    weights = np.where((codes <= 0) | (codes >= _clip_code(max_code)), 0.0, weights)
     x = np.maximum((np.clip(knots - black, 0, None) / max_code) ** 2.2, 1e-9)  # a typical gamma start
     counts = np.bincount(index.ravel(), weights=(weights > 0).ravel().astype(float), minlength=k)
     for _ in range(iterations):
@@ -409,10 +410,8 @@ def _bridge(log_x: np.ndarray) -> np.ndarray:
     return out
 
 
-def saturation_of(max_code: int) -> int:
-    from station.stages.merge import SATURATION_FRACTION
-
-    return int(np.ceil(SATURATION_FRACTION * max_code))
+def _clip_code(max_code: int) -> int:
+    return saturation_code(int(max_code + 1).bit_length() - 1)
 
 
 RESPONSE_METHODS: dict[str, Callable[..., ChannelFit]] = {
@@ -566,8 +565,6 @@ def _saturation_exposure(bracket: Bracket, table: np.ndarray) -> np.ndarray:
     point at 1 is the camera's own balance when its channels have equal full wells. A
     channel that never clips in the bracket falls back to its (extrapolated) top code.
     """
-    from station.stages.merge import saturation_code
-
     clip = saturation_code(bracket.bit_depth)
     max_code = bracket.frames[0].max_code
     channel = np.arange(3)
@@ -630,3 +627,19 @@ def cross_exposure_consistency(bracket: Bracket, response: InverseResponse) -> t
         values = np.concatenate(errors[c]) if errors[c] else np.zeros(0)
         rms.append(float(np.sqrt(np.mean(values**2))) if values.size else float("nan"))
     return tuple(rms)  # type: ignore[return-value]
+
+
+OPENCV_CALIBRATORS = {"debevec": "createCalibrateDebevec", "robertson": "createCalibrateRobertson"}
+"""OpenCV's own response recovery, kept beside ours as the peer that benchmarks and tests compare against."""
+
+
+def opencv_response(bracket: Bracket, method: str = "debevec") -> InverseResponse:
+    """OpenCV's curve for an 8-bit bracket as an InverseResponse (NaN codes zeroed, made monotonic)."""
+    if bracket.bit_depth != 8:
+        raise StationError(f"OpenCV calibrates 8-bit brackets only, not {bracket.bit_depth}-bit")
+    images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in bracket.frames]
+    times = np.array([f.exposure_s * f.gain for f in bracket.frames], np.float32)
+    curve = getattr(cv2, OPENCV_CALIBRATORS[method])().process(images, times)[:, 0, ::-1].astype(np.float64)
+    curve = np.where(np.isfinite(curve), curve, 0.0)
+    curve = np.maximum.accumulate(np.maximum(curve, 1e-12), axis=0)
+    return InverseResponse(8, curve / curve[-1])

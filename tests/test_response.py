@@ -13,7 +13,13 @@ from drivers.files import FilesCamera
 from station.calibration import NoiseModel
 from station.errors import StationError
 from station.frames import Bracket
-from station.response import RESPONSE_METHODS, black_level, cross_exposure_consistency, recover_response
+from station.response import (
+    RESPONSE_METHODS,
+    black_level,
+    cross_exposure_consistency,
+    opencv_response,
+    recover_response,
+)
 from station.stages.merge import merge_reference
 
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
@@ -138,15 +144,7 @@ def memorial(shared_data):
 
 def test_memorial_calibrates_consistently(memorial):
     """Cross-exposure consistency on real data: our Debevec against OpenCV's on the same input."""
-    import cv2
-
     ours = cross_exposure_consistency(memorial, recover_response(memorial, "debevec").response)
-    images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in memorial.frames]
-    times = np.array(memorial.exposures_s, np.float32)
-    curve = cv2.createCalibrateDebevec().process(images, times)[:, 0, ::-1].astype(np.float64)
-    from station.calibration import InverseResponse
-
-    theirs_response = InverseResponse(8, np.maximum.accumulate(curve, axis=0) / curve.max(axis=0))
-    theirs = cross_exposure_consistency(memorial, theirs_response)
+    theirs = cross_exposure_consistency(memorial, opencv_response(memorial, "debevec"))
     assert np.all(np.isfinite(ours)) and max(ours) < 0.35
     assert np.mean(ours) <= np.mean(theirs) * 1.05

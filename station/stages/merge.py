@@ -27,13 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from station.calibration import InverseResponse, NoiseModel
+from station.calibration import InverseResponse, NoiseModel, saturation_code
 from station.errors import StationError
 from station.frames import Bracket
 
-__all__ = ["SATURATION_FRACTION", "WEIGHTINGS", "HdrImage", "MergeStage", "merge_reference", "merge_tables"]
-
-SATURATION_FRACTION = 0.99
+__all__ = ["WEIGHTINGS", "HdrImage", "MergeStage", "merge_reference", "merge_tables"]
 
 
 @dataclass(frozen=True)
@@ -45,10 +43,6 @@ class HdrImage:
     dark: np.ndarray
     sequence: int
     variance: np.ndarray | None = None
-
-
-def saturation_code(bit_depth: int) -> int:
-    return int(np.ceil(SATURATION_FRACTION * ((1 << bit_depth) - 1)))
 
 
 def _noise_weights(codes: np.ndarray, variance: np.ndarray, max_code: int) -> np.ndarray:
