@@ -3,17 +3,23 @@
 Methods (``RESPONSE_METHODS``), each fitting one channel's samples:
 
 - ``debevec``: P. Debevec and J. Malik (1997), "Recovering High Dynamic Range Radiance
-  Maps from Photographs". The log inverse response g on a grid of code knots and the log
-  radiance of every sample, by weighted linear least squares with a second-difference
-  smoothness penalty λ, solved in float64 by SVD (``numpy.linalg.lstsq``).
+  Maps from Photographs". The log inverse response g on a grid of code knots, by weighted
+  linear least squares with the samples' log radiances eliminated in closed form and a
+  smoothness penalty λ (the third difference of g against log code, λ from the
+  discrepancy principle), solved in float64 by SVD (``numpy.linalg.lstsq``).
 - ``mitsunaga``: T. Mitsunaga and S. Nayar (1999), "Radiometric Self Calibration". A
-  polynomial inverse response in a Chebyshev basis on [0, 1] with f(0) = 0 and the known
+  polynomial inverse response in a Chebyshev basis on [0, 1] with f(black) = 0 and the known
   exposure ratios, normalised by the data's energy (a generalised eigenproblem); the
   degree (1 to ``max_degree``) is the monotonic fit with the lowest Bayesian information
   criterion on the pairs' residual.
 - ``robertson``: M. Robertson, S. Borman and R. Stevenson (2003), "Estimation-theoretic
   approach to dynamic range enhancement using multiple exposures". Alternating maximum
-  likelihood updates of radiance and response, with every division guarded.
+  likelihood updates of radiance and response, smoothed and started from gamma 2.2 (equal
+  exposure ratios otherwise leave chains of codes on unrelated scales), every division
+  guarded.
+
+Every method knows the black level (:func:`black_level`): processed images may sit on a
+pedestal, and a curve fitted as if black were code 0 bends near the bottom.
 
 :func:`recover_response` picks smooth, motion-free sample pixels that cover the code
 range, runs a method on each channel, fills codes the data did not constrain (a power
