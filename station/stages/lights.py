@@ -1,14 +1,12 @@
-"""Reduce an environment map to point lights (the paper's §3.2, method (b)).
+"""Reduce an environment map to point lights (the paper's §3.2), and the light-set format.
 
 A light is a unit direction (world frame), an RGB power ∫ L dΩ over its region and the
 region's solid angle. Every sampler conserves energy: the lights' total power equals
 the map's integral, summed in float64. Irradiance from a light set is
 E(n) = Σ power · max(0, n·d), plus π · ambient.
 
-Samplers (``SAMPLERS``):
-
-- ``latlong``: the paper's latitude–longitude grid, rows × cols ≈ N regions with
-  rows = round(√(N/2)) and cols = round(N / rows); even in front, crowded at the poles.
+Samplers (``SAMPLERS``, implemented in :mod:`station.sampling`): ``latlong`` (the
+paper's method b), ``rings`` (its method c), ``median-cut`` and ``variance-min``.
 """
 
 from __future__ import annotations
@@ -16,17 +14,16 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 
-from station.envmap import latlong_directions
 from station.errors import StationError
 from station.imageio import atomic_path
+from station.sampling import latlong_grid, median_cut, rings, variance_min
 from station.stages.unwrap import EnvironmentMap
 
-__all__ = ["FORMAT", "SAMPLERS", "LightSet", "LightsStage", "irradiance", "latlong_grid"]
+__all__ = ["FORMAT", "SAMPLERS", "LightSet", "LightsStage", "irradiance"]
 
 FORMAT = "station-lights"
 VERSION = 1
@@ -83,35 +80,13 @@ def irradiance(lights: LightSet, normals: np.ndarray) -> np.ndarray:
     return cosines @ lights.power_rgb + np.pi * lights.ambient_rgb
 
 
-def latlong_grid(env: EnvironmentMap, count: int) -> LightSet:
-    """The paper's method (b): one light per cell of a latitude–longitude grid."""
-    height, width = env.radiance.shape[:2]
-    rows = int(min(max(round(np.sqrt(count / 2.0)), 1), height))
-    cols = int(min(max(round(count / rows), 1), width))
-    row_edges = np.linspace(0, height, rows + 1).round().astype(int)
-    col_edges = np.linspace(0, width, cols + 1).round().astype(int)
-    weighted = env.radiance.astype(np.float64) * env.solid_angle_sr[..., None]
-    luminance = weighted @ np.array([0.2126, 0.7152, 0.0722])
-    dirs = latlong_directions(width, height)
-    directions, powers, solids = [], [], []
-    for r0, r1 in pairwise(row_edges):
-        for c0, c1 in pairwise(col_edges):
-            cell = (slice(r0, r1), slice(c0, c1))
-            solid = env.solid_angle_sr[cell]
-            lum = luminance[cell]
-            weights = lum if lum.sum() > 0 else solid
-            centre = (dirs[cell] * weights[..., None]).sum(axis=(0, 1))
-            norm = np.linalg.norm(centre)
-            if norm < 1e-12:  # a polar cell's weighted directions can cancel
-                centre = (dirs[cell] * solid[..., None]).sum(axis=(0, 1))
-                norm = np.linalg.norm(centre)
-            directions.append(centre / norm)
-            powers.append(weighted[cell].sum(axis=(0, 1)))
-            solids.append(solid.sum())
-    return LightSet(np.array(directions), np.array(powers), np.array(solids), sequence=env.sequence)
-
-
-SAMPLERS: dict[str, Callable[[EnvironmentMap, int], LightSet]] = {"latlong": latlong_grid}
+SAMPLERS: dict[str, Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
+    "latlong": latlong_grid,
+    "rings": rings,
+    "median-cut": median_cut,
+    "variance-min": variance_min,
+}
+"""Light samplers by name (see :mod:`station.sampling`); the CLI, report and tests read these keys."""
 
 
 class LightsStage:
@@ -130,4 +105,5 @@ class LightsStage:
     def __call__(self, env: EnvironmentMap) -> LightSet:
         if not np.all(np.isfinite(env.radiance)):
             raise StationError("the environment map holds NaN or inf radiance")
-        return self.sampler(env, self.count)
+        directions, power, solid = self.sampler(env.radiance, env.solid_angle_sr, self.count)
+        return LightSet(directions, power, solid, sequence=env.sequence)

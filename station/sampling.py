@@ -1,0 +1,197 @@
+"""Reduce a lat-long environment map to point-light regions: pure functions on arrays.
+
+Every sampler takes the map's radiance (H, 2H, 3), its texel solid angles (H, 2H) and a
+light count N, and returns ``(directions, power_rgb, solid_angle_sr)``: one unit direction,
+one RGB power ∫ L dΩ and one solid angle per region. The regions partition the map, so
+the total power equals the map's integral; sums run in float64, in summed-area tables
+where a sampler needs them (a float32 table loses a sun of 1e5× the sky). A region's
+direction is its luminance-weighted mean direction (its centre when it is black).
+
+- :func:`latlong_grid`: the paper's method (b), a latitude–longitude grid of about N cells
+  (rows = round(√(N/2)), cols = round(N / rows)); even in front, crowded at the poles.
+- :func:`rings`: the paper's method (c), concentric rings on the ball's image around the
+  direction back towards the probe camera (+Z), equal steps in image radius sin(θ/2), each
+  ring cut into sectors in proportion to its circumference; even at the rim, sparse in front.
+- :func:`median_cut`: P. Debevec (2005), "A Median Cut Algorithm for Light Probe Sampling":
+  the brightest region is cut across its longer side (width scaled by cos latitude) into
+  two halves of equal luminous power, until there are N.
+- :func:`variance_min`: K. Viriyothai and P. Debevec (2009), "Variance Minimization Light
+  Probe Sampling": the region of largest power-weighted angular variance is cut where the
+  two halves' variances sum to the least, on either axis, until there are N.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from station.envmap import latlong_directions
+
+__all__ = ["LUMINANCE", "latlong_grid", "median_cut", "rings", "variance_min"]
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _collect(radiance: np.ndarray, solid: np.ndarray, labels: np.ndarray, count: int) -> Regions:
+    """Power, solid angle and weighted direction of each labelled region (labels 0..count-1)."""
+    height, width = solid.shape
+    dirs = latlong_directions(width, height).reshape(-1, 3)
+    power = radiance.astype(np.float64).reshape(-1, 3) * solid.reshape(-1, 1)
+    lum = power @ LUMINANCE
+    flat = labels.reshape(-1)
+    sums = np.stack([np.bincount(flat, weights=power[:, c], minlength=count) for c in range(3)], axis=1)
+    solid_sums = np.bincount(flat, weights=solid.reshape(-1), minlength=count)
+    weighted = np.stack(
+        [np.bincount(flat, weights=lum * dirs[:, c], minlength=count) for c in range(3)], axis=1
+    )
+    plain = np.stack(
+        [np.bincount(flat, weights=solid.reshape(-1) * dirs[:, c], minlength=count) for c in range(3)], axis=1
+    )
+    use = np.where(np.linalg.norm(weighted, axis=1, keepdims=True) > 1e-300, weighted, plain)
+    directions = use / np.maximum(np.linalg.norm(use, axis=1, keepdims=True), 1e-300)
+    keep = solid_sums > 0
+    return directions[keep], sums[keep], solid_sums[keep]
+
+
+def latlong_grid(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """The paper's method (b): one light per cell of a latitude–longitude grid."""
+    height, width = solid.shape
+    rows = int(min(max(round(np.sqrt(count / 2.0)), 1), height))
+    cols = int(min(max(round(count / rows), 1), width))
+    row_of = np.minimum((np.arange(height) * rows) // height, rows - 1)
+    col_of = np.minimum((np.arange(width) * cols) // width, cols - 1)
+    labels = row_of[:, None] * cols + col_of[None, :]
+    return _collect(radiance, solid, labels, rows * cols)
+
+
+def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """The paper's method (c): rings of equal ball-image radius around +Z, sectors by circumference."""
+    height, width = solid.shape
+    dirs = latlong_directions(width, height)
+    theta = np.arccos(np.clip(dirs[..., 2], -1.0, 1.0))  # angle from +Z, towards the camera
+    radius = np.sin(theta / 2.0)  # the ball-image radius (orthographic), 0 at the centre, 1 at the rim
+    n_rings = max(1, round(np.sqrt(count / np.pi)))
+    sectors = np.maximum(1, np.round((2 * np.arange(n_rings) + 1) * count / n_rings**2).astype(int))
+    ring = np.minimum((radius * n_rings).astype(int), n_rings - 1)
+    azimuth = (np.arctan2(dirs[..., 1], dirs[..., 0]) + np.pi) / (2 * np.pi)  # 0..1 around +Z
+    offsets = np.concatenate([[0], np.cumsum(sectors)])
+    sector = np.minimum((azimuth * sectors[ring]).astype(int), sectors[ring] - 1)
+    labels = offsets[ring] + sector
+    return _collect(radiance, solid, labels, int(offsets[-1]))
+
+
+class _Tables:
+    """Summed-area tables (float64) of the per-texel quantities the cut samplers query."""
+
+    def __init__(self, radiance: np.ndarray, solid: np.ndarray) -> None:
+        height, width = solid.shape
+        power = radiance.astype(np.float64) * solid[..., None]
+        lum = power @ LUMINANCE
+        cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))[:, None]
+        u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width) * np.ones((height, 1))
+        v = (np.arange(height) + 0.5)[:, None] * (np.pi / height) * np.ones((1, width))
+        c2 = np.broadcast_to(cos_lat**2, (height, width))
+        layers = np.stack([lum, lum * v, lum * v * v, lum * c2, lum * c2 * u, lum * c2 * u * u], axis=-1)
+        self.sat = np.zeros((height + 1, width + 1, layers.shape[-1]))
+        self.sat[1:, 1:] = layers.cumsum(axis=0).cumsum(axis=1)
+        self.cos_lat = cos_lat[:, 0]
+        self.shape = (height, width)
+
+    def box(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        s = self.sat
+        return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+    def row_prefix(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """Sums of rows r0..r for every r in (r0, r1): shape (r1 − r0 − 1, layers)."""
+        s = self.sat
+        r = np.arange(r0 + 1, r1)
+        return s[r, c1] - s[r0, c1] - s[r, c0] + s[r0, c0]
+
+    def col_prefix(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        s = self.sat
+        c = np.arange(c0 + 1, c1)
+        return s[r1, c] - s[r0, c] - s[r1, c0] + s[r0, c0]
+
+
+def _variance(m: np.ndarray) -> np.ndarray:
+    """Power-weighted angular variance (rad² × power) of boxes from their moments (…, 6)."""
+    lum, lv, lvv, lc, lcu, lcuu = np.moveaxis(m, -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var_v = np.where(lum > 0, lvv - lv * lv / lum, 0.0)
+        var_u = np.where(lc > 0, lcuu - lcu * lcu / lc, 0.0)
+    return np.maximum(var_v, 0.0) + np.maximum(var_u, 0.0)
+
+
+def _cut(radiance: np.ndarray, solid: np.ndarray, count: int, rule: str) -> Regions:
+    tables = _Tables(radiance, solid)
+    height, width = tables.shape
+    boxes: list[tuple[float, int, tuple[int, int, int, int]]] = []
+    done: list[tuple[int, int, int, int]] = []
+    serial = 0
+
+    def push(box: tuple[int, int, int, int]) -> None:
+        nonlocal serial
+        r0, r1, c0, c1 = box
+        m = tables.box(*box)
+        key = m[0] if rule == "median" else float(_variance(m))
+        if (r1 - r0) * (c1 - c0) == 1:
+            done.append(box)
+        else:
+            heapq.heappush(boxes, (-key, serial, box))
+            serial += 1
+
+    push((0, height, 0, width))
+    while boxes and len(boxes) + len(done) < count:
+        _, _, box = heapq.heappop(boxes)
+        first, second = (_median_split if rule == "median" else _variance_split)(tables, box)
+        push(first)
+        push(second)
+    labels = np.zeros((height, width), np.int64)
+    for k, (r0, r1, c0, c1) in enumerate([b for _, _, b in boxes] + done):
+        labels[r0:r1, c0:c1] = k
+    return _collect(radiance, solid, labels, len(boxes) + len(done))
+
+
+def _median_split(tables: _Tables, box: tuple[int, int, int, int]):
+    r0, r1, c0, c1 = box
+    mid_row = (r0 + r1) // 2
+    tall = (r1 - r0) * np.pi / tables.shape[0] >= (c1 - c0) * 2 * np.pi / tables.shape[1] * tables.cos_lat[
+        mid_row
+    ]
+    if c1 - c0 == 1 or (tall and r1 - r0 > 1):
+        prefix = tables.row_prefix(*box)[:, 0]
+        k = r0 + 1 + int(np.argmin(np.abs(prefix - tables.box(*box)[0] / 2)))
+        return (r0, k, c0, c1), (k, r1, c0, c1)
+    prefix = tables.col_prefix(*box)[:, 0]
+    k = c0 + 1 + int(np.argmin(np.abs(prefix - tables.box(*box)[0] / 2)))
+    return (r0, r1, c0, k), (r0, r1, k, c1)
+
+
+def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
+    r0, r1, c0, c1 = box
+    whole = tables.box(*box)
+    best = (np.inf, None)
+    if r1 - r0 > 1:
+        upper = tables.row_prefix(*box)
+        cost = _variance(upper) + _variance(whole - upper)
+        k = int(np.argmin(cost))
+        best = (cost[k], ((r0, r0 + 1 + k, c0, c1), (r0 + 1 + k, r1, c0, c1)))
+    if c1 - c0 > 1:
+        left = tables.col_prefix(*box)
+        cost = _variance(left) + _variance(whole - left)
+        k = int(np.argmin(cost))
+        if cost[k] < best[0]:
+            best = (cost[k], ((r0, r1, c0, c0 + 1 + k), (r0, r1, c0 + 1 + k, c1)))
+    return best[1]
+
+
+def median_cut(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """Debevec's median cut: equal-power boxes in the lat-long map."""
+    return _cut(radiance, solid, count, "median")
+
+
+def variance_min(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """Viriyothai and Debevec's variance minimisation: boxes of least power-weighted spread."""
+    return _cut(radiance, solid, count, "variance")

@@ -1,0 +1,89 @@
+"""Light samplers: energy conservation (float64, suns up to 1e6× the sky) and diffuse irradiance accuracy.
+
+Irradiance error is the nRMSE at 2000 random normals against the exact all-pixel float64
+integral, the median over the real probes (when ``../shared/data`` is there) and the
+procedural maps, all at 360×180.
+"""
+
+import functools
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.environments import load_environment
+from station.envmap import latlong_directions, latlong_solid_angles
+from station.sampling import latlong_grid, median_cut, rings, variance_min
+from station.stages.lights import SAMPLERS, LightSet, irradiance
+
+from .conftest import SHARED_DATA
+
+SOLID = latlong_solid_angles(360, 180)
+NORMALS = np.random.default_rng(0).normal(size=(2000, 3))
+NORMALS /= np.linalg.norm(NORMALS, axis=1, keepdims=True)
+
+
+def _maps() -> dict[str, np.ndarray]:
+    maps = {"sky": load_environment("sky", 180), "panels": load_environment("panels", 180)}
+    for path in sorted((SHARED_DATA / "probes").glob("*.exr")) if SHARED_DATA.is_dir() else []:
+        maps[path.stem] = cv2.resize(
+            load_environment(f"file:{path}"), (360, 180), interpolation=cv2.INTER_AREA
+        )
+    return maps
+
+
+MAPS = _maps()
+
+
+@functools.cache
+def _reference(name: str) -> np.ndarray:
+    """The all-pixel float64 irradiance at NORMALS, 200 normals at a time to bound memory."""
+    directions = latlong_directions(360, 180).reshape(-1, 3)
+    power = (MAPS[name].astype(np.float64) * SOLID[..., None]).reshape(-1, 3)
+    every = LightSet(directions, power, SOLID.reshape(-1))
+    return np.concatenate([irradiance(every, chunk) for chunk in np.array_split(NORMALS, 10)])
+
+
+def _irradiance_error(name: str, sampler, count: int) -> float:
+    reference = _reference(name)
+    estimate = irradiance(LightSet(*sampler(MAPS[name], SOLID, count)), NORMALS)
+    return float(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+
+
+@pytest.mark.parametrize("name", list(SAMPLERS))
+@pytest.mark.parametrize("count", [1, 16, 128, 256])
+def test_every_sampler_conserves_energy_with_a_huge_single_pixel_sun(name, count):
+    env = load_environment("sky", 180, sun=0.0).astype(np.float32)
+    env[40, 250] = 1e6 * np.median(env)  # one texel, a million times the sky
+    directions, power, solid = SAMPLERS[name](env, SOLID, count)
+    total = (env.astype(np.float64) * SOLID[..., None]).sum(axis=(0, 1))
+    np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-3)  # the issue's 0.1%
+    np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-9)  # what float64 tables give
+    assert solid.sum() == pytest.approx(4 * np.pi, rel=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, atol=1e-9)
+    assert abs(len(directions) - count) <= max(2, 0.05 * count)
+
+
+@pytest.mark.parametrize("sampler", [median_cut, variance_min])
+def test_the_sun_gets_its_own_light_in_its_own_direction(sampler):
+    env = load_environment("sky", 180, sun=0.0).astype(np.float32)
+    env[40, 250] = 1e6
+    directions, power, _ = sampler(env, SOLID, 64)
+    brightest = np.argmax(power[:, 0])
+    assert directions[brightest] @ latlong_directions(360, 180)[40, 250] > np.cos(np.radians(0.5))
+
+
+@pytest.mark.parametrize(
+    "sampler, limit",
+    [(median_cut, 0.004), (variance_min, 0.003), (latlong_grid, 0.008), (rings, 0.02)],
+    ids=["median-cut", "variance-min", "latlong", "rings"],
+)
+def test_diffuse_irradiance_at_128_lights(sampler, limit):
+    """Median cut ≤ 0.4% (0.33% measured in DESIGN.md), variance minimisation ≤ 0.3%; b and c beside them."""
+    errors = [_irradiance_error(name, sampler, 128) for name in MAPS]
+    assert np.median(errors) <= limit
+
+
+def test_more_lights_give_less_error():
+    errors = [_irradiance_error("sky", variance_min, n) for n in (16, 64, 256)]
+    assert errors[0] > errors[1] > errors[2]
