@@ -86,6 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
     mer.add_argument("--weights", default="noise", help="noise (default) or hat")
     mer.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
 
+    lig = sub.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
+    lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
+    lig.add_argument("--method", default="variance-min", help="latlong, rings, median-cut or variance-min")
+    lig.add_argument("--count", type=int, default=128, help="number of lights (default 128)")
+    lig.add_argument("--out", required=True, help="lights.json to write")
+
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
@@ -347,6 +353,36 @@ def cmd_merge(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_lights(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from drivers.environments import load_environment
+    from station.envmap import latlong_solid_angles
+    from station.stages.lights import SAMPLERS, LightsStage
+    from station.stages.unwrap import EnvironmentMap
+
+    if args.method not in SAMPLERS:
+        raise StationError(f"--method {args.method!r} is not one of {', '.join(SAMPLERS)}")
+    radiance = load_environment(f"file:{args.env}")
+    height, width = radiance.shape[:2]
+    solid = latlong_solid_angles(width, height)
+    env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
+    stage = LightsStage(args.method, args.count)
+    start = time.perf_counter()
+    lights = stage(env)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    total = (radiance.astype(np.float64) * solid[..., None]).sum(axis=(0, 1))
+    energy_error = float(np.max(np.abs(lights.power_rgb.sum(axis=0) - total) / np.maximum(total, 1e-300)))
+    lights.save(args.out)
+    print(
+        f"{lights.count} lights by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
+        f"energy error {energy_error:.2e}; wrote {args.out}"
+    )
+    return 0
+
+
 def _write_json(path: str | Path, data: dict) -> None:
     from station.imageio import atomic_path
 
@@ -362,4 +398,5 @@ COMMANDS = {
     "demo": cmd_demo,
     "calibrate": cmd_calibrate,
     "merge": cmd_merge,
+    "lights": cmd_lights,
 }

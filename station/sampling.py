@@ -22,6 +22,7 @@ direction is its luminance-weighted mean direction (its centre when it is black)
 
 from __future__ import annotations
 
+import functools
 import heapq
 
 import numpy as np
@@ -34,10 +35,17 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
+@functools.cache
+def _directions(width: int, height: int) -> np.ndarray:
+    dirs = latlong_directions(width, height).reshape(-1, 3)
+    dirs.flags.writeable = False
+    return dirs
+
+
 def _collect(radiance: np.ndarray, solid: np.ndarray, labels: np.ndarray, count: int) -> Regions:
     """Power, solid angle and weighted direction of each labelled region (labels 0..count-1)."""
     height, width = solid.shape
-    dirs = latlong_directions(width, height).reshape(-1, 3)
+    dirs = _directions(width, height)
     power = radiance.astype(np.float64).reshape(-1, 3) * solid.reshape(-1, 1)
     lum = power @ LUMINANCE
     flat = labels.reshape(-1)
@@ -83,20 +91,24 @@ def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
 
 
 class _Tables:
-    """Summed-area tables (float64) of the per-texel quantities the cut samplers query."""
+    """Summed-area tables (float64) of what a cut sampler queries: luminous power, and for
+    variance minimisation its first and second moments in latitude v and in longitude u
+    (weighted by cos² latitude, so u distances are true angles)."""
 
-    def __init__(self, radiance: np.ndarray, solid: np.ndarray) -> None:
+    def __init__(self, radiance: np.ndarray, solid: np.ndarray, moments: bool) -> None:
         height, width = solid.shape
-        power = radiance.astype(np.float64) * solid[..., None]
-        lum = power @ LUMINANCE
-        cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))[:, None]
-        u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width) * np.ones((height, 1))
-        v = (np.arange(height) + 0.5)[:, None] * (np.pi / height) * np.ones((1, width))
-        c2 = np.broadcast_to(cos_lat**2, (height, width))
-        layers = np.stack([lum, lum * v, lum * v * v, lum * c2, lum * c2 * u, lum * c2 * u * u], axis=-1)
-        self.sat = np.zeros((height + 1, width + 1, layers.shape[-1]))
-        self.sat[1:, 1:] = layers.cumsum(axis=0).cumsum(axis=1)
-        self.cos_lat = cos_lat[:, 0]
+        lum = (radiance.astype(np.float64) @ LUMINANCE) * solid
+        cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))
+        layers = [lum]
+        if moments:
+            u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width)
+            v = (np.arange(height) + 0.5)[:, None] * (np.pi / height)
+            lc = lum * (cos_lat**2)[:, None]
+            layers += [lum * v, lum * v * v, lc, lc * u, lc * u * u]
+        stacked = np.stack(layers, axis=-1)
+        self.sat = np.zeros((height + 1, width + 1, len(layers)))
+        np.cumsum(np.cumsum(stacked, axis=0), axis=1, out=self.sat[1:, 1:])
+        self.cos_lat = cos_lat
         self.shape = (height, width)
 
     def box(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
@@ -125,7 +137,7 @@ def _variance(m: np.ndarray) -> np.ndarray:
 
 
 def _cut(radiance: np.ndarray, solid: np.ndarray, count: int, rule: str) -> Regions:
-    tables = _Tables(radiance, solid)
+    tables = _Tables(radiance, solid, moments=rule == "variance")
     height, width = tables.shape
     boxes: list[tuple[float, int, tuple[int, int, int, int]]] = []
     done: list[tuple[int, int, int, int]] = []

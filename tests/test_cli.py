@@ -162,3 +162,66 @@ def test_a_corrupt_fixture_is_named_and_nothing_half_written(tmp_path):
     assert done.returncode == 2
     assert "000001_depth.exr" in done.stderr and "Traceback" not in done.stderr
     assert not (out / "summary.json").exists() and not (out / "contact_sheet.png").exists()
+
+
+def test_lights_command_writes_a_light_set(tmp_path, capsys):
+    from drivers.environments import load_environment
+    from station.imageio import write_image
+    from station.stages.lights import LightSet
+
+    write_image(tmp_path / "env.exr", load_environment("sky", 64))
+    out = tmp_path / "lights.json"
+    assert (
+        main(
+            [
+                "lights",
+                "--env",
+                str(tmp_path / "env.exr"),
+                "--method",
+                "median-cut",
+                "--count",
+                "32",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert LightSet.load(out).count == 32
+    assert "32 lights by median-cut" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--method", "guess"], "--method 'guess'"),
+        (["--count", "0"], "light count 0"),
+        ([], "does not exist"),
+    ],
+)
+def test_lights_command_refuses_bad_input(tmp_path, extra, message):
+    env = tmp_path / "env.exr" if extra else tmp_path / "missing.exr"
+    if extra:
+        from drivers.environments import load_environment
+        from station.imageio import write_image
+
+        write_image(env, load_environment("panels", 16))
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "station",
+            "lights",
+            "--env",
+            str(env),
+            "--out",
+            str(tmp_path / "l.json"),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+    )
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "l.json").exists()
