@@ -1,7 +1,12 @@
 """Unwrap a mirror-ball HDR image into a lat-long environment map, exactly.
 
 The remap is computed once per calibration with the finite-distance ray–sphere
-model of :mod:`station.mirrorball`; each frame is then a single ``cv2.remap``.
+model of :mod:`station.mirrorball`; each frame is then a single ``cv2.remap`` onto a
+``supersample``× finer grid and a solid-angle-weighted average back to the map's
+texels. One tap per texel undersamples the ball's centre when the ball's image is
+large against the map (several pixels per texel): a 360-pixel ball unwrapped to 360×180
+with one tap gave 4.4% irradiance error, as a pixel-wide sun was caught or missed. By
+default k = ⌈1.5 × ball diameter in pixels / map height⌉, capped at 4.
 Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
 point falls outside the image are invalid; they are filled with the mean radiance
 of the valid texels bordering them, so the map stays finite and energy stays
@@ -40,12 +45,24 @@ class UnwrapStage:
     name = "unwrap"
 
     def __init__(
-        self, ball: BallGeometry, intrinsics: Intrinsics, width: int = 360, height: int = 180
+        self,
+        ball: BallGeometry,
+        intrinsics: Intrinsics,
+        width: int = 360,
+        height: int = 180,
+        supersample: int | None = None,
     ) -> None:
         if width != 2 * height or height < 4:
             raise StationError(f"an environment map of {width}×{height} must be 2:1 and at least 8×4")
+        if supersample is None:
+            diameter_px = 2.0 * intrinsics.fx * np.tan(ball.blind_cone_half_angle_rad)
+            supersample = int(np.clip(np.ceil(1.5 * diameter_px / height), 1, 4))
+        if not 1 <= supersample <= 8:
+            raise StationError(f"unwrap supersampling {supersample} must be between 1 and 8")
         self.intrinsics = intrinsics
-        points, visible = ball_points_for_directions(latlong_directions(width, height), ball)
+        self.k = k = supersample
+        # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.
+        points, visible = ball_points_for_directions(latlong_directions(k * width, k * height), ball)
         pixels = intrinsics.project(points)
         inside = (
             (pixels[..., 0] >= 0)
@@ -53,10 +70,17 @@ class UnwrapStage:
             & (pixels[..., 1] >= 0)
             & (pixels[..., 1] <= intrinsics.height)
         )
-        self.valid = visible & inside
+        sub_valid = visible & inside
         # OpenCV addresses pixel centres at integers; ours sit at +0.5.
         self.map_x = (pixels[..., 0] - 0.5).astype(np.float32)
         self.map_y = (pixels[..., 1] - 0.5).astype(np.float32)
+        # Each sub-sample counts by its solid angle; invalid ones not at all.
+        sub_weight = (latlong_solid_angles(k * width, k * height) * sub_valid).astype(np.float32)
+        self.sub_weight = np.ascontiguousarray(np.repeat(sub_weight[..., None], 3, axis=2))
+        mean_weight = _block_mean(sub_weight, width, height)
+        self.valid = _block_mean(sub_valid.astype(np.float32), width, height) >= 0.5
+        inverse = np.where(mean_weight > 0, 1.0 / np.maximum(mean_weight, 1e-30), 0.0).astype(np.float32)
+        self.inverse_weight = np.ascontiguousarray(np.repeat(inverse[..., None], 3, axis=2))
         self.solid_angle_sr = latlong_solid_angles(width, height)
         ring = (
             cv2.dilate(self.valid.astype(np.uint8) ^ 1, np.ones((3, 3), np.uint8)).astype(bool) & self.valid
@@ -69,12 +93,22 @@ class UnwrapStage:
                 f"the probe image is {hdr.radiance.shape[1]}×{hdr.radiance.shape[0]} but the calibration "
                 f"is for {self.intrinsics.width}×{self.intrinsics.height}"
             )
-        env = cv2.remap(
+        fine = cv2.remap(
             hdr.radiance, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
+        if self.k > 1:
+            height, width = self.valid.shape
+            weighted = _block_mean(cv2.multiply(fine, self.sub_weight), width, height)
+            fine = cv2.multiply(weighted, self.inverse_weight)
+        env = fine
         if not self.valid.all():
             fill = env[self.border].mean(axis=0) if self.border.any() else np.zeros(3, np.float32)
             env[~self.valid] = fill
         return EnvironmentMap(
             radiance=env, valid=self.valid, solid_angle_sr=self.solid_angle_sr, sequence=hdr.sequence
         )
+
+
+def _block_mean(values: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Means over the k×k blocks of a k-times finer image (OpenCV's area resampling)."""
+    return cv2.resize(values, (width, height), interpolation=cv2.INTER_AREA)
