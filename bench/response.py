@@ -16,6 +16,7 @@ RMS of (g(Za) − g(Zb)) − log2(ta/tb) per channel for each method and for Ope
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ import numpy as np
 from drivers.fake_camera import FakeMirrorBallCamera
 from drivers.files import FilesCamera
 from station.calibration import NoiseModel
+from station.frames import Bracket
 from station.response import (
     OPENCV_CALIBRATORS,
     RESPONSE_METHODS,
@@ -81,20 +83,11 @@ def fake_figures() -> None:
             print(f"  cv2 {method:6s} stops RMS {np.round(stops, 4)}  (on the bracket cut to 8 bits)")
 
 
-def _as_8bit(bracket):
-    from station.frames import Bracket, Frame
-
+def _as_8bit(bracket: Bracket) -> Bracket:
+    """The same bracket quantised to 8 bits, for OpenCV's 8-bit-only calibrators."""
     return Bracket.of(
         [
-            Frame(
-                np.rint(f.pixels * (255 / f.max_code)).astype(np.uint8),
-                8,
-                f.exposure_s,
-                f.gain,
-                f.timestamp_s,
-                f.sequence,
-                f.source_id,
-            )
+            replace(f, pixels=np.rint(f.pixels * (255 / f.max_code)).astype(np.uint8), bit_depth=8)
             for f in bracket.frames
         ]
     )

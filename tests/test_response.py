@@ -5,6 +5,8 @@ log2(recovered inverse response) − log2(true), after removing the one free sca
 channel (tests/test_response.py::_stops_error).
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -120,20 +122,7 @@ def test_black_pedestal_is_found_only_where_there_is_one():
     camera = FakeMirrorBallCamera(width=64, height=64, env_height=32, supersample=1, noise=False)
     bracket = camera.capture_bracket((1 / 400, 1 / 100))
     assert black_level(bracket) == (0.0, 0.0, 0.0)
-    lifted = Bracket.of(
-        [
-            type(f)(
-                np.clip(f.pixels.astype(np.int64) * 0 + 17, 0, 1023).astype(np.uint16),
-                f.bit_depth,
-                f.exposure_s,
-                f.gain,
-                f.timestamp_s,
-                f.sequence,
-                f.source_id,
-            )
-            for f in bracket.frames
-        ]
-    )
+    lifted = Bracket.of([replace(f, pixels=np.full_like(f.pixels, 17)) for f in bracket.frames])
     assert black_level(lifted) == (17.0, 17.0, 17.0)
 
 
