@@ -78,8 +78,11 @@ def test_the_sun_gets_its_own_light_in_its_own_direction(sampler):
     [(median_cut, 0.004), (variance_min, 0.003), (latlong_grid, 0.008), (rings, 0.02)],
     ids=["median-cut", "variance-min", "latlong", "rings"],
 )
-def test_diffuse_irradiance_at_128_lights(sampler, limit):
-    """Median cut ≤ 0.4% (0.33% measured in DESIGN.md), variance minimisation ≤ 0.3%; b and c beside them."""
+def test_diffuse_irradiance_at_128_lights(sampler, limit, shared_data):
+    """Median cut ≤ 0.4% (0.33% measured in DESIGN.md), variance minimisation ≤ 0.3%; b and c beside them.
+
+    The figure is a median over the real probes and the procedural maps, so it needs the shared data.
+    """
     errors = [_irradiance_error(name, sampler, 128) for name in MAPS]
     assert np.median(errors) <= limit
 
