@@ -43,6 +43,19 @@ def _region(text: str) -> tuple[int, int, int, int]:
     return x, y, w, h
 
 
+def _numbers(count: int, form: str):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(part) for part in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count or not all(v == v and abs(v) != float("inf") for v in values):
+            raise StationError(f"{text!r} is not {form}")
+        return values
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="station", description="Capture station for real-time image-based relighting.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -85,6 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
     mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
     mer.add_argument("--weights", default="noise", help="noise (default) or hat")
     mer.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
+
+    unw = sub.add_parser("unwrap", help="unwrap an HDR mirror-ball image into a lat-long environment EXR")
+    unw.add_argument("probe", help="HDR probe image (EXR), the size the camera gives")
+    unw.add_argument("--out", required=True, help="environment EXR to write")
+    unw.add_argument("--calib", help="calib.json holding the ball geometry and intrinsics")
+    unw.add_argument("--ball", type=_numbers(3, "cx,cy,r"), help="ball outline in pixels: cx,cy,r")
+    unw.add_argument("--intrinsics", type=_numbers(4, "fx,fy,cx,cy"), help="camera intrinsics: fx,fy,cx,cy")
+    unw.add_argument("--width", type=int, default=360, help="map width (height is half; default 360)")
 
     lig = sub.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
     lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
@@ -353,6 +374,47 @@ def cmd_merge(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_unwrap(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from station.calibration import Calibration
+    from station.frames import Intrinsics
+    from station.imageio import read_image, write_image
+    from station.mirrorball import BallGeometry
+    from station.stages.merge import HdrImage
+    from station.stages.unwrap import UnwrapStage
+
+    radiance = read_image(args.probe, np.float32)[..., :3]
+    height, width = radiance.shape[:2]
+    if not np.all(np.isfinite(radiance)):
+        raise StationError(f"probe {args.probe} holds NaN or inf pixels")
+    if args.calib:
+        calibration = Calibration.load(args.calib)
+        if calibration.ball is None or calibration.intrinsics is None:
+            raise StationError(f"{args.calib} has no ball geometry; give --ball and --intrinsics")
+        ball, intrinsics = calibration.ball, calibration.intrinsics
+    elif args.ball and args.intrinsics:
+        fx, fy, cx, cy = args.intrinsics
+        intrinsics = Intrinsics(fx, fy, cx, cy, width, height)
+        ball = BallGeometry.from_image_circle(*args.ball, intrinsics)
+    else:
+        raise StationError(
+            "station unwrap needs --calib calib.json, or --ball cx,cy,r with --intrinsics fx,fy,cx,cy"
+        )
+    if args.width < 8 or args.width % 2:
+        raise StationError(f"--width {args.width} must be an even number of at least 8")
+    stage = UnwrapStage(ball, intrinsics, args.width, args.width // 2)
+    none = np.zeros(radiance.shape, bool)
+    env = stage(HdrImage(radiance, none, none, 0))
+    write_image(args.out, env.radiance)
+    print(
+        f"unwrapped {width}×{height} (d/R = {ball.distance_m / ball.radius_m:.3g}, blind cone "
+        f"{np.degrees(ball.blind_cone_half_angle_rad):.2f}°) into {args.width}×{args.width // 2} {args.out}; "
+        f"{(~env.valid).mean():.1%} of texels filled"
+    )
+    return 0
+
+
 def cmd_lights(args: argparse.Namespace) -> int:
     import time
 
@@ -399,4 +461,5 @@ COMMANDS = {
     "calibrate": cmd_calibrate,
     "merge": cmd_merge,
     "lights": cmd_lights,
+    "unwrap": cmd_unwrap,
 }

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.errors import StationError
+from station.frames import Intrinsics
 
 __all__ = ["BallGeometry", "ball_points_for_directions", "reflect_view_rays"]
 
@@ -51,6 +52,34 @@ class BallGeometry:
     def blind_cone_half_angle_rad(self) -> float:
         return float(np.arcsin(self.radius_m / self.distance_m))
 
+    @classmethod
+    def from_image_circle(
+        cls, cx_px: float, cy_px: float, radius_px: float, intrinsics: Intrinsics, radius_m: float = 1.0
+    ) -> BallGeometry:
+        """The ball whose outline is the circle (cx, cy, r) in the image of a pinhole camera.
+
+        The outline is the silhouette cone of half-angle α with sin α = R/d, so d/R follows
+        from the outline alone (no distance measured on site). α is the angle between the
+        rays through the circle's centre and through its edge; this is exact on the optical
+        axis, and off axis the outline is a slight ellipse whose mean radius this takes.
+        """
+        if not (np.isfinite(radius_px) and radius_px > 0):
+            raise StationError(f"ball radius {radius_px} px must be positive")
+        centre_ray = _pixel_ray(cx_px, cy_px, intrinsics)
+        edges = [
+            (cx_px + radius_px, cy_px),
+            (cx_px - radius_px, cy_px),
+            (cx_px, cy_px + radius_px),
+            (cx_px, cy_px - radius_px),
+        ]
+        alpha = float(
+            np.mean([np.arccos(np.clip(centre_ray @ _pixel_ray(x, y, intrinsics), -1, 1)) for x, y in edges])
+        )
+        if not 0 < alpha < np.pi / 2:
+            raise StationError(f"a circle of {radius_px} px does not fit a ball in front of this camera")
+        distance = radius_m / np.sin(alpha)
+        return cls(tuple(distance * centre_ray), radius_m)  # type: ignore[arg-type]
+
     def to_dict(self) -> dict:
         return {"centre_m": list(self.centre_m), "radius_m": self.radius_m}
 
@@ -64,6 +93,11 @@ class BallGeometry:
         if len(centre) != 3:
             raise StationError(f"ball centre_m {data['centre_m']!r} needs three coordinates")
         return cls(centre_m=centre, radius_m=radius)  # type: ignore[arg-type]
+
+
+def _pixel_ray(x_px: float, y_px: float, intrinsics: Intrinsics) -> np.ndarray:
+    ray = np.array([(x_px - intrinsics.cx) / intrinsics.fx, -(y_px - intrinsics.cy) / intrinsics.fy, -1.0])
+    return ray / np.linalg.norm(ray)
 
 
 def reflect_view_rays(rays: np.ndarray, ball: BallGeometry) -> tuple[np.ndarray, np.ndarray]:

@@ -225,3 +225,103 @@ def test_lights_command_refuses_bad_input(tmp_path, extra, message):
     )
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "l.json").exists()
+
+
+def test_unwrap_command_from_calib_or_from_the_outline(tmp_path):
+    import numpy as np
+
+    from drivers.fake_camera import FakeMirrorBallCamera
+    from station.imageio import write_image
+
+    camera = FakeMirrorBallCamera(width=120, height=120, env_height=64, supersample=1)
+    t = camera.truth
+    write_image(tmp_path / "probe.exr", t.radiance)
+    camera.factory_calibration().save(tmp_path / "calib.json")
+    assert (
+        main(
+            [
+                "unwrap",
+                str(tmp_path / "probe.exr"),
+                "--out",
+                str(tmp_path / "a.exr"),
+                "--calib",
+                str(tmp_path / "calib.json"),
+                "--width",
+                "72",
+            ]
+        )
+        == 0
+    )
+    ys, xs = np.nonzero(t.ball_mask)
+    outline = f"{xs.mean() + 0.5},{ys.mean() + 0.5},{np.sqrt(t.ball_mask.sum() / np.pi)}"
+    k = t.intrinsics
+    assert (
+        main(
+            [
+                "unwrap",
+                str(tmp_path / "probe.exr"),
+                "--out",
+                str(tmp_path / "b.exr"),
+                "--ball",
+                outline,
+                "--intrinsics",
+                f"{k.fx},{k.fy},{k.cx},{k.cy}",
+                "--width",
+                "72",
+            ]
+        )
+        == 0
+    )
+    a, b = read_image(tmp_path / "a.exr"), read_image(tmp_path / "b.exr")
+    assert a.shape == (36, 72, 3) and np.median(np.abs(a - b) / np.maximum(a, 1e-6)) < 0.02
+
+
+def test_from_image_circle_recovers_d_over_r():
+    import numpy as np
+
+    from drivers.fake_camera import FakeMirrorBallCamera
+    from station.mirrorball import BallGeometry
+
+    for d_over_r in (3, 8, 100):
+        t = FakeMirrorBallCamera(
+            width=400, height=400, distance_m=0.05 * d_over_r, env_height=32, supersample=1
+        ).truth
+        ys, xs = np.nonzero(t.ball_mask)
+        ball = BallGeometry.from_image_circle(
+            xs.mean() + 0.5, ys.mean() + 0.5, np.sqrt(t.ball_mask.sum() / np.pi), t.intrinsics, radius_m=0.05
+        )
+        assert ball.distance_m / ball.radius_m == pytest.approx(d_over_r, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ([], "needs --calib"),
+        (["--ball", "1,2"], "is not cx,cy,r"),
+        (["--ball", "5,5,0", "--intrinsics", "9,9,5,5"], "must be positive"),
+    ],
+)
+def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
+    import numpy as np
+
+    from station.imageio import write_image
+
+    write_image(tmp_path / "p.exr", np.ones((10, 10, 3), np.float32))
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "station",
+            "unwrap",
+            str(tmp_path / "p.exr"),
+            "--out",
+            str(tmp_path / "e.exr"),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+    )
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "e.exr").exists()
