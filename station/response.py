@@ -504,8 +504,8 @@ def recover_response(
         for c in range(3)
     ]
     tables, monotonic, ranges = [], [], []
-    for fit in fits:
-        table, was_monotonic, span = _complete(fit.log_exposure, max_code, blacks[len(tables)])
+    for fit, black in zip(fits, blacks, strict=True):
+        table, was_monotonic, span = _complete(fit.log_exposure, max_code, black)
         tables.append(table)
         monotonic.append(was_monotonic)
         ranges.append(span)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -20,3 +22,10 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared real data not present at {SHARED_DATA}")
     return SHARED_DATA
+
+
+def run_station(argv: list[str], cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """``python -m station ARGV`` in a fresh process, as a user runs it; output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "station", *argv], capture_output=True, text=True, cwd=cwd, check=False
+    )

@@ -1,8 +1,6 @@
 """station calibrate and station merge, end to end."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import OpenImageIO as oiio
@@ -13,6 +11,8 @@ from station.calibrate import estimate_noise, measure_latency
 from station.calibration import Calibration
 from station.cli import main
 from station.imageio import read_image
+
+from .conftest import run_station
 
 FAKE = "fake://mirrorball?width=200&height=200&env_height=128&supersample=2&latency=2"
 
@@ -116,9 +116,7 @@ def test_merge_linear_needs_no_calibration(tmp_path):
     ],
 )
 def test_calibrate_and_merge_refuse_bad_input_in_one_sentence(argv, message, tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "station", *argv], capture_output=True, text=True, cwd=tmp_path, check=False
-    )
+    done = run_station(argv, tmp_path)
     assert done.returncode == 2, done.stderr
     lines = [line for line in done.stderr.strip().splitlines() if line.startswith("station:")]
     assert len(lines) == 1 and message in lines[0], done.stderr

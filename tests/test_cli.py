@@ -1,8 +1,6 @@
 """The station command end to end: help, the loop on fakes, the demo, and one-sentence errors."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -10,17 +8,14 @@ import pytest
 from station.cli import main
 from station.imageio import read_image
 
-from .conftest import DEMO_FIXTURE, ROOT, SMALL_CAMERA, SMALL_SUBJECT
+from .conftest import DEMO_FIXTURE, SMALL_CAMERA, SMALL_SUBJECT, run_station
 
 NULL_WALL = ["--wall", "null:"]
 
 
 def test_help_works_as_a_module_and_a_script():
-    for command in (
-        [sys.executable, "-m", "station", "--help"],
-        [sys.executable, "-m", "station", "run", "-h"],
-    ):
-        done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, check=False)
+    for argv in (["--help"], ["run", "-h"]):
+        done = run_station(argv)
         assert done.returncode == 0
         assert "station" in done.stdout
 
@@ -139,9 +134,7 @@ def _corrupt_copy(tmp_path):
     ],
 )
 def test_bad_input_is_one_sentence_and_exit_code_2(argv, message, tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "station", *argv], capture_output=True, text=True, cwd=tmp_path, check=False
-    )
+    done = run_station(argv, tmp_path)
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr
     lines = [line for line in done.stderr.strip().splitlines() if not line.startswith("OpenCL:")]
@@ -152,13 +145,7 @@ def test_bad_input_is_one_sentence_and_exit_code_2(argv, message, tmp_path):
 def test_a_corrupt_fixture_is_named_and_nothing_half_written(tmp_path):
     fixture = _corrupt_copy(tmp_path)
     out = tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "station", "demo", "--fixture", str(fixture), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=False,
-    )
+    done = run_station(["demo", "--fixture", str(fixture), "--out", str(out)])
     assert done.returncode == 2
     assert "000001_depth.exr" in done.stderr and "Traceback" not in done.stderr
     assert not (out / "summary.json").exists() and not (out / "contact_sheet.png").exists()
@@ -206,23 +193,7 @@ def test_lights_command_refuses_bad_input(tmp_path, extra, message):
         from station.imageio import write_image
 
         write_image(env, load_environment("panels", 16))
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "station",
-            "lights",
-            "--env",
-            str(env),
-            "--out",
-            str(tmp_path / "l.json"),
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=False,
-    )
+    done = run_station(["lights", "--env", str(env), "--out", str(tmp_path / "l.json"), *extra])
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "l.json").exists()
 
@@ -307,21 +278,6 @@ def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
     from station.imageio import write_image
 
     write_image(tmp_path / "p.exr", np.ones((10, 10, 3), np.float32))
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "station",
-            "unwrap",
-            str(tmp_path / "p.exr"),
-            "--out",
-            str(tmp_path / "e.exr"),
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=False,
-    )
+    done = run_station(["unwrap", str(tmp_path / "p.exr"), "--out", str(tmp_path / "e.exr"), *extra])
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "e.exr").exists()
