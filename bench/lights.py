@@ -6,6 +6,7 @@ Maps: the 8 real probes of ``../shared/data/probes`` (when present, resized to 3
 with area averaging) and the procedural ``sky`` (sun 1e4×) and ``panels``. Error: nRMSE
 of the irradiance at 2000 random normals against the exact all-pixel float64 integral,
 median over maps. Time: median over repeats and maps of one sampler call (numpy, this CPU).
+The last row is SH9 irradiance (nine coefficients, no lights) on the same maps and normals.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from drivers.environments import load_environment
 from station.envmap import latlong_directions, latlong_solid_angles
+from station.sh9 import sh9_coefficients, sh9_irradiance
 from station.stages.lights import SAMPLERS, LightSet, irradiance
 
 PROBES = Path(__file__).resolve().parents[2] / "shared" / "data" / "probes"
@@ -61,6 +63,16 @@ def main() -> None:
                 errors.append(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
             cells.append(f"{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
         print(f"{sampler_name:14s}" + "".join(f"{c:>18s}" for c in cells))
+    errors, times = [], []
+    for name, env in maps.items():
+        for _ in range(repeats):
+            start = time.perf_counter()
+            coefficients = sh9_coefficients(env, solid)
+            times.append((time.perf_counter() - start) * 1e3)
+        reference = references[name]
+        estimate = sh9_irradiance(coefficients, normals)
+        errors.append(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+    print(f"{'SH9 (9 coeff.)':14s}{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
 
 
 if __name__ == "__main__":
