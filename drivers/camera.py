@@ -15,7 +15,7 @@ from fractions import Fraction
 
 from station.calibration import Calibration
 from station.errors import StaleFrameError, StationError
-from station.frames import Bracket, Frame, SubjectFrame, check_exposures
+from station.frames import Bracket, Frame, Intrinsics, SubjectFrame, check_exposures
 
 __all__ = ["Camera", "DepthSource", "parse_seconds"]
 
@@ -55,6 +55,10 @@ class Camera(ABC):
 
     def factory_calibration(self) -> Calibration | None:
         """A calibration the source itself knows (a fake's truth, a fixture's calib.json), if any."""
+        return None
+
+    def nominal_intrinsics(self) -> Intrinsics | None:
+        """The lens's pinhole model from its data sheet or a recording, if the source knows it."""
         return None
 
     @abstractmethod

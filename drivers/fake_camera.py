@@ -107,6 +107,7 @@ class FakeMirrorBallCamera(Camera):
         read_noise: float = 4.0,
         env_height: int = 256,
         supersample: int = 3,
+        reflectance: float = 1.0,
         response: FilmicResponse | None = None,
         source_id: str = "fake-mirrorball",
     ) -> None:
@@ -122,6 +123,8 @@ class FakeMirrorBallCamera(Camera):
                 raise StationError(f"{name}={value} must be positive and finite")
         if not (np.isfinite(read_noise) and read_noise >= 0 and np.isfinite(sun) and sun >= 0):
             raise StationError(f"read_noise={read_noise} and sun={sun} must be finite and not negative")
+        if not 0 < reflectance <= 1:
+            raise StationError(f"reflectance={reflectance} must lie in (0, 1]")
         if latency < 0:
             raise StationError(f"latency={latency} frames must not be negative")
         if not distance_m > radius_m > 0:
@@ -133,7 +136,7 @@ class FakeMirrorBallCamera(Camera):
         towards = np.array([offset_x_px / focal_px, -offset_y_px / focal_px, -1.0])
         ball = BallGeometry(tuple(distance_m * towards / np.linalg.norm(towards)), radius_m)
         environment = load_environment(env, env_height, sun)
-        radiance, ball_mask = _render(environment, intrinsics, ball, supersample)
+        radiance, ball_mask = _render(environment, intrinsics, ball, supersample, reflectance)
         self.truth = MirrorBallTruth(
             radiance=radiance,
             ball_mask=ball_mask,
@@ -169,6 +172,9 @@ class FakeMirrorBallCamera(Camera):
             method="truth",
             camera_id=self.source_id,
         )
+
+    def nominal_intrinsics(self) -> Intrinsics:
+        return self.truth.intrinsics
 
     def default_exposures(self) -> tuple[float, ...]:
         """Five exposures three stops apart, 1/30 s down to about 8 µs."""
@@ -219,9 +225,13 @@ class FakeMirrorBallCamera(Camera):
 
 
 def _render(
-    environment: np.ndarray, intrinsics: Intrinsics, ball: BallGeometry, supersample: int
+    environment: np.ndarray, intrinsics: Intrinsics, ball: BallGeometry, supersample: int, reflectance: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Radiance per pixel, averaged over supersample² rays, and the mask of pixels on the ball."""
+    """Radiance per pixel, averaged over supersample² rays, and the mask of pixels on the ball.
+
+    The ball returns ``reflectance`` of the light (a real chrome ball about 0.6); with 1 its
+    outline is only a kink in the image, since its rim reflects what lies just behind it.
+    """
     n = supersample
     offsets = (np.arange(n) + 0.5) / n - 0.5
     total = np.zeros((intrinsics.height, intrinsics.width, 3))
@@ -237,6 +247,6 @@ def _render(
                 intrinsics.height,
             )
             directions, hit = reflect_view_rays(shifted.view_rays(), ball)
-            total += sample_latlong(environment, directions)
+            total += sample_latlong(environment, directions) * np.where(hit, reflectance, 1.0)[..., None]
             hits += hit
     return (total / n**2).astype(np.float32), hits == n**2

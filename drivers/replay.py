@@ -15,7 +15,7 @@ from drivers.camera import Camera, DepthSource
 from drivers.fixture import CALIBRATION_FILE, Fixture
 from station.calibration import Calibration
 from station.errors import EndOfStream, StationError
-from station.frames import Bracket, Frame, SubjectFrame
+from station.frames import Bracket, Frame, Intrinsics, SubjectFrame
 
 __all__ = ["ReplayCamera", "ReplaySubject"]
 
@@ -67,6 +67,10 @@ class ReplayCamera(Camera):
         """The fixture's ``calib.json``, when the recording kept one."""
         path = self.fixture.path / CALIBRATION_FILE
         return Calibration.load(path) if path.is_file() else None
+
+    def nominal_intrinsics(self) -> Intrinsics | None:
+        calibration = self.factory_calibration()
+        return None if calibration is None else calibration.intrinsics
 
     def default_exposures(self) -> tuple[float, ...]:
         k = self._cursor.index % max(len(self._cursor.timestamps), 1)

@@ -5,7 +5,9 @@ show the old exposure after a change) and two brackets at the same exposures giv
 photon-transfer estimate of the noise (full well and read noise); then a bracket sweep
 is captured (or loaded, for ``files://`` and ``replay://``), the inverse response is
 fitted with the chosen method, the channels are balanced (grey patch or camera), and
-``calib.json`` is written together with a PNG plot of the curves.
+``calib.json`` is written together with a PNG plot of the curves. Where the lens's
+intrinsics are known, the ball's outline is fitted on the merged HDR probe (or given by
+hand) and its geometry stored too, so the loop can unwrap without a measured distance.
 """
 
 from __future__ import annotations
@@ -18,14 +20,17 @@ import cv2
 import numpy as np
 
 from drivers.camera import Camera
+from station.ballfit import find_ball
 from station.calibration import Calibration, InverseResponse, NoiseModel
 from station.errors import StationError
-from station.frames import Bracket, check_exposures
+from station.frames import Bracket, Intrinsics, check_exposures
 from station.imageio import write_image
+from station.mirrorball import BallGeometry
 from station.progress import Progress
 from station.response import ResponseFit, cross_exposure_consistency, recover_response
+from station.stages.merge import merge_reference
 
-__all__ = ["calibrate", "estimate_noise", "measure_latency", "plot_curves"]
+__all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
 
 
 def measure_latency(
@@ -129,10 +134,17 @@ def calibrate(
     method: str = "debevec",
     grey: tuple[int, int, int, int] | None = None,
     exposures_s: Sequence[float] | None = None,
+    lens: tuple[float, float, float, float] | None = None,
+    ball_circle: tuple[float, float, float] | None = None,
 ) -> tuple[Calibration, ResponseFit, tuple[float, float, float]]:
-    """Run the whole on-site calibration and write ``out`` and its plot; returns what was written."""
+    """Run the whole on-site calibration and write ``out`` and its plot; returns what was written.
+
+    ``lens`` (fx, fy, cx, cy in pixels) defaults to the camera's nominal intrinsics;
+    ``ball_circle`` (cx, cy, r in pixels) overrides the outline fit.
+    """
     live = camera.live
-    with Progress(5 if live else 3, "calibrate") as bar:
+    intrinsics = camera.nominal_intrinsics()
+    with Progress((5 if live else 3) + (lens is not None or intrinsics is not None), "calibrate") as bar:
         latency = None
         sweep = tuple(
             sorted(check_exposures(camera.default_exposures() if exposures_s is None else exposures_s))
@@ -155,8 +167,17 @@ def calibrate(
             bar.step(f"noise: full well {noise.full_well_e:.0f} e-, read {noise.read_noise_e:.1f} e-")
         consistency = cross_exposure_consistency(bracket, fit.response)
         quality = {**fit.quality(), "cross_exposure_rms_stops": [round(v, 5) for v in consistency]}
+        ball = None
+        if lens is not None:
+            height, width = bracket.frames[0].pixels.shape[:2]
+            intrinsics = Intrinsics(*lens, width, height)
+        if intrinsics is not None:
+            ball, quality["ball"] = locate_ball(bracket, fit, noise, intrinsics, ball_circle)
+            bar.step(f"ball at d/R = {quality['ball']['d_over_r']:.4g}")
         calibration = Calibration(
             response=fit.response,
+            ball=ball,
+            intrinsics=intrinsics if ball else None,
             noise=noise,
             method=method,
             quality=quality,
@@ -169,3 +190,28 @@ def calibrate(
         plot_curves(Path(out).with_suffix(".png"), fit)
         bar.step(f"wrote {out}")
     return calibration, fit, consistency
+
+
+def locate_ball(
+    bracket: Bracket,
+    fit: ResponseFit,
+    noise: NoiseModel,
+    intrinsics: Intrinsics,
+    circle: tuple[float, float, float] | None = None,
+) -> tuple[BallGeometry, dict]:
+    """The ball's geometry from its outline in the merged probe, or from a given circle, and a
+    record of how it was found for ``calib.json``'s quality section."""
+    height, width = bracket.frames[0].pixels.shape[:2]
+    if (intrinsics.width, intrinsics.height) != (width, height):
+        raise StationError(
+            f"the intrinsics are for {intrinsics.width}×{intrinsics.height} "
+            f"but the camera gives {width}×{height}"
+        )
+    if circle is not None:
+        ball = BallGeometry.from_image_circle(*circle, intrinsics)
+        record = {"how": "given", "centre_px": list(circle[:2]), "radius_px": circle[2]}
+    else:
+        outline = find_ball(merge_reference(bracket, fit.response, noise).radiance)
+        ball = outline.geometry(intrinsics)
+        record = {"how": "fitted", **outline.to_dict()}
+    return ball, {**record, "d_over_r": round(ball.distance_m / ball.radius_m, 5)}

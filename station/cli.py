@@ -91,6 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--method", default="debevec", help="debevec (default), mitsunaga or robertson")
     cal.add_argument("--grey", type=_region, help="neutral patch x,y,w,h in pixels, for white balance")
     cal.add_argument("--exposures", type=_exposures, help="sweep times, e.g. 1/1000,1/250,1/60")
+    cal.add_argument("--intrinsics", type=_numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
+    cal.add_argument("--ball", type=_numbers(3, "cx,cy,r"), help="ball outline by hand: cx,cy,r in pixels")
+
+    bal = sub.add_parser("ball", help="fit the mirror ball's outline in a probe image and derive d/R")
+    bal.add_argument("image", help="probe image: EXR/HDR radiance or an 8/16-bit photo")
+    bal.add_argument("--intrinsics", type=_numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
+    bal.add_argument("--out", help="ball.json to write")
 
     mer = sub.add_parser("merge", help="merge one bracket into linear HDR radiance (EXR)")
     mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
@@ -326,8 +333,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.method not in RESPONSE_METHODS:
         raise StationError(f"--method {args.method!r} is not one of {', '.join(RESPONSE_METHODS)}")
     with open_camera(args.camera) as camera:
+        if args.ball and not args.intrinsics and camera.nominal_intrinsics() is None:
+            raise StationError("--ball needs --intrinsics: this camera does not know its lens")
         calibration, fit, consistency = calibrate(
-            camera, args.out, method=args.method, grey=args.grey, exposures_s=args.exposures
+            camera,
+            args.out,
+            method=args.method,
+            grey=args.grey,
+            exposures_s=args.exposures,
+            lens=args.intrinsics,
+            ball_circle=args.ball,
         )
     print(f"calibrated {calibration.camera_id} with {fit.method} from {fit.samples} samples:")
     for c, name in enumerate("RGB"):
@@ -339,7 +354,48 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         )
     latency = "not measured" if calibration.latency_frames is None else f"{calibration.latency_frames} frames"
     print(f"  white balance: {fit.white}; exposure latency: {latency}")
+    ball = calibration.quality.get("ball")
+    if ball:
+        print(
+            f"  ball ({ball['how']}): centre {ball['centre_px']} px, "
+            f"radius {ball['radius_px']} px, d/R {ball['d_over_r']}"
+        )
+    else:
+        print("  ball: not located (give --intrinsics to store its geometry)")
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.png')}")
+    return 0
+
+
+def cmd_ball(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from station.ballfit import find_ball
+    from station.frames import Intrinsics
+    from station.imageio import read_image
+
+    pixels = read_image(args.image)[..., :3]
+    outline = find_ball(pixels)
+    (cx, cy), (a, b) = outline.centre_px, outline.axes_px
+    result = {"image": str(args.image), **outline.to_dict()}
+    print(
+        f"ball outline in {args.image}: centre ({cx:.2f}, {cy:.2f}) px, radius {outline.radius_px:.2f} px "
+        f"(ellipse {a:.2f} × {b:.2f} px at {outline.angle_deg:.1f}°), edge rms {outline.rms_px:.3f} px "
+        f"over {outline.coverage:.0%} of the rim"
+    )
+    if args.intrinsics:
+        height, width = pixels.shape[:2]
+        intrinsics = Intrinsics(*args.intrinsics, width, height)
+        ball = outline.geometry(intrinsics)
+        alpha = np.degrees(ball.blind_cone_half_angle_rad)
+        result.update(
+            intrinsics=intrinsics.to_dict(), d_over_r=ball.distance_m / ball.radius_m, ball=ball.to_dict()
+        )
+        print(f"  silhouette half-angle {alpha:.4f}°, so d/R = {result['d_over_r']:.4f} (sin α = R/d)")
+    else:
+        print("  give --intrinsics fx,fy,cx,cy for d/R")
+    if args.out:
+        _write_json(args.out, result)
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -460,6 +516,7 @@ COMMANDS = {
     "demo": cmd_demo,
     "calibrate": cmd_calibrate,
     "merge": cmd_merge,
+    "ball": cmd_ball,
     "lights": cmd_lights,
     "unwrap": cmd_unwrap,
 }

@@ -80,6 +80,39 @@ class BallGeometry:
         distance = radius_m / np.sin(alpha)
         return cls(tuple(distance * centre_ray), radius_m)  # type: ignore[arg-type]
 
+    @classmethod
+    def from_silhouette(
+        cls, edge_px: np.ndarray, intrinsics: Intrinsics, radius_m: float = 1.0
+    ) -> BallGeometry:
+        """The ball whose silhouette passes through the outline points (M, 2), on or off axis.
+
+        Every ray r through the outline makes the angle α with the axis a: r · a = cos α.
+        With w = a / cos α that is r · w = 1, linear in w, so least squares gives the cone
+        and then d = R / sin α. Exact for any position in the image (the outline is an
+        ellipse off axis).
+        """
+        points = np.asarray(edge_px, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:
+            raise StationError("the ball's outline needs at least three edge points")
+        rays = np.stack([_pixel_ray(x, y, intrinsics) for x, y in points])
+        w, *_ = np.linalg.lstsq(rays, np.ones(len(rays)), rcond=None)
+        cos_alpha = 1.0 / float(np.linalg.norm(w))
+        if not 0 < cos_alpha < 1:
+            raise StationError("the outline does not fit a ball in front of this camera")
+        axis = w * cos_alpha
+        distance = radius_m / np.sqrt(1.0 - cos_alpha**2)
+        return cls(tuple(distance * axis), radius_m)  # type: ignore[arg-type]
+
+    def outline_px(self, intrinsics: Intrinsics, count: int = 360) -> np.ndarray:
+        """Points (count, 2) on the ball's outline in the image: its silhouette cone projected."""
+        a = self.axis
+        u = _any_perpendicular(a)
+        v = np.cross(a, u)
+        t = np.arange(count) * (2 * np.pi / count)
+        alpha = self.blind_cone_half_angle_rad
+        rays = np.cos(alpha) * a + np.sin(alpha) * (np.cos(t)[:, None] * u + np.sin(t)[:, None] * v)
+        return intrinsics.project(rays)
+
     def to_dict(self) -> dict:
         return {"centre_m": list(self.centre_m), "radius_m": self.radius_m}
 
