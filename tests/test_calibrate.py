@@ -55,7 +55,12 @@ def test_calibrate_a_live_fake_writes_everything(tmp_path, capsys):
     assert (
         data["method"] == "debevec" and data["latency_frames"] == 2 and data["camera_id"] == "fake-mirrorball"
     )
-    assert data["date"] and len(data["quality"]["residual_stops"]) == 3 and data["ball"] is None
+    assert data["date"] and len(data["quality"]["residual_stops"]) == 3
+    # The fake knows its lens, so the ball is located on the merged probe: d/R = 0.5 m / 0.05 m.
+    assert data["quality"]["ball"]["how"] == "fitted" and data["quality"]["ball"][
+        "d_over_r"
+    ] == pytest.approx(10, rel=0.01)
+    assert Calibration.load(out).ball is not None
     assert data["noise"]["full_well_e"] > 1000
     assert read_image(tmp_path / "calib.png").shape[2] == 3
     printed = capsys.readouterr().out
