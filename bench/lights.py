@@ -21,8 +21,9 @@ import numpy as np
 
 from drivers.environments import load_environment
 from station.envmap import latlong_directions, latlong_solid_angles
+from station.lightset import LightSet, irradiance
 from station.sh9 import sh9_coefficients, sh9_irradiance
-from station.stages.lights import SAMPLERS, LightSet, irradiance
+from station.stages.lights import SAMPLERS
 
 PROBES = Path(__file__).resolve().parents[2] / "shared" / "data" / "probes"
 COUNTS = (16, 32, 64, 128, 256)

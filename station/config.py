@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from station.errors import StationError
+from station.material import Material
 from station.pipeline import PipelineSettings
-from station.stages.relight import Material
 
 __all__ = ["SCHEMA", "load_config", "pipeline_settings"]
 

@@ -17,10 +17,12 @@ import numpy as np
 from station.calibration import Calibration
 from station.errors import StationError
 from station.frames import Bracket, SubjectFrame
-from station.stages.lights import LightSet, LightsStage
+from station.lightset import LightSet
+from station.material import Material
+from station.stages.lights import LightsStage
 from station.stages.merge import HdrImage, MergeStage
 from station.stages.normals import NormalMap, NormalsStage
-from station.stages.relight import Material, RelightStage, RelitFrame
+from station.stages.relight import RelightStage, RelitFrame
 from station.stages.unwrap import EnvironmentMap, UnwrapStage
 
 __all__ = ["Lighting", "Pipeline", "PipelineSettings", "StageTimes"]

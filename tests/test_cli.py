@@ -154,7 +154,7 @@ def test_a_corrupt_fixture_is_named_and_nothing_half_written(tmp_path):
 def test_lights_command_writes_a_light_set(tmp_path, capsys):
     from drivers.environments import load_environment
     from station.imageio import write_image
-    from station.stages.lights import LightSet
+    from station.lightset import LightSet
 
     write_image(tmp_path / "env.exr", load_environment("sky", 64))
     out = tmp_path / "lights.json"

@@ -13,8 +13,9 @@ import pytest
 
 from drivers.environments import load_environment
 from station.envmap import latlong_directions, latlong_solid_angles
+from station.lightset import LightSet, irradiance
 from station.sampling import latlong_grid, median_cut, rings, variance_min
-from station.stages.lights import SAMPLERS, LightSet, irradiance
+from station.stages.lights import SAMPLERS
 
 from .conftest import SHARED_DATA
 

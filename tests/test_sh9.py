@@ -4,8 +4,8 @@ import numpy as np
 
 from drivers.environments import load_environment
 from station.envmap import latlong_directions, latlong_solid_angles
+from station.lightset import LightSet, irradiance
 from station.sh9 import sh9_coefficients, sh9_irradiance
-from station.stages.lights import LightSet, irradiance
 
 SOLID = latlong_solid_angles(360, 180)
 NORMALS = np.random.default_rng(1).normal(size=(500, 3))

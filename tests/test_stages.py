@@ -8,10 +8,12 @@ from drivers.fake_subject import FakeSubject
 from station.envmap import latlong_directions, latlong_solid_angles, sample_latlong
 from station.errors import StationError
 from station.frames import Intrinsics, SubjectFrame
-from station.stages.lights import LightSet, LightsStage, irradiance
+from station.lightset import LightSet, irradiance
+from station.material import Material
+from station.stages.lights import LightsStage
 from station.stages.merge import HdrImage, MergeStage
 from station.stages.normals import NormalsStage
-from station.stages.relight import Material, RelightStage
+from station.stages.relight import RelightStage
 from station.stages.unwrap import EnvironmentMap, UnwrapStage
 from station.tonemap import MID_GREY, auto_exposure, tonemap_srgb8
 

@@ -6,10 +6,11 @@ import pytest
 from drivers.fake_camera import FakeMirrorBallCamera
 from station.errors import StationError
 from station.frames import Bracket, Frame, Intrinsics, SubjectFrame
-from station.stages.lights import LightSet
+from station.lightset import LightSet
+from station.material import Material
 from station.stages.merge import HdrImage, MergeStage
 from station.stages.normals import NormalsStage
-from station.stages.relight import Material, RelightStage
+from station.stages.relight import RelightStage
 from station.stages.unwrap import UnwrapStage
 
 SMALL = {"width": 64, "height": 64, "env_height": 32, "supersample": 1}
