@@ -1,12 +1,15 @@
-"""Light sampling: diffuse irradiance error against run time, every sampler × N.
+"""Light sampling: diffuse irradiance error against run time, every sampler × N, and culling.
 
     .venv/bin/python bench/lights.py [--repeats 5]
 
-Maps: the 8 real probes of ``../shared/data/probes`` (when present, resized to 360×180
-with area averaging) and the procedural ``sky`` (sun 1e4×) and ``panels``. Error: nRMSE
-of the irradiance at 2000 random normals against the exact all-pixel float64 integral,
-median over maps. Time: median over repeats and maps of one sampler call (numpy, this CPU).
-The last row is SH9 irradiance (nine coefficients, no lights) on the same maps and normals.
+Maps: :func:`station.accuracy.evaluation_maps` at 360×180 (the 8 real probes when
+``../shared/data`` is there, and the procedural sky and panels). Error: nRMSE of the
+irradiance at 2000 random normals against the exact all-pixel float64 integral, median
+over maps. Time: median over repeats and maps of one sampler call (numpy, this CPU),
+beside the exact all-pixel integral's time for the same 2000 normals (the reference).
+Then SH9 (nine coefficients, no lights), and culling for three materials: lights kept of
+128 median-cut and lat-long lights, and the irradiance error with the dropped power in
+the ambient term.
 """
 
 from __future__ import annotations
@@ -14,66 +17,78 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
-import cv2
 import numpy as np
 
-from drivers.environments import load_environment
-from station.envmap import latlong_directions, latlong_solid_angles
+from station.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
+from station.culling import cull_lights
+from station.envmap import latlong_solid_angles
 from station.lightset import LightSet, irradiance
+from station.material import Material
 from station.sh9 import sh9_coefficients, sh9_irradiance
 from station.stages.lights import SAMPLERS
 
-PROBES = Path(__file__).resolve().parents[2] / "shared" / "data" / "probes"
 COUNTS = (16, 32, 64, 128, 256)
+MATERIALS = {
+    "matte kd=1/π ks=0": Material(ks=0.0),
+    "plastic ks=0.05 n=20": Material(ks=0.05, shininess=20),
+    "glossy ks=0.5 n=200": Material(ks=0.5, shininess=200),
+}
+
+
+def _median_ms(work, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     repeats = parser.parse_args().repeats
-    maps = {"sky": load_environment("sky", 180), "panels": load_environment("panels", 180)}
-    for path in sorted(PROBES.glob("*.exr")):
-        maps[path.stem] = cv2.resize(
-            load_environment(f"file:{path}"), (360, 180), interpolation=cv2.INTER_AREA
-        )
+    maps = evaluation_maps(180)
     solid = latlong_solid_angles(360, 180)
-    normals = np.random.default_rng(0).normal(size=(2000, 3))
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    directions = latlong_directions(360, 180).reshape(-1, 3)
-    references = {}
-    for name, env in maps.items():
-        every = LightSet(
-            directions, (env.astype(np.float64) * solid[..., None]).reshape(-1, 3), solid.reshape(-1)
-        )
-        references[name] = np.concatenate([irradiance(every, chunk) for chunk in np.array_split(normals, 10)])
+    normals = unit_vectors(2000)
+    start = time.perf_counter()
+    references = {name: exact_irradiance(env, normals) for name, env in maps.items()}
+    reference_ms = (time.perf_counter() - start) * 1e3 / len(maps)
     print(f"{len(maps)} maps ({', '.join(maps)}); nRMSE of irradiance, median over maps / ms per call")
+    print(f"exact all-pixel float64 reference: {reference_ms:.0f} ms per map for 2000 normals")
     print(f"{'sampler':14s}" + "".join(f"{n:>18d}" for n in COUNTS))
     for sampler_name, sampler in SAMPLERS.items():
         cells = []
         for count in COUNTS:
             errors, times = [], []
             for name, env in maps.items():
-                for _ in range(repeats):
-                    start = time.perf_counter()
-                    regions = sampler(env, solid, count)
-                    times.append((time.perf_counter() - start) * 1e3)
-                estimate = irradiance(LightSet(*regions), normals)
-                reference = references[name]
-                errors.append(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+                times.append(_median_ms(lambda f=sampler, env=env, n=count: f(env, solid, n), repeats))
+                estimate = irradiance(LightSet(*sampler(env, solid, count)), normals)
+                errors.append(nrmse(estimate, references[name]))
             cells.append(f"{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
         print(f"{sampler_name:14s}" + "".join(f"{c:>18s}" for c in cells))
     errors, times = [], []
     for name, env in maps.items():
-        for _ in range(repeats):
-            start = time.perf_counter()
-            coefficients = sh9_coefficients(env, solid)
-            times.append((time.perf_counter() - start) * 1e3)
-        reference = references[name]
-        estimate = sh9_irradiance(coefficients, normals)
-        errors.append(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+        times.append(_median_ms(lambda env=env: sh9_coefficients(env, solid), repeats))
+        errors.append(nrmse(sh9_irradiance(sh9_coefficients(env, solid), normals), references[name]))
     print(f"{'SH9 (9 coeff.)':14s}{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
+    print(
+        "\nculling at threshold 1% (point-light specular): lights kept of 128, "
+        "irradiance nRMSE, median over maps"
+    )
+    for method in ("median-cut", "latlong"):
+        for label, material in MATERIALS.items():
+            kept, errors = [], []
+            for name, env in maps.items():
+                lights = LightSet(*SAMPLERS[method](env, solid, 128))
+                culled = cull_lights(lights, material, 0.01, point_specular=True)
+                kept.append(culled.count / lights.count)
+                errors.append(nrmse(irradiance(culled, normals), references[name]))
+            print(
+                f"  {method:11s} {label:22s} kept {100 * np.median(kept):5.1f}% "
+                f"(min {100 * min(kept):5.1f}%), error {100 * np.median(errors):5.2f}%"
+            )
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ Sections and keys (every key optional)::
     [run]      camera, subject (URIs), wall (list of wall URIs), frames, calib (path),
                exposures_s (list of seconds), lighting_every
     [envmap]   width, height
-    [lights]   method, count
+    [lights]   method, count, cull_threshold, diffuse (lights|sh9),
+               specular (prefiltered|lights), reuse_threshold
     [normals]  method, edge_threshold
     [material] ka, kd, ks, shininess, attenuation_k
 
@@ -35,7 +36,14 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
         "lighting_every": int,
     },
     "envmap": {"width": int, "height": int},
-    "lights": {"method": str, "count": int},
+    "lights": {
+        "method": str,
+        "count": int,
+        "cull_threshold": (int, float),
+        "diffuse": str,
+        "specular": str,
+        "reuse_threshold": (int, float),
+    },
     "normals": {"method": str, "edge_threshold": (int, float)},
     "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
 }
@@ -80,6 +88,10 @@ def pipeline_settings(config: dict[str, dict[str, Any]]) -> PipelineSettings:
         env_height=env.get("height", defaults.env_height),
         light_method=lights.get("method", defaults.light_method),
         light_count=lights.get("count", defaults.light_count),
+        cull_threshold=float(lights.get("cull_threshold", defaults.cull_threshold)),
+        diffuse=lights.get("diffuse", defaults.diffuse),
+        specular=lights.get("specular", defaults.specular),
+        reuse_threshold=float(lights.get("reuse_threshold", defaults.reuse_threshold)),
         normal_method=normals.get("method", defaults.normal_method),
         edge_threshold=float(normals.get("edge_threshold", defaults.edge_threshold)),
         material=Material(**{k: float(v) for k, v in config["material"].items()}),

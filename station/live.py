@@ -42,6 +42,8 @@ class LastFrame:
 class RunResult:
     frames: int = 0
     lighting_updates: int = 0
+    lighting_reused: int = 0
+    """Of the updates, those whose probe had not changed enough to resample the lights."""
     elapsed_s: float = 0.0
     stage_ms: dict[str, float] = field(default_factory=dict)
     exposure: float | None = None
@@ -60,6 +62,10 @@ class RunResult:
             "lighting_updates": self.lighting_updates,
             "stage_ms": {name: round(ms, 3) for name, ms in self.stage_ms.items()},
             "lights": self.last.lighting.lights.count if self.last else 0,
+            "lights_sampled": (self.last.lighting.lights.sampled or self.last.lighting.lights.count)
+            if self.last
+            else 0,
+            "lighting_reused": self.lighting_reused,
             "tonemap_exposure": self.exposure,
             "interrupted": self.interrupted,
         }
@@ -94,6 +100,7 @@ def run_loop(
                     bracket = times.run("capture", lambda: camera.capture_bracket(exposures_s))
                     lighting = pipeline.light(bracket)
                     result.lighting_updates += 1
+                    result.lighting_reused += lighting.reused
                 except EndOfStream:
                     camera_open = False
             if lighting is None:

@@ -1,7 +1,12 @@
 """The stages wired in one direction, with per-stage timing.
 
-Lighting: Bracket → merge → unwrap → lights. Subject: SubjectFrame → normals → relight.
-The pipeline holds no frame state; the loop decides when lighting is refreshed.
+Lighting: Bracket → merge → unwrap → lights (culled for the material, with SH9 when the
+diffuse path wants it) → prefiltered specular map. Subject: SubjectFrame → normals → relight.
+
+Temporal reuse: when the new environment differs from the one the current lights and
+specular map came from by less than ``reuse_threshold`` (:func:`probe_change`), those are
+kept and only the HDR probe is new. The comparison is always against the map the lights
+were made from, so a slow drift still adds up to a refresh.
 """
 
 from __future__ import annotations
@@ -9,9 +14,10 @@ from __future__ import annotations
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TypeVar
 
+import cv2
 import numpy as np
 
 from station.calibration import Calibration
@@ -19,13 +25,15 @@ from station.errors import StationError
 from station.frames import Bracket, SubjectFrame
 from station.lightset import LightSet
 from station.material import Material
+from station.sampling import LUMINANCE
+from station.specular import PhongPrefilter, SpecularMap
 from station.stages.lights import LightsStage
 from station.stages.merge import HdrImage, MergeStage
 from station.stages.normals import NormalMap, NormalsStage
 from station.stages.relight import RelightStage, RelitFrame
 from station.stages.unwrap import EnvironmentMap, UnwrapStage
 
-__all__ = ["Lighting", "Pipeline", "PipelineSettings", "StageTimes"]
+__all__ = ["SPECULAR_PATHS", "Lighting", "Pipeline", "PipelineSettings", "StageTimes", "probe_change"]
 
 T = TypeVar("T")
 
@@ -40,18 +48,45 @@ class PipelineSettings:
     env_height: int = 180
     light_method: str = "latlong"
     light_count: int = 144
+    cull_threshold: float = 0.01
+    diffuse: str = "lights"
+    specular: str = "prefiltered"
+    reuse_threshold: float = 0.01
     normal_method: str = "central4"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
 
 
+SPECULAR_PATHS = ("prefiltered", "lights")
+
+
 @dataclass(frozen=True)
 class Lighting:
-    """One bracket's products: the HDR probe, the environment map and the lights."""
+    """One bracket's products: the HDR probe, the environment map, the lights and, on the
+    prefiltered specular path, the specular map; ``reused`` when the last ones were kept."""
 
     hdr: HdrImage
     env: EnvironmentMap
     lights: LightSet
+    specular: SpecularMap | None = None
+    reused: bool = False
+
+
+def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 4) -> float:
+    """Relative L1 change of luminous power between two maps, on blocks of ``block``² texels.
+
+    Blocks average the camera's noise away (per-texel noise alone reads as a change of a few
+    percent) while a sun that moves by a block still counts in full.
+    """
+    height, width = new.solid_angle_sr.shape
+    size = (width // block, height // block)
+
+    def power(env: EnvironmentMap) -> np.ndarray:
+        lum = (env.radiance.astype(np.float64) @ LUMINANCE) * env.solid_angle_sr
+        return cv2.resize(lum, size, interpolation=cv2.INTER_AREA)
+
+    a, b = power(new), power(old)
+    return float(np.abs(a - b).sum() / max(b.sum(), 1e-300))
 
 
 class StageTimes:
@@ -86,18 +121,43 @@ class Pipeline:
             )
         self.merge = MergeStage(calibration.response, calibration.noise, s.merge_weighting, s.merge_backend)
         self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.env_width, s.env_height)
-        self.sample_lights = LightsStage(s.light_method, s.light_count)
+        if s.specular not in SPECULAR_PATHS:
+            raise StationError(f"specular path {s.specular!r} is not one of {', '.join(SPECULAR_PATHS)}")
+        if not (np.isfinite(s.reuse_threshold) and s.reuse_threshold >= 0):
+            raise StationError(f"reuse threshold {s.reuse_threshold} must be finite and not negative")
+        prefiltered = s.specular == "prefiltered" and s.material.ks > 0
+        self.sample_lights = LightsStage(
+            s.light_method,
+            s.light_count,
+            sh9=s.diffuse == "sh9",
+            material=s.material,
+            cull_threshold=s.cull_threshold,
+            point_specular=s.specular == "lights",
+        )
+        self.prefilter = (
+            PhongPrefilter(s.material.shininess, s.env_width, s.env_height) if prefiltered else None
+        )
         self.normals = NormalsStage(s.normal_method, s.edge_threshold)
-        self.relight = RelightStage(s.material)
+        self.relight = RelightStage(s.material, diffuse=s.diffuse)
         self.times = StageTimes()
+        self._current: Lighting | None = None
 
     def light(self, bracket: Bracket) -> Lighting:
         hdr = self.times.run("merge", lambda: self.merge(bracket))
         env = self.times.run("unwrap", lambda: self.unwrap(hdr))
+        current = self._current
+        if current is not None and probe_change(env, current.env) < self.settings.reuse_threshold:
+            return replace(current, hdr=hdr, reused=True)
         lights = self.times.run("lights", lambda: self.sample_lights(env))
-        return Lighting(hdr=hdr, env=env, lights=lights)
+        specular = None
+        if self.prefilter is not None:
+            specular = self.times.run("specular", lambda: self.prefilter(env.radiance, env.sequence))
+        self._current = Lighting(hdr=hdr, env=env, lights=lights, specular=specular)
+        return self._current
 
     def shade(self, frame: SubjectFrame, lighting: Lighting) -> tuple[NormalMap, RelitFrame]:
         normals = self.times.run("normals", lambda: self.normals(frame))
-        relit = self.times.run("relight", lambda: self.relight(frame, normals, lighting.lights))
+        relit = self.times.run(
+            "relight", lambda: self.relight(frame, normals, lighting.lights, lighting.specular)
+        )
         return normals, relit

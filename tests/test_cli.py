@@ -55,11 +55,13 @@ def test_run_reads_options_from_a_config_file(tmp_path):
     config = tmp_path / "station.toml"
     config.write_text(
         f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'
-        "lighting_every = 2\n[lights]\ncount = 32\n"
+        "lighting_every = 2\n[lights]\ncount = 32\ncull_threshold = 0.2\n"
     )
     assert main(["run", "--config", str(config), "--summary", str(tmp_path / "s.json")]) == 0
     summary = json.loads((tmp_path / "s.json").read_text())
-    assert summary["frames"] == 2 and summary["lights"] == 32 and summary["lighting_updates"] == 1
+    assert summary["frames"] == 2 and summary["lighting_updates"] == 1
+    # 32 sampled; a fifth of the mean total is a high bar, so the dim ones fold into ambient.
+    assert summary["lights_sampled"] == 32 and 0 < summary["lights"] < 32
 
 
 def test_demo_writes_frames_summary_and_contact_sheet(tmp_path):

@@ -7,11 +7,11 @@ procedural maps, all at 360×180.
 
 import functools
 
-import cv2
 import numpy as np
 import pytest
 
 from drivers.environments import load_environment
+from station.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 from station.envmap import latlong_directions, latlong_solid_angles
 from station.lightset import LightSet, irradiance
 from station.sampling import latlong_grid, median_cut, rings, variance_min
@@ -20,35 +20,17 @@ from station.stages.lights import SAMPLERS
 from .conftest import SHARED_DATA
 
 SOLID = latlong_solid_angles(360, 180)
-NORMALS = np.random.default_rng(0).normal(size=(2000, 3))
-NORMALS /= np.linalg.norm(NORMALS, axis=1, keepdims=True)
-
-
-def _maps() -> dict[str, np.ndarray]:
-    maps = {"sky": load_environment("sky", 180), "panels": load_environment("panels", 180)}
-    for path in sorted((SHARED_DATA / "probes").glob("*.exr")) if SHARED_DATA.is_dir() else []:
-        maps[path.stem] = cv2.resize(
-            load_environment(f"file:{path}"), (360, 180), interpolation=cv2.INTER_AREA
-        )
-    return maps
-
-
-MAPS = _maps()
+NORMALS = unit_vectors(2000)
+MAPS = evaluation_maps(180, SHARED_DATA / "probes")
 
 
 @functools.cache
 def _reference(name: str) -> np.ndarray:
-    """The all-pixel float64 irradiance at NORMALS, 200 normals at a time to bound memory."""
-    directions = latlong_directions(360, 180).reshape(-1, 3)
-    power = (MAPS[name].astype(np.float64) * SOLID[..., None]).reshape(-1, 3)
-    every = LightSet(directions, power, SOLID.reshape(-1))
-    return np.concatenate([irradiance(every, chunk) for chunk in np.array_split(NORMALS, 10)])
+    return exact_irradiance(MAPS[name], NORMALS)
 
 
 def _irradiance_error(name: str, sampler, count: int) -> float:
-    reference = _reference(name)
-    estimate = irradiance(LightSet(*sampler(MAPS[name], SOLID, count)), NORMALS)
-    return float(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+    return nrmse(irradiance(LightSet(*sampler(MAPS[name], SOLID, count)), NORMALS), _reference(name))
 
 
 @pytest.mark.parametrize("name", list(SAMPLERS))

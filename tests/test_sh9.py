@@ -3,22 +3,16 @@
 import numpy as np
 
 from drivers.environments import load_environment
+from station.accuracy import exact_irradiance, nrmse, unit_vectors
 from station.envmap import latlong_directions, latlong_solid_angles
-from station.lightset import LightSet, irradiance
 from station.sh9 import sh9_coefficients, sh9_irradiance
 
 SOLID = latlong_solid_angles(360, 180)
-NORMALS = np.random.default_rng(1).normal(size=(500, 3))
-NORMALS /= np.linalg.norm(NORMALS, axis=1, keepdims=True)
+NORMALS = unit_vectors(500, seed=1)
 
 
 def _exact(env: np.ndarray) -> np.ndarray:
-    every = LightSet(
-        latlong_directions(360, 180).reshape(-1, 3),
-        (env.astype(np.float64) * SOLID[..., None]).reshape(-1, 3),
-        SOLID.reshape(-1),
-    )
-    return np.concatenate([irradiance(every, chunk) for chunk in np.array_split(NORMALS, 5)])
+    return exact_irradiance(env, NORMALS)
 
 
 def test_a_constant_sky_is_exact():
@@ -37,5 +31,4 @@ def test_a_linear_gradient_is_exact():
 def test_smooth_skies_are_within_a_few_percent():
     env = load_environment("sky", 180, sun=0.0)
     exact = _exact(env)
-    error = np.sqrt(np.mean((sh9_irradiance(sh9_coefficients(env, SOLID), NORMALS) - exact) ** 2))
-    assert error / np.sqrt(np.mean(exact**2)) < 0.05
+    assert nrmse(sh9_irradiance(sh9_coefficients(env, SOLID), NORMALS), exact) < 0.05

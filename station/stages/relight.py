@@ -9,6 +9,13 @@ camera, per pixel; R_i reflects L_i about N. With k_d = 1/π a white Lambertian 
 returns radiance E/π. Lights are turned from the probe's world frame into the subject
 camera's frame by ``rotation`` (default: the two frames coincide).
 
+Two terms have a second path, chosen per call:
+- specular: given a :class:`~station.specular.SpecularMap` (the default in the pipeline),
+  Σ_i P_i max(0, R_i·V)^n becomes the map's lobe integral along V reflected about N,
+  which holds sharp lobes that a hundred point lights cannot (DESIGN.md: 17% at n = 50);
+- diffuse: ``diffuse="sh9"`` takes Σ_i P_i max(0, L_i·N) + π·ambient from the light set's
+  nine SH coefficients (the whole map, so the ambient that culling folded is not added again).
+
 Only pixels with a valid normal are shaded; the others are 0 and masked.
 This numpy version is the float64 reference; the OpenCL kernels replace it for speed.
 """
@@ -23,9 +30,11 @@ from station.errors import StationError
 from station.frames import SubjectFrame
 from station.lightset import LightSet
 from station.material import Material
+from station.sh9 import sh9_irradiance
+from station.specular import SpecularMap
 from station.stages.normals import NormalMap
 
-__all__ = ["RelightStage", "RelitFrame", "phong"]
+__all__ = ["DIFFUSE_PATHS", "RelightStage", "RelitFrame", "phong"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,9 @@ class RelitFrame:
     timestamp_s: float
 
 
+DIFFUSE_PATHS = ("lights", "sh9")
+
+
 def phong(
     normals: np.ndarray,
     view: np.ndarray,
@@ -45,21 +57,31 @@ def phong(
     lights: LightSet,
     material: Material,
     rotation: np.ndarray,
+    *,
+    specular_map: SpecularMap | None = None,
+    diffuse: str = "lights",
 ) -> np.ndarray:
     """Eq. 4 at M pixels: unit normals and view vectors (M, 3), albedo (M, 3) → radiance (M, 3)."""
     directions = lights.directions @ rotation.T
     cos_nl = normals @ directions.T
-    diffuse = np.maximum(cos_nl, 0.0)
-    shaded = material.kd * diffuse
+    if diffuse == "sh9":
+        if lights.sh9 is None:
+            raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
+        light = material.kd * sh9_irradiance(lights.sh9, normals @ rotation)
+    else:
+        light = material.kd * (np.maximum(cos_nl, 0.0) @ lights.power_rgb)
+        light = light + material.ka * np.pi * lights.ambient_rgb * material.attenuation_k
     if material.ks > 0:
         cos_nv = np.sum(normals * view, axis=-1, keepdims=True)
-        # R·V = 2 (N·L)(N·V) − L·V, without forming R.
-        cos_rv = 2.0 * cos_nl * cos_nv - view @ directions.T
-        lobe = np.where(cos_nl > 0, np.maximum(cos_rv, 0.0), 0.0) ** material.shininess
-        shaded = shaded + material.ks * lobe
-    light = shaded @ lights.power_rgb / material.attenuation_k
-    light = light + material.ka * np.pi * lights.ambient_rgb
-    return albedo * light
+        if specular_map is not None:
+            reflected = 2.0 * cos_nv * normals - view
+            light = light + material.ks * specular_map.lobe_integral(reflected @ rotation)
+        else:
+            # R·V = 2 (N·L)(N·V) − L·V, without forming R.
+            cos_rv = 2.0 * cos_nl * cos_nv - view @ directions.T
+            lobe = np.where(cos_nl > 0, np.maximum(cos_rv, 0.0), 0.0) ** material.shininess
+            light = light + material.ks * (lobe @ lights.power_rgb)
+    return albedo * (light / material.attenuation_k)
 
 
 class RelightStage:
@@ -67,7 +89,12 @@ class RelightStage:
 
     name = "relight"
 
-    def __init__(self, material: Material | None = None, rotation: np.ndarray | None = None) -> None:
+    def __init__(
+        self, material: Material | None = None, rotation: np.ndarray | None = None, *, diffuse: str = "lights"
+    ) -> None:
+        if diffuse not in DIFFUSE_PATHS:
+            raise StationError(f"diffuse path {diffuse!r} is not one of {', '.join(DIFFUSE_PATHS)}")
+        self.diffuse = diffuse
         self.material = material or Material()
         self.rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
         if self.rotation.shape != (3, 3) or not np.allclose(
@@ -75,14 +102,18 @@ class RelightStage:
         ):
             raise StationError("the probe-to-subject rotation must be a 3×3 rotation matrix")
 
-    def __call__(self, frame: SubjectFrame, normals: NormalMap, lights: LightSet) -> RelitFrame:
+    def __call__(
+        self, frame: SubjectFrame, normals: NormalMap, lights: LightSet, specular: SpecularMap | None = None
+    ) -> RelitFrame:
         mask = normals.valid
         n = normals.normals[mask].astype(np.float64)
         points = normals.points_m[mask].astype(np.float64)
         view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
         albedo = frame.texture_rgb[mask].astype(np.float64)
         out = np.zeros((*mask.shape, 3), dtype=np.float32)
-        out[mask] = phong(n, view, albedo, lights, self.material, self.rotation)
+        out[mask] = phong(
+            n, view, albedo, lights, self.material, self.rotation, specular_map=specular, diffuse=self.diffuse
+        )
         if not np.all(np.isfinite(out)):
             raise StationError("relighting produced NaN or inf; check the lights and material")
         return RelitFrame(linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s)

@@ -1,0 +1,60 @@
+"""High-accuracy references and error measures that tests, benchmarks and reports share.
+
+The references are the exact all-pixel float64 integrals over a lat-long map (every texel
+a light of its own power): irradiance E(n) = Σ L Ω max(0, n·d) and the Phong lobe
+Σ L Ω max(0, r·d)^n. Errors are nRMSE: the RMS difference over the RMS of the reference.
+The evaluation maps are the procedural ``sky`` (sun 1e4×) and ``panels``, plus the real
+probes of ``../shared/data/probes`` when present, all area-averaged to one size.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivers.environments import load_environment
+from station.envmap import latlong_directions, latlong_solid_angles
+
+__all__ = ["PROBES", "evaluation_maps", "exact_irradiance", "exact_lobe", "nrmse", "unit_vectors"]
+
+PROBES = Path(__file__).resolve().parents[2] / "shared" / "data" / "probes"
+
+
+def nrmse(estimate: np.ndarray, reference: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((estimate - reference) ** 2)) / np.sqrt(np.mean(reference**2)))
+
+
+def unit_vectors(count: int, seed: int = 0) -> np.ndarray:
+    """``count`` directions uniform on the sphere, (count, 3), reproducible by seed."""
+    v = np.random.default_rng(seed).normal(size=(count, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def evaluation_maps(height: int = 180, probes: Path = PROBES) -> dict[str, np.ndarray]:
+    """Name → lat-long radiance (height, 2·height, 3) float32."""
+    maps = {"sky": load_environment("sky", height), "panels": load_environment("panels", height)}
+    for path in sorted(probes.glob("*.exr")) if probes.is_dir() else []:
+        maps[path.stem] = cv2.resize(
+            load_environment(f"file:{path}"), (2 * height, height), interpolation=cv2.INTER_AREA
+        )
+    return maps
+
+
+def _weighted_lobe(radiance: np.ndarray, axes: np.ndarray, shape) -> np.ndarray:
+    height, width = radiance.shape[:2]
+    directions = latlong_directions(width, height).reshape(-1, 3)
+    power = radiance.astype(np.float64).reshape(-1, 3) * latlong_solid_angles(width, height).reshape(-1, 1)
+    chunks = np.array_split(axes, max(1, len(axes) // 100))
+    return np.concatenate([shape(np.maximum(chunk @ directions.T, 0.0)) @ power for chunk in chunks])
+
+
+def exact_irradiance(radiance: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """E(n) (M, 3) at unit normals (M, 3) from every texel of the map."""
+    return _weighted_lobe(radiance, normals, lambda cosine: cosine)
+
+
+def exact_lobe(radiance: np.ndarray, reflections: np.ndarray, shininess: float) -> np.ndarray:
+    """∫ L max(0, r·ω)^n dΩ (M, 3) at unit reflection vectors (M, 3) from every texel."""
+    return _weighted_lobe(radiance, reflections, lambda cosine: cosine**shininess)
