@@ -29,6 +29,7 @@ from station.sh9 import sh9_coefficients, sh9_irradiance
 from station.stages.lights import SAMPLERS
 
 COUNTS = (16, 32, 64, 128, 256)
+THRESHOLDS = (0.0, 0.001, 0.003, 0.01, 0.03)
 MATERIALS = {
     "matte kd=1/π ks=0": Material(ks=0.0),
     "plastic ks=0.05 n=20": Material(ks=0.05, shininess=20),
@@ -74,21 +75,22 @@ def main() -> None:
         errors.append(nrmse(sh9_irradiance(sh9_coefficients(env, solid), normals), references[name]))
     print(f"{'SH9 (9 coeff.)':14s}{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
     print(
-        "\nculling at threshold 1% (point-light specular): lights kept of 128, "
-        "irradiance nRMSE, median over maps"
+        "\nculling (point-light specular): lights kept of 128 and irradiance nRMSE, median over maps, "
+        "per threshold"
     )
+    print(f"  {'':34s}" + "".join(f"{t:>17.1%}" for t in THRESHOLDS))
     for method in ("median-cut", "latlong"):
+        sampled = {name: LightSet(*SAMPLERS[method](env, solid, 128)) for name, env in maps.items()}
         for label, material in MATERIALS.items():
-            kept, errors = [], []
-            for name, env in maps.items():
-                lights = LightSet(*SAMPLERS[method](env, solid, 128))
-                culled = cull_lights(lights, material, 0.01, point_specular=True)
-                kept.append(culled.count / lights.count)
-                errors.append(nrmse(irradiance(culled, normals), references[name]))
-            print(
-                f"  {method:11s} {label:22s} kept {100 * np.median(kept):5.1f}% "
-                f"(min {100 * min(kept):5.1f}%), error {100 * np.median(errors):5.2f}%"
-            )
+            cells = []
+            for threshold in THRESHOLDS:
+                kept, errors = [], []
+                for name, lights in sampled.items():
+                    culled = cull_lights(lights, material, threshold, point_specular=True)
+                    kept.append(culled.count)
+                    errors.append(nrmse(irradiance(culled, normals), references[name]))
+                cells.append(f"{np.median(kept):5.0f} {100 * np.median(errors):6.2f}%")
+            print(f"  {method:11s} {label:22s}" + "".join(f"{c:>17s}" for c in cells))
 
 
 if __name__ == "__main__":

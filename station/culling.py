@@ -26,11 +26,15 @@ from station.lightset import LightSet
 from station.material import Material
 from station.sampling import LUMINANCE
 
-__all__ = ["cull_lights"]
+__all__ = ["CULL_THRESHOLD", "cull_lights"]
+
+CULL_THRESHOLD = 0.003
+"""On the sky with a sun 1e5× (128 lat-long lights, matte) this kept 77 lights at 0.39%
+irradiance nRMSE (0.22% with all 128); 1% kept 48 at 2.5% (bench/lights.py)."""
 
 
 def cull_lights(
-    lights: LightSet, material: Material, threshold: float = 0.01, *, point_specular: bool = False
+    lights: LightSet, material: Material, threshold: float = CULL_THRESHOLD, *, point_specular: bool = False
 ) -> LightSet:
     """The lights whose largest possible contribution reaches ``threshold`` of the mean total."""
     if not (np.isfinite(threshold) and 0 <= threshold < 1):
@@ -45,7 +49,7 @@ def cull_lights(
         + specular * luminous.sum() / (2.0 * (material.shininess + 1.0))
         + material.ka * np.pi * float(lights.ambient_rgb @ LUMINANCE)
     )
-    keep = peak >= threshold * total
+    keep = (peak > 0) & (peak >= threshold * total)
     dropped = lights.power_rgb[~keep].sum(axis=0)
     return replace(
         lights,

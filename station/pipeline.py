@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from station.calibration import Calibration
+from station.culling import CULL_THRESHOLD
 from station.errors import StationError
 from station.frames import Bracket, SubjectFrame
 from station.lightset import LightSet
@@ -48,10 +49,10 @@ class PipelineSettings:
     env_height: int = 180
     light_method: str = "latlong"
     light_count: int = 144
-    cull_threshold: float = 0.01
+    cull_threshold: float = CULL_THRESHOLD
     diffuse: str = "lights"
     specular: str = "prefiltered"
-    reuse_threshold: float = 0.01
+    reuse_threshold: float = 0.03
     normal_method: str = "central4"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
@@ -72,11 +73,13 @@ class Lighting:
     reused: bool = False
 
 
-def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 4) -> float:
+def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> float:
     """Relative L1 change of luminous power between two maps, on blocks of ``block``² texels.
 
-    Blocks average the camera's noise away (per-texel noise alone reads as a change of a few
-    percent) while a sun that moves by a block still counts in full.
+    Blocks average the camera's noise away while a sun that moves by a block still counts in
+    full. Measured on the fake 10-bit camera (200² ball, 360×180 map): two brackets of a
+    still scene differ by 1.5% (2.7% texel by texel), a sun twice as bright by 15%; the
+    default reuse threshold, 3%, sits between.
     """
     height, width = new.solid_angle_sr.shape
     size = (width // block, height // block)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from station.culling import cull_lights
+from station.culling import CULL_THRESHOLD, cull_lights
 from station.errors import StationError
 from station.lightset import LightSet
 from station.material import Material
@@ -45,7 +45,7 @@ class LightsStage:
         *,
         sh9: bool = False,
         material: Material | None = None,
-        cull_threshold: float = 0.01,
+        cull_threshold: float = CULL_THRESHOLD,
         point_specular: bool = False,
     ) -> None:
         if method not in SAMPLERS:
