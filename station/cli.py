@@ -119,6 +119,22 @@ def build_parser() -> argparse.ArgumentParser:
     lig.add_argument("--method", default="variance-min", help="latlong, rings, median-cut or variance-min")
     lig.add_argument("--count", type=int, default=128, help="number of lights (default 128)")
     lig.add_argument("--out", required=True, help="lights.json to write")
+    lig.add_argument(
+        "--material",
+        type=_numbers(3, "kd,ks,n"),
+        help="cull for this material: lights it cannot show fold into the ambient term",
+    )
+    lig.add_argument(
+        "--cull-threshold", type=float, help="peak contribution / mean total to keep (default 0.003)"
+    )
+    lig.add_argument(
+        "--point-specular",
+        action="store_true",
+        help="the lights also carry the specular term (default: a prefiltered map does)",
+    )
+    lig.add_argument(
+        "--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path"
+    )
 
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
@@ -477,25 +493,45 @@ def cmd_lights(args: argparse.Namespace) -> int:
     import numpy as np
 
     from drivers.environments import load_environment
+    from station.culling import CULL_THRESHOLD
     from station.envmap import latlong_solid_angles
+    from station.material import Material
     from station.stages.lights import SAMPLERS, LightsStage
     from station.stages.unwrap import EnvironmentMap
 
     if args.method not in SAMPLERS:
         raise StationError(f"--method {args.method!r} is not one of {', '.join(SAMPLERS)}")
+    if args.cull_threshold is not None and args.material is None:
+        raise StationError("--cull-threshold needs --material kd,ks,n")
+    material = None
+    if args.material is not None:
+        kd, ks, shininess = args.material
+        material = Material(kd=kd, ks=ks, shininess=shininess)
     radiance = load_environment(f"file:{args.env}")
     height, width = radiance.shape[:2]
     solid = latlong_solid_angles(width, height)
     env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
-    stage = LightsStage(args.method, args.count)
+    stage = LightsStage(
+        args.method,
+        args.count,
+        sh9=args.sh9,
+        material=material,
+        cull_threshold=CULL_THRESHOLD if args.cull_threshold is None else args.cull_threshold,
+        point_specular=args.point_specular,
+    )
     start = time.perf_counter()
     lights = stage(env)
     elapsed_ms = (time.perf_counter() - start) * 1e3
     total = (radiance.astype(np.float64) * solid[..., None]).sum(axis=(0, 1))
-    energy_error = float(np.max(np.abs(lights.power_rgb.sum(axis=0) - total) / np.maximum(total, 1e-300)))
+    kept = lights.power_rgb.sum(axis=0) + 4.0 * np.pi * lights.ambient_rgb
+    energy_error = float(np.max(np.abs(kept - total) / np.maximum(total, 1e-300)))
     lights.save(args.out)
+    culled = ""
+    if material is not None:
+        ambient = 4.0 * np.pi * lights.ambient_rgb.sum() / max(total.sum(), 1e-300)
+        culled = f" (culled from {lights.sampled}; {ambient:.2%} of the power now ambient)"
     print(
-        f"{lights.count} lights by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
+        f"{lights.count} lights{culled} by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
         f"energy error {energy_error:.2e}; wrote {args.out}"
     )
     return 0

@@ -13,8 +13,8 @@ direction is its luminance-weighted mean direction (its centre when it is black)
   direction back towards the probe camera (+Z), equal steps in image radius sin(θ/2), each
   ring cut into sectors in proportion to its circumference; even at the rim, sparse in front.
 - :func:`median_cut`: P. Debevec (2005), "A Median Cut Algorithm for Light Probe Sampling":
-  the brightest region is cut across its longer side (width scaled by cos latitude) into
-  two halves of equal luminous power, until there are N.
+  every region is cut across its longer side (width scaled by cos latitude) into two
+  halves of equal luminous power, round after round, until there are N.
 - :func:`variance_min`: K. Viriyothai and P. Debevec (2009), "Variance Minimization Light
   Probe Sampling": the region of largest power-weighted angular variance is cut where the
   two halves' variances sum to the least, on either axis, until there are N.
@@ -25,6 +25,7 @@ from __future__ import annotations
 import functools
 import heapq
 
+import cv2
 import numpy as np
 
 from station.envmap import latlong_directions
@@ -38,6 +39,13 @@ Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
 @functools.cache
 def _directions(width: int, height: int) -> np.ndarray:
     dirs = latlong_directions(width, height).reshape(-1, 3)
+    dirs.flags.writeable = False
+    return dirs
+
+
+@functools.cache
+def _directions32(width: int, height: int) -> np.ndarray:
+    dirs = latlong_directions(width, height).astype(np.float32)
     dirs.flags.writeable = False
     return dirs
 
@@ -91,25 +99,29 @@ def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
 
 
 class _Tables:
-    """Summed-area tables (float64) of what a cut sampler queries: luminous power, and for
-    variance minimisation its first and second moments in latitude v and in longitude u
-    (weighted by cos² latitude, so u distances are true angles)."""
+    """Summed-area tables (float64, OpenCV's integral) of what the cut samplers query:
+    luminous power, RGB power and luminous power times direction; for variance
+    minimisation also the first and second moments of luminous power in latitude v and in
+    longitude u (those weighted by cos² latitude, so u distances are true angles)."""
 
     def __init__(self, radiance: np.ndarray, solid: np.ndarray, moments: bool) -> None:
         height, width = solid.shape
-        lum = (radiance.astype(np.float64) @ LUMINANCE) * solid
-        cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))
-        layers = [lum]
+        # Layers: luminous power, RGB power, luminous power × direction (x, y, z). Each texel's
+        # value is float32 (as the radiance is, to 1e-7); the tables add them up in float64.
+        layers = np.empty((height, width, 7), np.float32)
+        np.multiply(radiance, solid[..., None].astype(np.float32), out=layers[..., 1:4])
+        lum = np.matmul(layers[..., 1:4], LUMINANCE.astype(np.float32), out=layers[..., 0])
+        np.multiply(lum[..., None], _directions32(width, height), out=layers[..., 4:])
+        self.power = cv2.integral(layers, sdepth=cv2.CV_64F)
+        self.cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))
+        self.shape = (height, width)
         if moments:
             u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width)
             v = (np.arange(height) + 0.5)[:, None] * (np.pi / height)
-            lc = lum * (cos_lat**2)[:, None]
-            layers += [lum * v, lum * v * v, lc, lc * u, lc * u * u]
-        stacked = np.stack(layers, axis=-1)
-        self.sat = np.zeros((height + 1, width + 1, len(layers)))
-        np.cumsum(np.cumsum(stacked, axis=0), axis=1, out=self.sat[1:, 1:])
-        self.cos_lat = cos_lat
-        self.shape = (height, width)
+            lc = lum * (self.cos_lat**2)[:, None]
+            self.sat = cv2.integral(
+                np.dstack([lum, lum * v, lum * v * v, lc, lc * u, lc * u * u]), sdepth=cv2.CV_64F
+            )
 
     def box(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
         s = self.sat
@@ -126,6 +138,26 @@ class _Tables:
         c = np.arange(c0 + 1, c1)
         return s[r1, c] - s[r0, c] - s[r1, c0] + s[r0, c0]
 
+    def regions(self, boxes: np.ndarray) -> Regions:
+        """Direction, RGB power and solid angle of boxes (M, 4) of rows r0:r1 and columns c0:c1."""
+        r0, r1, c0, c1 = boxes.T
+        height, width = self.shape
+
+        def query(s: np.ndarray) -> np.ndarray:
+            return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+        sums = query(self.power)
+        power, weighted = sums[:, 1:4], sums[:, 4:]
+        top, bottom = np.pi * (0.5 - r0 / height), np.pi * (0.5 - r1 / height)
+        solid = (np.sin(top) - np.sin(bottom)) * (c1 - c0) * (2 * np.pi / width)
+        # A black box points at its centre.
+        theta = 0.5 * (top + bottom)
+        phi = np.pi * ((c0 + c1) / width - 1.0)
+        centre = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), -np.cos(theta) * np.cos(phi)], axis=1)
+        norm = np.linalg.norm(weighted, axis=1, keepdims=True)
+        directions = np.where(norm > 1e-300, weighted / np.maximum(norm, 1e-300), centre)
+        return directions, power, solid
+
 
 def _variance(m: np.ndarray) -> np.ndarray:
     """Power-weighted angular variance (rad² × power) of boxes from their moments (…, 6)."""
@@ -136,8 +168,74 @@ def _variance(m: np.ndarray) -> np.ndarray:
     return np.maximum(var_v, 0.0) + np.maximum(var_u, 0.0)
 
 
-def _cut(radiance: np.ndarray, solid: np.ndarray, count: int, rule: str) -> Regions:
-    tables = _Tables(radiance, solid, moments=rule == "variance")
+def median_cut(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """Debevec's median cut: equal-power boxes in the lat-long map.
+
+    Every box is cut in each round, as in the paper, so N = 2^k gives k rounds; for other N
+    the last round cuts only the most powerful boxes. A round is a handful of array
+    operations over all its boxes.
+    """
+    tables = _Tables(radiance, solid, moments=False)
+    height, width = tables.shape
+    boxes = np.array([[0, height, 0, width]])
+    while len(boxes) < count:
+        r0, r1, c0, c1 = boxes.T
+        splittable = (r1 - r0 > 1) | (c1 - c0 > 1)
+        if not splittable.any():
+            break
+        lum = (
+            tables.power[r1, c1, 0]
+            - tables.power[r0, c1, 0]
+            - tables.power[r1, c0, 0]
+            + tables.power[r0, c0, 0]
+        )
+        candidates = np.flatnonzero(splittable)
+        chosen = candidates[np.argsort(-lum[candidates], kind="stable")[: count - len(boxes)]]
+        first, second = _median_split(tables, boxes[chosen])
+        boxes = np.concatenate([np.delete(boxes, chosen, axis=0), first, second])
+    return tables.regions(boxes)
+
+
+def _median_split(tables: _Tables, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut each box (M, 4) across its longer side (width scaled by cos latitude) into halves
+    of equal luminous power; a box one texel across is cut the other way.
+
+    All the boxes' candidate cuts are scored in one pass: the table gives the power before
+    every cut, and a sort by (box, distance from half) puts each box's best cut first.
+    """
+    s = tables.power[..., 0]
+    height, width = tables.shape
+    r0, r1, c0, c1 = boxes.T
+    mid_row = np.minimum((r0 + r1) // 2, height - 1)
+    tall = (r1 - r0) * np.pi / height >= (c1 - c0) * 2 * np.pi / width * tables.cos_lat[mid_row]
+    tall = (tall & (r1 - r0 > 1)) | (c1 - c0 == 1)
+    half = 0.5 * (s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0])
+    lo = np.where(tall, r0, c0) + 1
+    cuts = np.where(tall, r1, c1) - lo
+    box = np.repeat(np.arange(len(boxes)), cuts)
+    starts = np.concatenate([[0], np.cumsum(cuts)[:-1]])
+    k = lo[box] + np.arange(len(box)) - starts[box]
+    # Power before a cut at k: s[k, c1] − s[k, c0] − (s[r0, c1] − s[r0, c0]) across rows,
+    # s[r1, k] − s[r0, k] − (s[r1, c0] − s[r0, c0]) across columns.
+    t = tall[box]
+    before = (
+        s[np.where(t, k, r1[box]), np.where(t, c1[box], k)]
+        - s[np.where(t, k, r0[box]), np.where(t, c0[box], k)]
+        - np.where(tall, s[r0, c1] - s[r0, c0], s[r1, c0] - s[r0, c0])[box]
+    )
+    best = k[np.lexsort((np.abs(before - half[box]), box))[starts]]
+    first = np.where(tall[:, None], np.stack([r0, best, c0, c1], 1), np.stack([r0, r1, c0, best], 1))
+    second = np.where(tall[:, None], np.stack([best, r1, c0, c1], 1), np.stack([r0, r1, best, c1], 1))
+    return first, second
+
+
+def variance_min(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """Viriyothai and Debevec's variance minimisation: boxes of least power-weighted spread.
+
+    The box of largest variance is cut next, where the two halves' variances sum to the
+    least, on either axis.
+    """
+    tables = _Tables(radiance, solid, moments=True)
     height, width = tables.shape
     boxes: list[tuple[float, int, tuple[int, int, int, int]]] = []
     done: list[tuple[int, int, int, int]] = []
@@ -146,39 +244,19 @@ def _cut(radiance: np.ndarray, solid: np.ndarray, count: int, rule: str) -> Regi
     def push(box: tuple[int, int, int, int]) -> None:
         nonlocal serial
         r0, r1, c0, c1 = box
-        m = tables.box(*box)
-        key = m[0] if rule == "median" else float(_variance(m))
         if (r1 - r0) * (c1 - c0) == 1:
             done.append(box)
         else:
-            heapq.heappush(boxes, (-key, serial, box))
+            heapq.heappush(boxes, (-float(_variance(tables.box(*box))), serial, box))
             serial += 1
 
     push((0, height, 0, width))
     while boxes and len(boxes) + len(done) < count:
         _, _, box = heapq.heappop(boxes)
-        first, second = (_median_split if rule == "median" else _variance_split)(tables, box)
+        first, second = _variance_split(tables, box)
         push(first)
         push(second)
-    labels = np.zeros((height, width), np.int64)
-    for k, (r0, r1, c0, c1) in enumerate([b for _, _, b in boxes] + done):
-        labels[r0:r1, c0:c1] = k
-    return _collect(radiance, solid, labels, len(boxes) + len(done))
-
-
-def _median_split(tables: _Tables, box: tuple[int, int, int, int]):
-    r0, r1, c0, c1 = box
-    mid_row = (r0 + r1) // 2
-    tall = (r1 - r0) * np.pi / tables.shape[0] >= (c1 - c0) * 2 * np.pi / tables.shape[1] * tables.cos_lat[
-        mid_row
-    ]
-    if c1 - c0 == 1 or (tall and r1 - r0 > 1):
-        prefix = tables.row_prefix(*box)[:, 0]
-        k = r0 + 1 + int(np.argmin(np.abs(prefix - tables.box(*box)[0] / 2)))
-        return (r0, k, c0, c1), (k, r1, c0, c1)
-    prefix = tables.col_prefix(*box)[:, 0]
-    k = c0 + 1 + int(np.argmin(np.abs(prefix - tables.box(*box)[0] / 2)))
-    return (r0, r1, c0, k), (r0, r1, k, c1)
+    return tables.regions(np.array([b for _, _, b in boxes] + done))
 
 
 def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
@@ -197,13 +275,3 @@ def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
         if cost[k] < best[0]:
             best = (cost[k], ((r0, r1, c0, c0 + 1 + k), (r0, r1, c0 + 1 + k, c1)))
     return best[1]
-
-
-def median_cut(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
-    """Debevec's median cut: equal-power boxes in the lat-long map."""
-    return _cut(radiance, solid, count, "median")
-
-
-def variance_min(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
-    """Viriyothai and Debevec's variance minimisation: boxes of least power-weighted spread."""
-    return _cut(radiance, solid, count, "variance")

@@ -41,7 +41,8 @@ def test_every_sampler_conserves_energy_with_a_huge_single_pixel_sun(name, count
     directions, power, solid = SAMPLERS[name](env, SOLID, count)
     total = (env.astype(np.float64) * SOLID[..., None]).sum(axis=(0, 1))
     np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-3)  # the 0.1%
-    np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-9)  # what float64 tables give
+    # What float64 tables give: each texel's power is float32 like the map (1e-7), the sums float64.
+    np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-6)
     assert solid.sum() == pytest.approx(4 * np.pi, rel=1e-9)
     np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, atol=1e-9)
     assert abs(len(directions) - count) <= max(2, 0.05 * count)
