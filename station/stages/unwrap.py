@@ -5,8 +5,9 @@ model of :mod:`station.mirrorball`; each frame is then a single ``cv2.remap`` on
 ``supersample``× finer grid and a solid-angle-weighted average back to the map's
 texels. One tap per texel undersamples the ball's centre when the ball's image is
 large against the map (several pixels per texel): a 360-pixel ball unwrapped to 360×180
-with one tap gave 4.4% irradiance error, as a pixel-wide sun was caught or missed. By
-default k = ⌈1.5 × ball diameter in pixels / map height⌉, capped at 4.
+with one tap per texel was 1.4–2.3% off in irradiance, as a pixel-wide sun was caught or
+missed; 2×2 taps 0.11–0.29%, 3×3 0.03–0.28%, at 0.3, 1.1–2.0 and 2.7–4.1 ms here
+(bench/unwrap.py). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4.
 Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
 point falls outside the image are invalid; they are filled with the mean radiance
 of the valid texels bordering them, so the map stays finite and energy stays
@@ -56,7 +57,7 @@ class UnwrapStage:
             raise StationError(f"an environment map of {width}×{height} must be 2:1 and at least 8×4")
         if supersample is None:
             diameter_px = 2.0 * intrinsics.fx * np.tan(ball.blind_cone_half_angle_rad)
-            supersample = int(np.clip(np.ceil(1.5 * diameter_px / height), 1, 4))
+            supersample = int(np.clip(np.ceil(diameter_px / height), 1, 4))
         if not 1 <= supersample <= 8:
             raise StationError(f"unwrap supersampling {supersample} must be between 1 and 8")
         self.intrinsics = intrinsics
@@ -85,7 +86,8 @@ class UnwrapStage:
         ring = (
             cv2.dilate(self.valid.astype(np.uint8) ^ 1, np.ones((3, 3), np.uint8)).astype(bool) & self.valid
         )
-        self.border = ring
+        self.border = np.flatnonzero(ring)
+        self.invalid = np.flatnonzero(~self.valid)
 
     def __call__(self, hdr: HdrImage) -> EnvironmentMap:
         if hdr.radiance.shape[:2] != (self.intrinsics.height, self.intrinsics.width):
@@ -101,9 +103,9 @@ class UnwrapStage:
             weighted = _block_mean(cv2.multiply(fine, self.sub_weight), width, height)
             fine = cv2.multiply(weighted, self.inverse_weight)
         env = fine
-        if not self.valid.all():
-            fill = env[self.border].mean(axis=0) if self.border.any() else np.zeros(3, np.float32)
-            env[~self.valid] = fill
+        if len(self.invalid):
+            flat = env.reshape(-1, 3)
+            flat[self.invalid] = flat[self.border].mean(axis=0) if len(self.border) else 0.0
         return EnvironmentMap(
             radiance=env, valid=self.valid, solid_angle_sr=self.solid_angle_sr, sequence=hdr.sequence
         )

@@ -1,0 +1,64 @@
+"""Unwrap: irradiance error against time per frame, by supersampling k and ball distance.
+
+    .venv/bin/python bench/unwrap.py [--repeats 30]
+
+The fake camera renders a 360-pixel ball (400² frame, sun 1e4×, exact ray tracing with
+3×3 rays per pixel) at d/R = 3, 8, 20, 100; each is unwrapped to 360×180 with k×k taps
+per texel. Error: nRMSE of the irradiance at 2000 random normals from the texels outside
+the blind cone, against the same from the true environment. Time: median over repeats of
+one unwrap (cv2.remap and area averaging, this CPU). "auto" is the default k.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from drivers.fake_camera import FakeMirrorBallCamera
+from station.accuracy import exact_irradiance, nrmse, unit_vectors
+from station.envmap import latlong_directions
+from station.stages.merge import HdrImage
+from station.stages.unwrap import UnwrapStage
+
+DISTANCES = (3, 8, 20, 100)
+SUPERSAMPLING = (1, 2, 3, 4)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    repeats = parser.parse_args().repeats
+    normals = unit_vectors(2000)
+    print(f"{'d/R':>5s}" + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING) + f"{'auto':>10s}")
+    for d_over_r in DISTANCES:
+        camera = FakeMirrorBallCamera(width=400, height=400, distance_m=0.05 * d_over_r, env_height=256)
+        truth = camera.truth
+        none = np.zeros(truth.radiance.shape, bool)
+        hdr = HdrImage(truth.radiance, none, none, 0)
+        true_env = truth.environment.copy()
+        height, width = true_env.shape[:2]
+        cone = latlong_directions(width, height) @ truth.ball.axis > np.cos(
+            truth.ball.blind_cone_half_angle_rad
+        )
+        true_env[cone] = 0.0
+        reference = exact_irradiance(true_env, normals)
+        cells = []
+        for k in SUPERSAMPLING:
+            stage = UnwrapStage(truth.ball, truth.intrinsics, 360, 180, supersample=k)
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                env = stage(hdr)
+                times.append((time.perf_counter() - start) * 1e3)
+            seen = np.where(env.valid[..., None], env.radiance, 0.0)
+            error = nrmse(exact_irradiance(seen, normals), reference)
+            cells.append(f"{100 * error:7.2f}% {statistics.median(times):6.2f}ms")
+        auto = UnwrapStage(truth.ball, truth.intrinsics, 360, 180).k
+        print(f"{d_over_r:5d}" + "".join(f"{c:>18s}" for c in cells) + f"{f'k={auto}':>10s}")
+
+
+if __name__ == "__main__":
+    main()
