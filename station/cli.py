@@ -247,6 +247,10 @@ def _run(
     if lighting_every < 1:
         raise StationError(f"lighting_every = {lighting_every} must be at least 1")
     settings = pipeline_settings(config)
+    if "device" in config["kernels"]:
+        from kernels.device import ENV_VAR
+
+        os.environ.setdefault(ENV_VAR, config["kernels"]["device"])
     with ExitStack() as stack:
         camera = stack.enter_context(open_camera(camera_uri))
         subject = stack.enter_context(open_subject(subject_uri))

@@ -9,6 +9,7 @@ Sections and keys (every key optional)::
                specular (prefiltered|lights), reuse_threshold
     [normals]  method, edge_threshold
     [material] ka, kd, ks, shininess, attenuation_k
+    [kernels]  device (as STATION_CL_DEVICE, which wins when both are set)
 
 Command-line options override the file.
 """
@@ -46,6 +47,7 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     },
     "normals": {"method": str, "edge_threshold": (int, float)},
     "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
+    "kernels": {"device": str},
 }
 
 

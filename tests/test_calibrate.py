@@ -127,3 +127,15 @@ def test_calibrate_and_merge_refuse_bad_input_in_one_sentence(argv, message, tmp
     assert len(lines) == 1 and message in lines[0], done.stderr
     assert "Traceback" not in done.stderr
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_calibrate_takes_the_ball_by_hand_with_a_given_lens(tmp_path):
+    # The fake's lens: focal length for a 0.9-of-the-frame ball at d/R = 10, centred.
+    focal = 0.45 * 200 / np.tan(np.arcsin(0.1))
+    out = tmp_path / "calib.json"
+    argv = ["calibrate", "--camera", FAKE, "--out", str(out), "--exposures", "1/64,1/16,1/4"]
+    lens = ["--intrinsics", f"{focal},{focal},100,100", "--ball", "100,100,90"]
+    assert main([*argv, *lens]) == 0
+    ball = json.loads(out.read_text())["quality"]["ball"]
+    assert ball["how"] == "given" and ball["d_over_r"] == pytest.approx(10, rel=1e-3)
+    assert Calibration.load(out).intrinsics.fx == pytest.approx(focal)

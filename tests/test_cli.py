@@ -1,6 +1,7 @@
 """The station command end to end: help, the loop on fakes, the demo, and one-sentence errors."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -51,13 +52,16 @@ def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
     assert "done: 3 frames" in capsys.readouterr().err
 
 
-def test_run_reads_options_from_a_config_file(tmp_path):
+def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
+    monkeypatch.delenv("STATION_CL_DEVICE", raising=False)  # restored after the test
     config = tmp_path / "station.toml"
     config.write_text(
         f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'
         "lighting_every = 2\n[lights]\ncount = 32\ncull_threshold = 0.2\n"
+        '[kernels]\ndevice = "PoCL"\n'
     )
     assert main(["run", "--config", str(config), "--summary", str(tmp_path / "s.json")]) == 0
+    assert os.environ["STATION_CL_DEVICE"] == "PoCL"
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["frames"] == 2 and summary["lighting_updates"] == 1
     # 32 sampled; a fifth of the mean total is a high bar, so the dim ones fold into ambient.
