@@ -5,7 +5,8 @@
 Maps: :func:`station.accuracy.evaluation_maps` at 360×180 (the 8 real probes when
 ``../shared/data`` is there, and the procedural sky and panels). Error: nRMSE of the
 irradiance at 2000 random normals against the exact all-pixel float64 integral, median
-over maps. Time: median over repeats and maps of one sampler call (numpy, this CPU),
+over maps. Time: median over repeats and maps of one lights-stage call (numpy, this CPU;
+the stage keeps its buffers between calls, as in the loop),
 beside the exact all-pixel integral's time for the same 2000 normals (the reference).
 Then SH9 (nine coefficients, no lights), and culling for three materials: lights kept of
 128 median-cut and lat-long lights, and the irradiance error with the dropped power in
@@ -26,7 +27,8 @@ from station.envmap import latlong_solid_angles
 from station.lightset import LightSet, irradiance
 from station.material import Material
 from station.sh9 import sh9_coefficients, sh9_irradiance
-from station.stages.lights import SAMPLERS
+from station.stages.lights import SAMPLERS, LightsStage
+from station.stages.unwrap import EnvironmentMap
 
 COUNTS = (16, 32, 64, 128, 256)
 THRESHOLDS = (0.0, 0.001, 0.003, 0.01, 0.03)
@@ -59,14 +61,15 @@ def main() -> None:
     print(f"{len(maps)} maps ({', '.join(maps)}); nRMSE of irradiance, median over maps / ms per call")
     print(f"exact all-pixel float64 reference: {reference_ms:.0f} ms per map for 2000 normals")
     print(f"{'sampler':14s}" + "".join(f"{n:>18d}" for n in COUNTS))
-    for sampler_name, sampler in SAMPLERS.items():
+    for sampler_name in SAMPLERS:
         cells = []
         for count in COUNTS:
+            stage = LightsStage(sampler_name, count)
             errors, times = [], []
             for name, env in maps.items():
-                times.append(_median_ms(lambda f=sampler, env=env, n=count: f(env, solid, n), repeats))
-                estimate = irradiance(LightSet(*sampler(env, solid, count)), normals)
-                errors.append(nrmse(estimate, references[name]))
+                env_map = EnvironmentMap(env, np.ones(solid.shape, bool), solid, 0)
+                times.append(_median_ms(lambda s=stage, e=env_map: s(e), repeats))
+                errors.append(nrmse(irradiance(stage(env_map), normals), references[name]))
             cells.append(f"{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
         print(f"{sampler_name:14s}" + "".join(f"{c:>18s}" for c in cells))
     errors, times = [], []

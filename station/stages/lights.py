@@ -17,7 +17,7 @@ from station.culling import CULL_THRESHOLD, cull_lights
 from station.errors import StationError
 from station.lightset import LightSet
 from station.material import Material
-from station.sampling import latlong_grid, median_cut, rings, variance_min
+from station.sampling import Workspace, latlong_grid, median_cut, rings, variance_min
 from station.sh9 import sh9_coefficients
 from station.stages.unwrap import EnvironmentMap
 
@@ -53,6 +53,7 @@ class LightsStage:
         if not 1 <= count <= 100_000:
             raise StationError(f"light count {count} must be between 1 and 100000")
         self.sampler = SAMPLERS[method]
+        self.workspace: Workspace | None = None
         self.count = count
         self.sh9 = sh9
         self.material = material
@@ -62,7 +63,15 @@ class LightsStage:
     def __call__(self, env: EnvironmentMap) -> LightSet:
         if not np.all(np.isfinite(env.radiance)):
             raise StationError("the environment map holds NaN or inf radiance")
-        directions, power, solid = self.sampler(env.radiance, env.solid_angle_sr, self.count)
+        height, width = env.solid_angle_sr.shape
+        if self.workspace is None or self.workspace.shape != (height, width):
+            self.workspace = Workspace(width, height)
+        if self.sampler in (median_cut, variance_min):
+            directions, power, solid = self.sampler(
+                env.radiance, env.solid_angle_sr, self.count, self.workspace
+            )
+        else:
+            directions, power, solid = self.sampler(env.radiance, env.solid_angle_sr, self.count)
         sh9 = sh9_coefficients(env.radiance, env.solid_angle_sr) if self.sh9 else None
         lights = LightSet(directions, power, solid, sequence=env.sequence, sh9=sh9)
         if self.material is None:

@@ -87,6 +87,12 @@ class UnwrapStage:
             cv2.dilate(self.valid.astype(np.uint8) ^ 1, np.ones((3, 3), np.uint8)).astype(bool) & self.valid
         )
         self.border = np.flatnonzero(ring)
+        fine_shape = (k * height, k * width, 3)
+        self._scratch = (
+            np.empty(fine_shape, np.float32),
+            np.empty(fine_shape, np.float32),
+            np.empty((height, width, 3), np.float32),
+        )
         self.invalid = np.flatnonzero(~self.valid)
 
     def __call__(self, hdr: HdrImage) -> EnvironmentMap:
@@ -95,14 +101,26 @@ class UnwrapStage:
                 f"the probe image is {hdr.radiance.shape[1]}×{hdr.radiance.shape[0]} but the calibration "
                 f"is for {self.intrinsics.width}×{self.intrinsics.height}"
             )
-        fine = cv2.remap(
-            hdr.radiance, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )
-        if self.k > 1:
+        if self.k == 1:
+            env = cv2.remap(
+                hdr.radiance, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        else:
+            # The k²-times larger intermediates are kept between frames: allocated afresh they
+            # cost more than the arithmetic (page faults; 1.2 against 0.6 ms here at k = 2).
+            w = self._scratch
+            cv2.remap(
+                hdr.radiance,
+                self.map_x,
+                self.map_y,
+                cv2.INTER_LINEAR,
+                dst=w[0],
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            cv2.multiply(w[0], self.sub_weight, dst=w[1])
             height, width = self.valid.shape
-            weighted = _block_mean(cv2.multiply(fine, self.sub_weight), width, height)
-            fine = cv2.multiply(weighted, self.inverse_weight)
-        env = fine
+            cv2.resize(w[1], (width, height), dst=w[2], interpolation=cv2.INTER_AREA)
+            env = cv2.multiply(w[2], self.inverse_weight)
         if len(self.invalid):
             flat = env.reshape(-1, 3)
             flat[self.invalid] = flat[self.border].mean(axis=0) if len(self.border) else 0.0
