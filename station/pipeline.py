@@ -47,8 +47,8 @@ class PipelineSettings:
     merge_backend: str = "opencl"
     env_width: int = 360
     env_height: int = 180
-    light_method: str = "latlong"
-    light_count: int = 144
+    light_method: str = "median-cut"
+    light_count: int = 128
     cull_threshold: float = CULL_THRESHOLD
     diffuse: str = "lights"
     specular: str = "prefiltered"
