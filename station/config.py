@@ -4,7 +4,7 @@ Sections and keys (every key optional)::
 
     [run]      camera, subject (URIs), wall (list of wall URIs), frames, calib (path),
                exposures_s (list of seconds), lighting_every
-    [envmap]   width, height
+    [envmap]   width, height, supersample (taps per texel side; 1 is fastest)
     [lights]   method, count, cull_threshold, diffuse (lights|sh9),
                specular (prefiltered|lights), reuse_threshold
     [normals]  method, edge_threshold
@@ -36,7 +36,7 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
         "exposures_s": list,
         "lighting_every": int,
     },
-    "envmap": {"width": int, "height": int},
+    "envmap": {"width": int, "height": int, "supersample": int},
     "lights": {
         "method": str,
         "count": int,
@@ -88,6 +88,7 @@ def pipeline_settings(config: dict[str, dict[str, Any]]) -> PipelineSettings:
     return PipelineSettings(
         env_width=env.get("width", defaults.env_width),
         env_height=env.get("height", defaults.env_height),
+        env_supersample=env.get("supersample", defaults.env_supersample),
         light_method=lights.get("method", defaults.light_method),
         light_count=lights.get("count", defaults.light_count),
         cull_threshold=float(lights.get("cull_threshold", defaults.cull_threshold)),

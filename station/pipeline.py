@@ -47,6 +47,8 @@ class PipelineSettings:
     merge_backend: str = "opencl"
     env_width: int = 360
     env_height: int = 180
+    env_supersample: int | None = None
+    """Taps per texel side in the unwrap; None picks ⌈ball diameter / map height⌉."""
     light_method: str = "median-cut"
     light_count: int = 128
     cull_threshold: float = CULL_THRESHOLD
@@ -123,7 +125,9 @@ class Pipeline:
                 "geometry yet; add it before running the loop"
             )
         self.merge = MergeStage(calibration.response, calibration.noise, s.merge_weighting, s.merge_backend)
-        self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.env_width, s.env_height)
+        self.unwrap = UnwrapStage(
+            calibration.ball, calibration.intrinsics, s.env_width, s.env_height, s.env_supersample
+        )
         if s.specular not in SPECULAR_PATHS:
             raise StationError(f"specular path {s.specular!r} is not one of {', '.join(SPECULAR_PATHS)}")
         if not (np.isfinite(s.reuse_threshold) and s.reuse_threshold >= 0):

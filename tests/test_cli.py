@@ -57,7 +57,7 @@ def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
     config = tmp_path / "station.toml"
     config.write_text(
         f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'
-        "lighting_every = 2\n[lights]\nmethod = \"latlong\"\ncount = 32\ncull_threshold = 0.2\n"
+        'lighting_every = 2\n[lights]\nmethod = "latlong"\ncount = 32\ncull_threshold = 0.2\n'
         '[kernels]\ndevice = "PoCL"\n'
     )
     assert main(["run", "--config", str(config), "--summary", str(tmp_path / "s.json")]) == 0

@@ -10,13 +10,21 @@ def test_a_good_config_fills_the_settings(tmp_path):
     path = tmp_path / "station.toml"
     path.write_text(
         '[run]\ncamera = "fake://mirrorball"\nframes = 3\nwall = ["null:"]\n'
-        "[lights]\ncount = 64\n[material]\nks = 0\nshininess = 50\n[normals]\nedge_threshold = 0.1\n"
+        '[lights]\ncount = 64\ndiffuse = "sh9"\nspecular = "lights"\n'
+        "cull_threshold = 0\nreuse_threshold = 0.05\n"
+        "[material]\nks = 0\nshininess = 50\n[normals]\nedge_threshold = 0.1\n[envmap]\nsupersample = 1\n"
     )
     config = load_config(path)
     assert config["run"]["frames"] == 3
     settings = pipeline_settings(config)
     assert settings.light_count == 64 and settings.material.ks == 0.0 and settings.material.shininess == 50
-    assert settings.edge_threshold == 0.1
+    assert settings.edge_threshold == 0.1 and settings.env_supersample == 1
+    assert (settings.diffuse, settings.specular, settings.cull_threshold, settings.reuse_threshold) == (
+        "sh9",
+        "lights",
+        0.0,
+        0.05,
+    )
 
 
 @pytest.mark.parametrize(
