@@ -6,7 +6,8 @@ The fake camera renders a 360-pixel ball (400² frame, sun 1e4×, exact ray trac
 3×3 rays per pixel) at d/R = 3, 8, 20, 100; each is unwrapped to 360×180 with k×k taps
 per texel. Error: nRMSE of the irradiance at 2000 random normals from the texels outside
 the blind cone, against the same from the true environment. Time: median over repeats of
-one unwrap (cv2.remap and area averaging, this CPU). "auto" is the default k.
+one unwrap (cv2.remap and area averaging, this CPU). "auto" is the default k, and "sun"
+the angle between the true sun and the unwrapped one at that k.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ import time
 
 import numpy as np
 
+from drivers.environments import SUN_DIRECTION
 from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import exact_irradiance, nrmse, unit_vectors
-from station.envmap import latlong_directions
+from station.accuracy import exact_irradiance, nrmse, sun_error_deg, unit_vectors
+from station.envmap import latlong_directions, sample_latlong
 from station.stages.merge import HdrImage
 from station.stages.unwrap import UnwrapStage
 
@@ -32,7 +34,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30)
     repeats = parser.parse_args().repeats
     normals = unit_vectors(2000)
-    print(f"{'d/R':>5s}" + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING) + f"{'auto':>10s}")
+    sunless = FakeMirrorBallCamera(width=8, height=8, env_height=256, sun=0.0).truth.environment
+    sky = sample_latlong(sunless, latlong_directions(360, 180))
+    print(f"{'d/R':>5s}" + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING) + f"{'auto':>10s} {'sun':>8s}")
     for d_over_r in DISTANCES:
         camera = FakeMirrorBallCamera(width=400, height=400, distance_m=0.05 * d_over_r, env_height=256)
         truth = camera.truth
@@ -56,8 +60,9 @@ def main() -> None:
             seen = np.where(env.valid[..., None], env.radiance, 0.0)
             error = nrmse(exact_irradiance(seen, normals), reference)
             cells.append(f"{100 * error:7.2f}% {statistics.median(times):6.2f}ms")
-        auto = UnwrapStage(truth.ball, truth.intrinsics, 360, 180).k
-        print(f"{d_over_r:5d}" + "".join(f"{c:>18s}" for c in cells) + f"{f'k={auto}':>10s}")
+        auto = UnwrapStage(truth.ball, truth.intrinsics, 360, 180)
+        sun = sun_error_deg(auto(hdr).radiance, sky, SUN_DIRECTION)
+        print(f"{d_over_r:5d}" + "".join(f"{c:>18s}" for c in cells) + f"{f'k={auto.k}':>10s} {sun:7.3f}°")
 
 
 if __name__ == "__main__":

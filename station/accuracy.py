@@ -17,7 +17,15 @@ import numpy as np
 from drivers.environments import load_environment
 from station.envmap import latlong_directions, latlong_solid_angles
 
-__all__ = ["PROBES", "evaluation_maps", "exact_irradiance", "exact_lobe", "nrmse", "unit_vectors"]
+__all__ = [
+    "PROBES",
+    "evaluation_maps",
+    "exact_irradiance",
+    "exact_lobe",
+    "nrmse",
+    "sun_error_deg",
+    "unit_vectors",
+]
 
 PROBES = Path(__file__).resolve().parents[2] / "shared" / "data" / "probes"
 
@@ -58,3 +66,15 @@ def exact_irradiance(radiance: np.ndarray, normals: np.ndarray) -> np.ndarray:
 def exact_lobe(radiance: np.ndarray, reflections: np.ndarray, shininess: float) -> np.ndarray:
     """∫ L max(0, r·ω)^n dΩ (M, 3) at unit reflection vectors (M, 3) from every texel."""
     return _weighted_lobe(radiance, reflections, lambda cosine: cosine**shininess)
+
+
+def sun_error_deg(radiance: np.ndarray, sky: np.ndarray, sun: np.ndarray, within_deg: float = 3.0) -> float:
+    """Angle between a sun's true direction and the power centroid of what a map holds above
+    the sunless ``sky`` (same size) within ``within_deg`` of it."""
+    height, width = radiance.shape[:2]
+    directions = latlong_directions(width, height)
+    excess = np.clip(radiance[..., 0].astype(np.float64) - sky[..., 0], 0.0, None)
+    excess *= latlong_solid_angles(width, height) * (directions @ sun > np.cos(np.radians(within_deg)))
+    centroid = (excess[..., None] * directions).sum(axis=(0, 1))
+    centroid /= np.linalg.norm(centroid)
+    return float(np.degrees(np.arccos(min(centroid @ sun, 1.0))))

@@ -9,7 +9,8 @@ import pytest
 
 from drivers.environments import SUN_DIRECTION
 from drivers.fake_camera import FakeMirrorBallCamera
-from station.envmap import latlong_directions, latlong_solid_angles
+from station.accuracy import sun_error_deg
+from station.envmap import latlong_directions, latlong_solid_angles, sample_latlong
 from station.stages.merge import HdrImage
 from station.stages.unwrap import UnwrapStage
 
@@ -56,16 +57,9 @@ def unwrapped(camera):
 
 
 def test_the_sun_comes_back_within_a_tenth_of_a_degree(unwrapped):
-    env = unwrapped
-    dirs = latlong_directions(360, 180)
     sky = FakeMirrorBallCamera(width=8, height=8, env_height=256, sun=0.0).truth.environment
-    from station.envmap import sample_latlong
-
-    excess = np.clip(env.radiance[..., 0] - sample_latlong(sky, dirs)[..., 0], 0, None)
-    excess *= latlong_solid_angles(360, 180) * (dirs @ SUN_DIRECTION > np.cos(np.radians(3)))
-    centroid = (excess[..., None] * dirs).sum(axis=(0, 1))
-    centroid /= np.linalg.norm(centroid)
-    assert np.degrees(np.arccos(min(centroid @ SUN_DIRECTION, 1.0))) <= 0.1
+    sky = sample_latlong(sky, latlong_directions(360, 180))
+    assert sun_error_deg(unwrapped.radiance, sky, SUN_DIRECTION) <= 0.1
 
 
 def test_irradiance_outside_the_blind_cone_is_within_one_percent(camera, unwrapped):
