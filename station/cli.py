@@ -136,6 +136,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path"
     )
 
+    nor = sub.add_parser(
+        "normals", help="the normal map of a depth image (the paper's normal-map extraction)"
+    )
+    nor.add_argument(
+        "--depth", required=True, help="depth image: EXR in metres, or a uint16 PNG with --depth-scale"
+    )
+    nor.add_argument(
+        "--intrinsics", required=True, type=_numbers(4, "fx,fy,cx,cy"), help="depth camera: fx,fy,cx,cy"
+    )
+    nor.add_argument(
+        "--depth-scale", type=float, default=1.0, help="metres per stored unit (0.001 for millimetres)"
+    )
+    nor.add_argument("--method", default="four", help="four (default), eight, adaptive or smoothed")
+    nor.add_argument(
+        "--edge-threshold", type=float, default=0.05, help="relative depth jump that cuts a stencil"
+    )
+    nor.add_argument(
+        "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
+    )
+
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
@@ -419,6 +439,46 @@ def cmd_ball(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_normals(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from station.frames import Intrinsics, SubjectFrame
+    from station.imageio import read_image, write_image
+    from station.stages.normals import NORMAL_METHODS, NormalsStage
+
+    if args.method not in NORMAL_METHODS:
+        raise StationError(f"--method {args.method!r} is not one of {', '.join(NORMAL_METHODS)}")
+    if not (np.isfinite(args.depth_scale) and args.depth_scale > 0):
+        raise StationError(f"--depth-scale {args.depth_scale} must be positive")
+    stored = read_image(args.depth)
+    if stored.ndim == 3 and stored.shape[2] != 1:
+        stored = stored[..., 0]
+    depth = stored.reshape(stored.shape[:2]).astype(np.float64) * args.depth_scale
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)  # 0, negative, NaN, inf: no depth
+    height, width = depth.shape
+    frame = SubjectFrame(
+        depth,
+        np.ones((height, width, 3), np.float32),
+        Intrinsics(*args.intrinsics, width, height),
+        0.0,
+        0,
+        "file",
+    )
+    stage = NormalsStage(args.method, args.edge_threshold)
+    start = time.perf_counter()
+    normals = stage(frame)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    out = np.dstack([np.nan_to_num(normals.normals), normals.valid.astype(np.float32)])
+    write_image(args.out, out.astype(np.float32), ["X", "Y", "Z", "valid"])
+    print(
+        f"normals by {args.method} for {width}×{height}: {int(frame.mask.sum())} pixels with depth, "
+        f"{int(normals.valid.sum())} with a normal, in {elapsed_ms:.0f} ms (numpy); wrote {args.out}"
+    )
+    return 0
+
+
 def cmd_merge(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -557,6 +617,7 @@ COMMANDS = {
     "calibrate": cmd_calibrate,
     "merge": cmd_merge,
     "ball": cmd_ball,
+    "normals": cmd_normals,
     "lights": cmd_lights,
     "unwrap": cmd_unwrap,
 }

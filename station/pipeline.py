@@ -55,7 +55,7 @@ class PipelineSettings:
     diffuse: str = "lights"
     specular: str = "prefiltered"
     reuse_threshold: float = 0.03
-    normal_method: str = "central4"
+    normal_method: str = "four"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
 
