@@ -19,10 +19,12 @@ from station.envmap import latlong_directions, latlong_solid_angles
 
 __all__ = [
     "PROBES",
+    "angle_deg",
     "evaluation_maps",
     "exact_irradiance",
     "exact_lobe",
     "nrmse",
+    "subject_interior",
     "sun_error_deg",
     "unit_vectors",
 ]
@@ -78,3 +80,19 @@ def sun_error_deg(radiance: np.ndarray, sky: np.ndarray, sun: np.ndarray, within
     centroid = (excess[..., None] * directions).sum(axis=(0, 1))
     centroid /= np.linalg.norm(centroid)
     return float(np.degrees(np.arccos(min(centroid @ sun, 1.0))))
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles in degrees between unit vectors (…, 3)."""
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+def subject_interior(mask: np.ndarray, part: np.ndarray) -> np.ndarray:
+    """The fake subject's pixels off its silhouette ring and off the creases where two of its
+    ellipsoids meet: there the true normal jumps and any stencil straddles it."""
+    ring = np.ones((3, 3), np.uint8)
+    inner = cv2.erode(mask.astype(np.uint8), ring).astype(bool)
+    for value in np.unique(part[mask]):
+        region = (part == value).astype(np.uint8)
+        inner &= ~(cv2.dilate(region, ring).astype(bool) & ~region.astype(bool))
+    return inner

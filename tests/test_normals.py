@@ -6,11 +6,11 @@ Measured (this machine): clean four 0.034°, eight 0.045°, adaptive 0.034°; on
 Kinect noise four 42°, eight 29°, smoothed 2.9°.
 """
 
-import cv2
 import numpy as np
 import pytest
 
 from drivers.fake_subject import FakeSubject
+from station.accuracy import angle_deg, subject_interior
 from station.frames import Intrinsics, SubjectFrame
 from station.imageio import read_image, write_image
 from station.stages.normals import (
@@ -23,25 +23,12 @@ from station.stages.normals import (
 from .conftest import run_station
 
 
-def _angle_deg(a, b):
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
-
-
-def _interior(frame: SubjectFrame, part: np.ndarray) -> np.ndarray:
-    ring = np.ones((3, 3), np.uint8)
-    inner = cv2.erode(frame.mask.astype(np.uint8), ring).astype(bool)
-    for value in np.unique(part[frame.mask]):
-        region = (part == value).astype(np.uint8)
-        inner &= ~(cv2.dilate(region, ring).astype(bool) & ~region.astype(bool))
-    return inner
-
-
 def _subject_error(method: str, noise: bool) -> float:
     subject = FakeSubject(noise=noise, motion=False)
     frame = subject.read()
     normals = NormalsStage(method)(frame)
-    inner = _interior(frame, subject.truth.part) & normals.valid
-    return float(_angle_deg(normals.normals[inner], subject.truth.normals[inner]).mean())
+    inner = subject_interior(frame.mask, subject.truth.part) & normals.valid
+    return float(angle_deg(normals.normals[inner], subject.truth.normals[inner]).mean())
 
 
 @pytest.mark.parametrize("method", ["four", "eight", "adaptive"])
@@ -92,8 +79,8 @@ def test_a_ninety_degree_fold_keeps_each_face_and_stays_finite(method):
     # Smoothing reaches 6 px, across the ridge and into the mirrored image border.
     m = 8 if method == "smoothed" else 2
     e = 8 if method == "smoothed" else 0
-    assert _angle_deg(normals.normals[5:35, e : 20 - m], left).max() < 0.05  # float32 normals
-    assert _angle_deg(normals.normals[5:35, 20 + m : 40 - e], right).max() < 0.05
+    assert angle_deg(normals.normals[5:35, e : 20 - m], left).max() < 0.05  # float32 normals
+    assert angle_deg(normals.normals[5:35, 20 + m : 40 - e], right).max() < 0.05
 
 
 def test_adaptive_takes_four_neighbours_where_the_surface_is_smooth():

@@ -1,0 +1,107 @@
+"""Normals: angular error against time per method, beside OpenCV's RgbdNormals.
+
+    .venv/bin/python bench/normals.py [--repeats 10]
+
+Fake subject (512², clean and with Kinect-like noise): mean angle to the analytic normals
+over the subject's interior (:func:`station.accuracy.subject_interior`), and the median
+time of one call. Ours are the numpy stage (float64); OpenCV's RgbdNormals (window 5)
+runs on float32 points. Real person frames (``../shared/data/person``, when present):
+the median angle between each of ours and OpenCV's FALS, over the pixels both give.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivers.fake_subject import FakeSubject
+from station.accuracy import angle_deg, subject_interior
+from station.frames import Intrinsics, SubjectFrame
+from station.imageio import read_image
+from station.stages.normals import NORMAL_METHODS, NormalsStage
+
+PERSON = Path(__file__).resolve().parents[2] / "shared" / "data" / "person"
+OPENCV = {
+    "cv2 CROSS_PRODUCT": cv2.RgbdNormals_RGBD_NORMALS_METHOD_CROSS_PRODUCT,
+    "cv2 FALS": cv2.RgbdNormals_RGBD_NORMALS_METHOD_FALS,
+    "cv2 SRI": cv2.RgbdNormals_RGBD_NORMALS_METHOD_SRI,
+}
+
+
+def _median_ms(work, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times)
+
+
+def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]:
+    """OpenCV's normals turned into our camera frame (+Y up, looking down −Z), NaN where none."""
+    k = frame.intrinsics
+    height, width = frame.depth_m.shape
+    z = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
+    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    points = np.dstack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, np.zeros_like(z)]).astype(np.float32)
+    matrix = np.array([[k.fx, 0, k.cx - 0.5], [0, k.fy, k.cy - 0.5], [0, 0, 1]])
+    estimator = cv2.RgbdNormals_create(height, width, cv2.CV_32F, matrix, 5, 0, method)
+    estimator.cache()
+    start = time.perf_counter()
+    raw = estimator.apply(points)
+    ms = (time.perf_counter() - start) * 1e3
+    normals = raw[..., :3] * np.array([1.0, -1.0, -1.0], np.float32)
+    normals[~frame.mask] = np.nan
+    return normals, ms
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=10)
+    repeats = parser.parse_args().repeats
+    print(f"{'method':18s} {'clean °':>8s} {'noisy °':>8s} {'ms':>7s}")
+    frames = {noise: FakeSubject(noise=noise, motion=False) for noise in (False, True)}
+    read = {noise: (subject.read(), subject.truth) for noise, subject in frames.items()}
+    for name in NORMAL_METHODS:
+        stage = NormalsStage(name)
+        errors = []
+        for frame, truth in read.values():
+            normals = stage(frame)
+            inner = subject_interior(frame.mask, truth.part) & normals.valid
+            errors.append(angle_deg(normals.normals[inner], truth.normals[inner]).mean())
+        ms = _median_ms(lambda s=stage: s(read[True][0]), repeats)
+        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:7.1f}")
+    for name, method in OPENCV.items():
+        errors, times = [], []
+        for frame, truth in read.values():
+            normals, ms = opencv_normals(frame, method)
+            times.append(ms)
+            inner = subject_interior(frame.mask, truth.part) & np.all(np.isfinite(normals), axis=-1)
+            errors.append(angle_deg(normals[inner], truth.normals[inner]).mean())
+        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {statistics.median(times):7.1f}")
+    depths = sorted(PERSON.glob("*_depth.png")) if PERSON.is_dir() else []
+    if not depths:
+        print(f"person frames not present at {PERSON}")
+        return
+    print(f"\n{len(depths)} real Kinect frames: median angle to OpenCV FALS")
+    k = Intrinsics(525.0, 525.0, 320.5, 240.5, 640, 480)  # the files' OpenCV K, centres at +0.5
+    for name in NORMAL_METHODS:
+        medians = []
+        for path in depths:
+            millimetres = read_image(path)[..., 0].astype(np.float64)
+            depth = np.where(millimetres > 0, millimetres / 1000.0, np.nan)
+            frame = SubjectFrame(depth, np.ones((480, 640, 3), np.float32), k, 0.0, 0, "person")
+            ours = NormalsStage(name)(frame)
+            theirs, _ = opencv_normals(frame, OPENCV["cv2 FALS"])
+            both = ours.valid & np.all(np.isfinite(theirs), axis=-1)
+            medians.append(np.median(angle_deg(ours.normals[both], theirs[both])))
+        print(f"  {name:10s} {np.median(medians):6.2f}° (frames {min(medians):.2f}–{max(medians):.2f}°)")
+
+
+if __name__ == "__main__":
+    main()
