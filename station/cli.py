@@ -152,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     nor.add_argument(
         "--edge-threshold", type=float, default=0.05, help="relative depth jump that cuts a stencil"
     )
+    nor.add_argument("--backend", default="opencl", help="opencl (default) or numpy (the float64 reference)")
     nor.add_argument(
         "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
     )
@@ -466,7 +467,7 @@ def cmd_normals(args: argparse.Namespace) -> int:
         0,
         "file",
     )
-    stage = NormalsStage(args.method, args.edge_threshold)
+    stage = NormalsStage(args.method, args.edge_threshold, args.backend)
     start = time.perf_counter()
     normals = stage(frame)
     elapsed_ms = (time.perf_counter() - start) * 1e3
@@ -474,7 +475,7 @@ def cmd_normals(args: argparse.Namespace) -> int:
     write_image(args.out, out.astype(np.float32), ["X", "Y", "Z", "valid"])
     print(
         f"normals by {args.method} for {width}×{height}: {int(frame.mask.sum())} pixels with depth, "
-        f"{int(normals.valid.sum())} with a normal, in {elapsed_ms:.0f} ms (numpy); wrote {args.out}"
+        f"{int(normals.valid.sum())} with a normal, in {elapsed_ms:.1f} ms ({args.backend}); wrote {args.out}"
     )
     return 0
 

@@ -7,7 +7,7 @@ Sections and keys (every key optional)::
     [envmap]   width, height, supersample (taps per texel side; 1 is fastest)
     [lights]   method, count, cull_threshold, diffuse (lights|sh9),
                specular (prefiltered|lights), reuse_threshold
-    [normals]  method, edge_threshold
+    [normals]  method (four|eight|adaptive|smoothed), edge_threshold, backend (opencl|numpy)
     [material] ka, kd, ks, shininess, attenuation_k
     [kernels]  device (as STATION_CL_DEVICE, which wins when both are set)
 
@@ -45,7 +45,7 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
         "specular": str,
         "reuse_threshold": (int, float),
     },
-    "normals": {"method": str, "edge_threshold": (int, float)},
+    "normals": {"method": str, "edge_threshold": (int, float), "backend": str},
     "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
     "kernels": {"device": str},
 }
@@ -97,5 +97,6 @@ def pipeline_settings(config: dict[str, dict[str, Any]]) -> PipelineSettings:
         reuse_threshold=float(lights.get("reuse_threshold", defaults.reuse_threshold)),
         normal_method=normals.get("method", defaults.normal_method),
         edge_threshold=float(normals.get("edge_threshold", defaults.edge_threshold)),
+        normal_backend=normals.get("backend", defaults.normal_backend),
         material=Material(**{k: float(v) for k, v in config["material"].items()}),
     )

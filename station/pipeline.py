@@ -56,6 +56,7 @@ class PipelineSettings:
     specular: str = "prefiltered"
     reuse_threshold: float = 0.03
     normal_method: str = "four"
+    normal_backend: str = "opencl"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
 
@@ -144,7 +145,7 @@ class Pipeline:
         self.prefilter = (
             PhongPrefilter(s.material.shininess, s.env_width, s.env_height) if prefiltered else None
         )
-        self.normals = NormalsStage(s.normal_method, s.edge_threshold)
+        self.normals = NormalsStage(s.normal_method, s.edge_threshold, s.normal_backend)
         self.relight = RelightStage(s.material, diffuse=s.diffuse)
         self.times = StageTimes()
         self._current: Lighting | None = None

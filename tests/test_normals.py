@@ -86,8 +86,9 @@ def test_a_ninety_degree_fold_keeps_each_face_and_stays_finite(method):
 def test_adaptive_takes_four_neighbours_where_the_surface_is_smooth():
     _, xx = np.mgrid[0:30, 0:30]
     plane = _frame((1.0 + 0.003 * xx).astype(np.float64))
+    inner = (slice(1, -1), slice(1, -1))  # on the border a neighbour is missing: eight there
     np.testing.assert_array_equal(
-        NormalsStage("adaptive")(plane).normals, NormalsStage("four")(plane).normals
+        NormalsStage("adaptive")(plane).normals[inner], NormalsStage("four")(plane).normals[inner]
     )
 
 

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from station.errors import StationError
-from station.frames import SubjectFrame
+from station.frames import Intrinsics, SubjectFrame
 
 __all__ = [
     "NORMAL_METHODS",
@@ -137,7 +137,7 @@ def eight_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> n
 
 def adaptive_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> np.ndarray:
     """``four`` where the depth is locally smooth and complete, ``eight`` elsewhere."""
-    curvature = np.fmax(
+    curvature = np.maximum(
         np.abs(_neighbour(z, 1, 1) + _neighbour(z, -1, 1) - 2 * z),
         np.abs(_neighbour(z, 1, 0) + _neighbour(z, -1, 0) - 2 * z),
     )
@@ -198,30 +198,51 @@ NORMAL_METHODS: dict[str, Callable[[np.ndarray, np.ndarray, float], np.ndarray]]
 
 
 class NormalsStage:
-    """SubjectFrame → :class:`NormalMap` with one of :data:`NORMAL_METHODS`."""
+    """SubjectFrame → :class:`NormalMap` with one of :data:`NORMAL_METHODS`, on OpenCL
+    (``kernels/normals.cl``, float32) or in the float64 numpy reference."""
 
     name = "normals"
 
-    def __init__(self, method: str = "four", edge_threshold: float = DEFAULT_EDGE_THRESHOLD) -> None:
+    def __init__(
+        self, method: str = "four", edge_threshold: float = DEFAULT_EDGE_THRESHOLD, backend: str = "numpy"
+    ) -> None:
         if method not in NORMAL_METHODS:
             raise StationError(f"unknown normal method {method!r}; choose one of {', '.join(NORMAL_METHODS)}")
         if not 0 < edge_threshold < 1:
             raise StationError(f"edge threshold {edge_threshold} must lie between 0 and 1")
+        if backend not in ("opencl", "numpy"):
+            raise StationError(f"unknown normals backend {backend!r}; choose opencl or numpy")
         self.method = NORMAL_METHODS[method]
+        self.stencil = "eight" if method == "smoothed" else method
         self.smooth = method == "smoothed"
         self.edge_threshold = edge_threshold
+        self.backend = backend
+        self._kernel = None
 
     def __call__(self, frame: SubjectFrame) -> NormalMap:
         present = frame.mask & np.isfinite(frame.depth_m) & (frame.depth_m > 0)
+        if self.backend == "opencl":
+            z32 = np.where(present, frame.depth_m, np.float32(np.nan)).astype(np.float32)
+            if self.smooth:
+                z32 = bilateral_depth(z32).astype(np.float32)
+            if self._kernel is None:
+                from kernels.normals import NormalsKernel
+
+                self._kernel = NormalsKernel(self.stencil, self.edge_threshold, ADAPTIVE_CURVATURE)
+            normals, valid = self._kernel(z32, frame.intrinsics)
+            return NormalMap(normals, valid, _points32(z32, frame.intrinsics), frame.sequence)
         z = np.where(present, frame.depth_m, np.nan).astype(np.float64)
         if self.smooth:
             z = bilateral_depth(z)
         points = frame.intrinsics.back_project(z)
-        normals = self.method(points, z, self.edge_threshold)
+        normals = self.method(points, z, self.edge_threshold).astype(np.float32)
         valid = np.all(np.isfinite(normals), axis=-1)
-        return NormalMap(
-            normals=normals.astype(np.float32),
-            valid=valid,
-            points_m=points.astype(np.float32),
-            sequence=frame.sequence,
-        )
+        return NormalMap(normals, valid, points.astype(np.float32), frame.sequence)
+
+
+def _points32(z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Camera-frame points (H, W, 3) float32 for float32 depth, as :meth:`Intrinsics.back_project`."""
+    height, width = z.shape
+    ax = ((np.arange(width) + 0.5 - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    ay = (-(np.arange(height) + 0.5 - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+    return cv2.merge([z * ax[None, :], z * ay[:, None], -z])

@@ -1,0 +1,85 @@
+"""The Python side of ``normals.cl``: padded depth, planes out, build options and the call.
+
+Its float64 numpy twins are the stencils of :mod:`station.stages.normals`. A program is
+built per (method, edge threshold, curvature, image width) and cached by the runtime;
+buffers are kept between calls of the same size.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pyopencl as cl
+
+from kernels.runtime import runtime
+from station.frames import Intrinsics
+
+__all__ = ["KERNEL_METHODS", "NormalsKernel"]
+
+KERNEL_METHODS = {"four": 0, "eight": 1, "adaptive": 2}
+LANES = 8
+ROWS_PER_GROUP = 4
+
+
+class NormalsKernel:
+    """Normals of depth (metres, NaN = none) by one stencil, on the selected OpenCL device."""
+
+    def __init__(self, method: str, edge_threshold: float, curvature: float) -> None:
+        self.rt = runtime()
+        self.method, self.edge_threshold, self.curvature = method, edge_threshold, curvature
+        self._shape: tuple[int, int] | None = None
+
+    def _allocate(self, shape: tuple[int, int]) -> None:
+        height, width = shape
+        row = -(-width // LANES) * LANES
+        self.pitch = row + LANES  # a NaN border, and room for the last group's right neighbours
+        options = (
+            f"-DMETHOD={KERNEL_METHODS[self.method]}",
+            f"-DEDGE={self.edge_threshold!r}f",
+            f"-DCURVATURE={self.curvature!r}f",
+            f"-DPITCH={self.pitch}",
+            f"-DROW={row}",
+            "-cl-denorms-are-zero",
+        )
+        self.kernel = cl.Kernel(self.rt.program("normals.cl", options), "normals")
+        mf, ctx = cl.mem_flags, self.rt.context
+        self.padded = np.full((height + 2) * self.pitch + LANES, np.nan, np.float32)
+        self.interior = self.padded[: (height + 2) * self.pitch].reshape(height + 2, self.pitch)[
+            1 : height + 1, 1 : width + 1
+        ]
+        self.planes = np.empty((3, height, row), np.float32)
+        self.valid = np.empty((height, row), np.uint8)
+        self.depth_buf = cl.Buffer(ctx, mf.READ_ONLY, self.padded.nbytes)
+        self.planes_buf = cl.Buffer(ctx, mf.WRITE_ONLY, self.planes.nbytes)
+        self.valid_buf = cl.Buffer(ctx, mf.WRITE_ONLY, self.valid.nbytes)
+        self.global_size = (row // LANES, -(-height // ROWS_PER_GROUP) * ROWS_PER_GROUP)
+        self._shape = shape
+
+    def __call__(self, depth_m: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+        """Unit normals (H, W, 3) float32, NaN where none, and the validity mask."""
+        if self._shape != depth_m.shape:
+            self._allocate(depth_m.shape)
+        height, width = depth_m.shape
+        self.interior[...] = depth_m
+        q = self.rt.queue
+        cl.enqueue_copy(q, self.depth_buf, self.padded)
+        k = intrinsics
+        self.kernel(
+            q,
+            self.global_size,
+            None,
+            self.depth_buf,
+            np.float32(k.fx),
+            np.float32(k.fy),
+            np.float32(k.cx),
+            np.float32(k.cy),
+            np.int32(width),
+            np.int32(height),
+            self.planes_buf,
+            self.valid_buf,
+        )
+        cl.enqueue_copy(q, self.planes, self.planes_buf)
+        cl.enqueue_copy(q, self.valid, self.valid_buf)
+        q.finish()
+        normals = cv2.merge([plane[:, :width] for plane in self.planes])
+        return normals, self.valid[:, :width].astype(bool)
