@@ -4,9 +4,11 @@
 
 Fake subject (512², clean and with Kinect-like noise): mean angle to the analytic normals
 over the subject's interior (:func:`station.accuracy.subject_interior`), and the median
-time of one call. Ours are the numpy stage (float64); OpenCV's RgbdNormals (window 5)
-runs on float32 points. Real person frames (``../shared/data/person``, when present):
-the median angle between each of ours and OpenCV's FALS, over the pixels both give.
+time of one call: the numpy stage (the float64 reference), the OpenCL stage (the errors
+are its), and the OpenCL kernel call alone (upload, kernel, download; the stage adds the
+host's masking and points). OpenCV's RgbdNormals (window 5) runs on float32 points.
+Real person frames (``../shared/data/person``, when present): the median angle between
+each of ours and OpenCV's FALS, over the pixels both give.
 """
 
 from __future__ import annotations
@@ -20,10 +22,11 @@ import cv2
 import numpy as np
 
 from drivers.fake_subject import FakeSubject
+from kernels.normals import NormalsKernel
 from station.accuracy import angle_deg, subject_interior
 from station.frames import Intrinsics, SubjectFrame
 from station.imageio import read_image
-from station.stages.normals import NORMAL_METHODS, NormalsStage
+from station.stages.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NORMAL_METHODS, NormalsStage
 
 PERSON = Path(__file__).resolve().parents[2] / "shared" / "data" / "person"
 OPENCV = {
@@ -64,18 +67,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=10)
     repeats = parser.parse_args().repeats
-    print(f"{'method':18s} {'clean °':>8s} {'noisy °':>8s} {'ms':>7s}")
+    print(
+        f"{'method':18s} {'clean °':>8s} {'noisy °':>8s} {'numpy ms':>9s} "
+        f"{'OpenCL ms':>10s} {'kernel ms':>10s}"
+    )
     frames = {noise: FakeSubject(noise=noise, motion=False) for noise in (False, True)}
     read = {noise: (subject.read(), subject.truth) for noise, subject in frames.items()}
     for name in NORMAL_METHODS:
-        stage = NormalsStage(name)
+        stage, kernel = NormalsStage(name), NormalsStage(name, backend="opencl")
         errors = []
         for frame, truth in read.values():
-            normals = stage(frame)
+            normals = kernel(frame)
             inner = subject_interior(frame.mask, truth.part) & normals.valid
             errors.append(angle_deg(normals.normals[inner], truth.normals[inner]).mean())
         ms = _median_ms(lambda s=stage: s(read[True][0]), repeats)
-        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:7.1f}")
+        stage_ms = _median_ms(lambda s=kernel: s(read[True][0]), 5 * repeats)
+        frame = read[True][0]
+        depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
+        call = NormalsKernel(
+            "eight" if name == "smoothed" else name, DEFAULT_EDGE_THRESHOLD, ADAPTIVE_CURVATURE
+        )
+        call_ms = _median_ms(lambda c=call, d=depth, k=frame.intrinsics: c(d, k), 5 * repeats)
+        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:9.1f} {stage_ms:10.2f} {call_ms:10.2f}")
     for name, method in OPENCV.items():
         errors, times = [], []
         for frame, truth in read.values():
