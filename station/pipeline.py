@@ -57,6 +57,7 @@ class PipelineSettings:
     reuse_threshold: float = 0.03
     normal_method: str = "four"
     normal_backend: str = "opencl"
+    relight_backend: str = "opencl"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
 
@@ -146,7 +147,7 @@ class Pipeline:
             PhongPrefilter(s.material.shininess, s.env_width, s.env_height) if prefiltered else None
         )
         self.normals = NormalsStage(s.normal_method, s.edge_threshold, s.normal_backend)
-        self.relight = RelightStage(s.material, diffuse=s.diffuse)
+        self.relight = RelightStage(s.material, diffuse=s.diffuse, backend=s.relight_backend)
         self.times = StageTimes()
         self._current: Lighting | None = None
 

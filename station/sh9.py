@@ -16,9 +16,9 @@ import numpy as np
 
 from station.envmap import latlong_directions
 
-__all__ = ["sh9_coefficients", "sh9_irradiance"]
+__all__ = ["COSINE_LOBE", "sh9_coefficients", "sh9_irradiance"]
 
-_COSINE_LOBE = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
+COSINE_LOBE = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
 """The clamped cosine's convolution factor for each of the nine basis functions (orders 0, 1, 2)."""
 
 
@@ -53,4 +53,4 @@ def sh9_coefficients(radiance: np.ndarray, solid_angle_sr: np.ndarray) -> np.nda
 
 def sh9_irradiance(coefficients: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """Irradiance (…, 3) at unit normals (…, 3) from :func:`sh9_coefficients`."""
-    return _basis(normals) @ (coefficients * _COSINE_LOBE[:, None])
+    return _basis(normals) @ (coefficients * COSINE_LOBE[:, None])

@@ -79,41 +79,81 @@ def phong(
         else:
             # R·V = 2 (N·L)(N·V) − L·V, without forming R.
             cos_rv = 2.0 * cos_nl * cos_nv - view @ directions.T
-            lobe = np.where(cos_nl > 0, np.maximum(cos_rv, 0.0), 0.0) ** material.shininess
+            # No lobe behind the surface, even at n = 0 (where max(0, R·V)^0 = 1 in front).
+            lobe = np.where(cos_nl > 0, np.maximum(cos_rv, 0.0) ** material.shininess, 0.0)
             light = light + material.ks * (lobe @ lights.power_rgb)
     return albedo * (light / material.attenuation_k)
 
 
 class RelightStage:
-    """(SubjectFrame, NormalMap, LightSet) → :class:`RelitFrame`, in float64 numpy."""
+    """(SubjectFrame, NormalMap, LightSet[, SpecularMap]) → :class:`RelitFrame`, on OpenCL
+    (``kernels/relight.cl``, float32, built for the scene's terms) or in the float64 reference."""
 
     name = "relight"
 
     def __init__(
-        self, material: Material | None = None, rotation: np.ndarray | None = None, *, diffuse: str = "lights"
+        self,
+        material: Material | None = None,
+        rotation: np.ndarray | None = None,
+        *,
+        diffuse: str = "lights",
+        backend: str = "numpy",
     ) -> None:
         if diffuse not in DIFFUSE_PATHS:
             raise StationError(f"diffuse path {diffuse!r} is not one of {', '.join(DIFFUSE_PATHS)}")
+        if backend not in ("opencl", "numpy"):
+            raise StationError(f"unknown relight backend {backend!r}; choose opencl or numpy")
         self.diffuse = diffuse
+        self.backend = backend
         self.material = material or Material()
         self.rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
         if self.rotation.shape != (3, 3) or not np.allclose(
             self.rotation @ self.rotation.T, np.eye(3), atol=1e-6
         ):
             raise StationError("the probe-to-subject rotation must be a 3×3 rotation matrix")
+        self._kernels: dict[tuple[str, int], object] = {}
 
     def __call__(
         self, frame: SubjectFrame, normals: NormalMap, lights: LightSet, specular: SpecularMap | None = None
     ) -> RelitFrame:
+        if self.diffuse == "sh9" and lights.sh9 is None:
+            raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
         mask = normals.valid
-        n = normals.normals[mask].astype(np.float64)
-        points = normals.points_m[mask].astype(np.float64)
-        view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
-        albedo = frame.texture_rgb[mask].astype(np.float64)
         out = np.zeros((*mask.shape, 3), dtype=np.float32)
-        out[mask] = phong(
-            n, view, albedo, lights, self.material, self.rotation, specular_map=specular, diffuse=self.diffuse
-        )
+        if self.backend == "opencl":
+            n = normals.normals[mask]
+            points = normals.points_m[mask]
+            view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+            out[mask] = self._kernel(specular)(
+                n, view, frame.texture_rgb[mask], lights, self.rotation, specular
+            )
+        else:
+            n = normals.normals[mask].astype(np.float64)
+            points = normals.points_m[mask].astype(np.float64)
+            view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+            albedo = frame.texture_rgb[mask].astype(np.float64)
+            out[mask] = phong(
+                n,
+                view,
+                albedo,
+                lights,
+                self.material,
+                self.rotation,
+                specular_map=specular,
+                diffuse=self.diffuse,
+            )
         if not np.all(np.isfinite(out)):
             raise StationError("relighting produced NaN or inf; check the lights and material")
         return RelitFrame(linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s)
+
+    def _kernel(self, specular: SpecularMap | None):
+        """The kernel built for this material and paths (the map's height is a build option)."""
+        path = "prefiltered" if specular is not None else "lights"
+        key = (path, 0 if specular is None else specular.radiance.shape[0])
+        if key not in self._kernels:
+            from kernels.relight import RelightKernel
+
+            self._kernels[key] = RelightKernel(
+                self.material, diffuse=self.diffuse, specular=path, texture=True, map_height=key[1]
+            )
+        return self._kernels[key]
