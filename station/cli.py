@@ -157,6 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
     )
 
+    rel = sub.add_parser("relight", help="relight one subject frame with a light set (eq. 4)")
+    rel.add_argument("--subject", help="subject URI (its first frame), e.g. fake://subject")
+    rel.add_argument("--depth", help="depth image instead of --subject (with --intrinsics)")
+    rel.add_argument("--texture", help="texture image for --depth (float: linear; 8/16-bit: sRGB)")
+    rel.add_argument("--intrinsics", type=_numbers(4, "fx,fy,cx,cy"), help="depth camera: fx,fy,cx,cy")
+    rel.add_argument("--depth-scale", type=float, default=1.0, help="metres per stored depth unit")
+    rel.add_argument("--lights", required=True, help="lights.json from station lights")
+    rel.add_argument("--env", help="the environment EXR the lights came from (for the prefiltered specular)")
+    rel.add_argument("--specular", default="prefiltered", help="prefiltered (default, needs --env) or points")
+    rel.add_argument(
+        "--material", type=_numbers(3, "kd,ks,n"), default=(1 / 3.141592653589793, 0.05, 20.0), help="kd,ks,n"
+    )
+    rel.add_argument("--normals", default="four", help="normal method: four, eight, adaptive or smoothed")
+    rel.add_argument("--backend", default="opencl", help="opencl (default) or numpy (the float64 reference)")
+    rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
+
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
@@ -440,33 +456,95 @@ def cmd_ball(args: argparse.Namespace) -> int:
     return 0
 
 
+def _depth_frame(path: str, scale: float, lens: tuple[float, ...], texture: str | None = None):
+    """A SubjectFrame from a depth image (× ``scale`` metres; 0, negative, NaN, inf: none) and an
+    optional texture (float: linear; 8/16-bit: sRGB, linearised), white without one."""
+    import numpy as np
+
+    from station.frames import Intrinsics, SubjectFrame
+    from station.imageio import read_image
+
+    if not (np.isfinite(scale) and scale > 0):
+        raise StationError(f"--depth-scale {scale} must be positive")
+    stored = read_image(path)
+    depth = stored[..., 0].astype(np.float64) * scale
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
+    height, width = depth.shape
+    albedo = np.ones((height, width, 3), np.float32)
+    if texture is not None:
+        pixels = read_image(texture)
+        if pixels.shape[:2] != (height, width) or pixels.shape[2] < 3:
+            raise StationError(f"texture {texture} is not an RGB image of the depth's {width}×{height}")
+        albedo = pixels[..., :3].astype(np.float32)
+        if np.issubdtype(pixels.dtype, np.integer):
+            x = albedo / np.iinfo(pixels.dtype).max
+            albedo = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    return SubjectFrame(depth, albedo, Intrinsics(*lens, width, height), 0.0, 0, "file")
+
+
+def cmd_relight(args: argparse.Namespace) -> int:
+    import time
+
+    from drivers.environments import load_environment
+    from drivers.sources import open_subject
+    from station.imageio import write_image
+    from station.lightset import LightSet
+    from station.material import Material
+    from station.specular import PhongPrefilter
+    from station.stages.normals import NormalsStage
+    from station.stages.relight import RelightStage
+    from station.tonemap import auto_exposure, tonemap_srgb8
+
+    if bool(args.subject) == bool(args.depth):
+        raise StationError(
+            "station relight needs --subject URI or --depth FILE (with --intrinsics), not both"
+        )
+    if args.specular not in ("prefiltered", "points"):
+        raise StationError(f"--specular {args.specular!r} is not prefiltered or points")
+    if args.specular == "prefiltered" and not args.env:
+        raise StationError("--specular prefiltered needs --env env.exr, the map the lights came from")
+    if args.subject:
+        with open_subject(args.subject) as source:
+            frame = source.read()
+    else:
+        if not args.intrinsics:
+            raise StationError("--depth needs --intrinsics fx,fy,cx,cy")
+        frame = _depth_frame(args.depth, args.depth_scale, args.intrinsics, args.texture)
+    lights = LightSet.load(args.lights)
+    kd, ks, shininess = args.material
+    material = Material(kd=kd, ks=ks, shininess=shininess)
+    specular = None
+    if args.specular == "prefiltered" and ks > 0:
+        env = load_environment(f"file:{args.env}")
+        specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
+    normals = NormalsStage(args.normals, backend=args.backend)(frame)
+    stage = RelightStage(material, backend=args.backend)
+    stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
+    start = time.perf_counter()
+    relit = stage(frame, normals, lights, specular)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    write_image(args.out, relit.linear_rgb)
+    preview = Path(args.out).with_suffix(".png")
+    write_image(preview, tonemap_srgb8(relit.linear_rgb, auto_exposure(relit.linear_rgb, relit.mask)))
+    print(
+        f"relit {int(relit.mask.sum())} pixels with {lights.count} lights ({args.specular} specular, "
+        f"{args.backend}) in {elapsed_ms:.1f} ms; wrote {args.out} and {preview}"
+    )
+    return 0
+
+
 def cmd_normals(args: argparse.Namespace) -> int:
     import time
 
     import numpy as np
 
-    from station.frames import Intrinsics, SubjectFrame
-    from station.imageio import read_image, write_image
+    from station.imageio import write_image
     from station.stages.normals import NORMAL_METHODS, NormalsStage
 
     if args.method not in NORMAL_METHODS:
         raise StationError(f"--method {args.method!r} is not one of {', '.join(NORMAL_METHODS)}")
-    if not (np.isfinite(args.depth_scale) and args.depth_scale > 0):
-        raise StationError(f"--depth-scale {args.depth_scale} must be positive")
-    stored = read_image(args.depth)
-    if stored.ndim == 3 and stored.shape[2] != 1:
-        stored = stored[..., 0]
-    depth = stored.reshape(stored.shape[:2]).astype(np.float64) * args.depth_scale
-    depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)  # 0, negative, NaN, inf: no depth
-    height, width = depth.shape
-    frame = SubjectFrame(
-        depth,
-        np.ones((height, width, 3), np.float32),
-        Intrinsics(*args.intrinsics, width, height),
-        0.0,
-        0,
-        "file",
-    )
+    frame = _depth_frame(args.depth, args.depth_scale, args.intrinsics)
+    height, width = frame.depth_m.shape
     stage = NormalsStage(args.method, args.edge_threshold, args.backend)
     start = time.perf_counter()
     normals = stage(frame)
@@ -619,6 +697,7 @@ COMMANDS = {
     "merge": cmd_merge,
     "ball": cmd_ball,
     "normals": cmd_normals,
+    "relight": cmd_relight,
     "lights": cmd_lights,
     "unwrap": cmd_unwrap,
 }

@@ -12,6 +12,7 @@ import pytest
 from drivers.environments import load_environment
 from drivers.fake_subject import FakeSubject
 from station.envmap import latlong_solid_angles
+from station.imageio import read_image, write_image
 from station.lightset import LightSet
 from station.material import Material
 from station.sampling import median_cut
@@ -19,6 +20,8 @@ from station.sh9 import sh9_coefficients
 from station.specular import PhongPrefilter
 from station.stages.normals import NormalsStage
 from station.stages.relight import RelightStage
+
+from .conftest import run_station
 
 ENV = load_environment("sky", 180)
 SOLID = latlong_solid_angles(360, 180)
@@ -81,3 +84,39 @@ def test_grazing_lights_add_nothing_behind_the_surface():
     kernel, reference = _both(Material(ka=0.0, ks=1.0, shininess=5.0), grazing, "lights", False)
     assert np.all(np.isfinite(kernel))
     _assert_close(kernel, reference)
+
+
+def test_station_relight_writes_linear_exr_and_preview(tmp_path):
+    env = tmp_path / "env.exr"
+    write_image(env, ENV.astype(np.float32))
+    lights = tmp_path / "lights.json"
+    assert (
+        run_station(
+            ["lights", "--env", str(env), "--method", "median-cut", "--count", "64", "--out", str(lights)]
+        ).returncode
+        == 0
+    )
+    subject = "fake://subject?width=128&height=128&motion=0"
+    outs = {}
+    for backend in ("opencl", "numpy"):
+        out = tmp_path / f"relit-{backend}.exr"
+        argv = [
+            "relight",
+            "--subject",
+            subject,
+            "--lights",
+            str(lights),
+            "--env",
+            str(env),
+            "--backend",
+            backend,
+        ]
+        result = run_station([*argv, "--out", str(out)])
+        assert result.returncode == 0, result.stderr
+        assert read_image(out.with_suffix(".png")).dtype == np.uint8
+        outs[backend] = read_image(out)
+    np.testing.assert_allclose(outs["opencl"], outs["numpy"], rtol=1e-4, atol=1e-6 * outs["numpy"].max())
+    missing = run_station(
+        ["relight", "--subject", subject, "--lights", str(lights), "--out", str(tmp_path / "x.exr")]
+    )
+    assert missing.returncode == 2 and "needs --env" in missing.stderr
