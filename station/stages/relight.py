@@ -121,11 +121,17 @@ class RelightStage:
         mask = normals.valid
         out = np.zeros((*mask.shape, 3), dtype=np.float32)
         if self.backend == "opencl":
-            n = normals.normals[mask]
-            points = normals.points_m[mask]
-            view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
-            out[mask] = self._kernel(specular)(
-                n, view, frame.texture_rgb[mask], lights, self.rotation, specular
+            where = np.flatnonzero(mask)
+            n = np.take(normals.normals.reshape(-1, 3), where, axis=0)
+            points = np.take(normals.points_m.reshape(-1, 3), where, axis=0)
+            view = points * (-1.0 / np.sqrt(np.einsum("ij,ij->i", points, points)))[:, None]
+            albedo = np.take(frame.texture_rgb.reshape(-1, 3), where, axis=0)
+            shaded = self._kernel(specular)(n, view, albedo, lights, self.rotation, specular)
+            if not np.all(np.isfinite(shaded)):
+                raise StationError("relighting produced NaN or inf; check the lights and material")
+            out.reshape(-1, 3)[where] = shaded
+            return RelitFrame(
+                linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s
             )
         else:
             n = normals.normals[mask].astype(np.float64)
