@@ -9,7 +9,8 @@ path: point lights for both terms, point-light diffuse with the prefiltered spec
 SH9 diffuse with the map. Reported: the median time of one kernel call (host packing,
 upload, kernel, download) and of the float64 numpy reference in the same run, their
 ratio, and the call's arithmetic (pixels × lights × FLOPs per pair) as a fraction of the
-device's measured FMA peak (``kernels/fma_probe.cl``). Normals: the kernel call per stencil.
+device's measured FMA peak (``kernels/fma_probe.cl``; the probe's own peak, so an estimate).
+Normals: the kernel call per stencil. Last, the programs' build times (one per option set).
 """
 
 from __future__ import annotations
@@ -109,6 +110,10 @@ def measure(repeats: int) -> None:
         ms = _median_ms(lambda c=call: c(depth, frame.intrinsics), repeats)
         numpy_ms = _median_ms(lambda m=method: NormalsStage(m)(frame), max(2, repeats // 10))
         print(f"  {method:10s} {ms:6.2f} / {numpy_ms:6.0f}")
+    builds = runtime().build_ms
+    for source in ("relight.cl", "normals.cl"):
+        times = [ms for (name, _), ms in builds.items() if name == source]
+        print(f"{source} built {len(times)} times for these scenes, median {statistics.median(times):.0f} ms")
 
 
 def main() -> None:

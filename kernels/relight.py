@@ -20,6 +20,8 @@ __all__ = ["RelightKernel"]
 
 LANES = 8
 WORK_GROUP = 32
+BLOCK = 256
+"""Lights per partial sum in the kernel's light loop."""
 LOBE_FLOOR = 1e-7
 """A point light's Phong lobe under this is skipped for a group of eight pixels."""
 
@@ -45,8 +47,8 @@ class RelightKernel:
             f"-DMAP_H={max(map_height, 2)}",
             f"-DSPECULAR_SCALE={material.ks * 2 * np.pi / (n + 1) / material.attenuation_k!r}f",
             f"-DLOBE_CUTOFF={LOBE_FLOOR ** (1.0 / n) if n > 0 else -1.0!r}f",
+            f"-DBLOCK={BLOCK}",
             "-cl-denorms-are-zero",
-            "-cl-mad-enable",
         ]
         self.options = tuple(options)
         self.kernel = cl.Kernel(self.rt.program("relight.cl", self.options), "relight")

@@ -11,7 +11,7 @@ import pytest
 
 from drivers.environments import load_environment
 from drivers.fake_subject import FakeSubject
-from station.envmap import latlong_solid_angles
+from station.envmap import latlong_directions, latlong_solid_angles
 from station.imageio import read_image, write_image
 from station.lightset import LightSet
 from station.material import Material
@@ -120,3 +120,22 @@ def test_station_relight_writes_linear_exr_and_preview(tmp_path):
         ["relight", "--subject", subject, "--lights", str(lights), "--out", str(tmp_path / "x.exr")]
     )
     assert missing.returncode == 2 and "needs --env" in missing.stderr
+
+
+def test_float32_sums_over_every_texel_stay_within_1e_4():
+    """The all-pixel reference as a light set (100 352 lights, a sun 1e4× the sky): the kernel's
+    blocked float32 sums against float64 (one running float32 sum was 2.3e-4 off; 1.3e-6 now)."""
+    env = load_environment("sky", 224)
+    height, width = env.shape[:2]
+    solid = latlong_solid_angles(width, height)
+    every = LightSet(
+        latlong_directions(width, height).reshape(-1, 3),
+        (env.astype(np.float64) * solid[..., None]).reshape(-1, 3),
+        solid.reshape(-1),
+    )
+    frame = FakeSubject(width=64, height=64, motion=False).read()
+    normals = NormalsStage("four")(frame)
+    material = Material(ks=0.05, shininess=20.0)
+    kernel = RelightStage(material, backend="opencl")(frame, normals, every).linear_rgb
+    reference = RelightStage(material)(frame, normals, every).linear_rgb
+    np.testing.assert_allclose(kernel[normals.valid], reference[normals.valid], rtol=1e-4)
