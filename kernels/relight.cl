@@ -1,8 +1,8 @@
-// Relighting by the paper's eq. 4 over the subject's pixels, eight per work-item in float8
-// lanes (structure of arrays), the float32 twin of station.stages.relight.phong.
+// Relighting by the paper's eq. 4 over the subject's pixels, LANES (8) per work-item in
+// float vectors (structure of arrays), the float32 twin of station.stages.relight.phong.
 //
 // The host hands over only the pixels with a normal, compacted and padded to a multiple of
-// eight: per pixel the unit normal n, the unit view vector v (towards the subject camera)
+// LANES: per pixel the unit normal n, the unit view vector v (towards the subject camera)
 // and the albedo, each component a plane of COUNT floats (COUNT is an argument, so the
 // program does not change with the subject's size). Lights come rotated into the
 // subject camera's frame, their powers already divided by the attenuation constant k and
@@ -16,7 +16,11 @@
 //   EXPONENT the Phong n as an integer (square and multiply), or -1 for a general powr
 //   TEXTURE  0 to leave out the albedo (white)
 
-typedef float8 v8;
+#define CAT2(a, b) a##b
+#define CAT(a, b) CAT2(a, b)
+typedef CAT(float, LANES) v8;  // LANES (8 or 16, a build option) pixels per work-item
+#define VLOAD CAT(vload, LANES)
+#define VSTORE CAT(vstore, LANES)
 
 #if SPECULAR == 1 && EXPONENT >= 0
 inline v8 lobe_power(v8 x)
@@ -35,9 +39,9 @@ inline v8 lobe_power(v8 x) { return select((v8)(0.0f), powr(x, (v8)(SHININESS)),
 #endif
 
 #if SPECULAR == 2
-// atan2 for eight lanes by a polynomial (max error 1.7e-6 rad, a ten-thousandth of a 1°
+// atan2 for all lanes by a polynomial (max error 1.7e-6 rad, a ten-thousandth of a 1°
 // texel): the library's scalar atan2 and asin made the lookup cost more than the lights.
-inline v8 atan2_8(v8 y, v8 x)
+inline v8 atan2_v(v8 y, v8 x)
 {
     const v8 ax = fabs(x), ay = fabs(y);
     const v8 a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-30f);
@@ -55,18 +59,18 @@ inline void sample_map(__global const float *map, v8 dx, v8 dy, v8 dz, v8 *r, v8
     const float pi = 3.14159265358979f;
     const int width = 2 * MAP_H;
     const v8 cy = clamp(dy, -1.0f, 1.0f);
-    const v8 phi = atan2_8(dx, -dz);
-    const v8 theta = atan2_8(cy, sqrt(fmax(1.0f - cy * cy, 0.0f)));
+    const v8 phi = atan2_v(dx, -dz);
+    const v8 theta = atan2_v(cy, sqrt(fmax(1.0f - cy * cy, 0.0f)));
     const v8 x = (phi / (2.0f * pi) + 0.5f) * width - 0.5f;
     const v8 y = clamp((0.5f - theta / pi) * MAP_H - 0.5f, 0.0f, MAP_H - 1.0f);
     const v8 x0 = floor(x), y0 = clamp(floor(y), 0.0f, MAP_H - 2.0f);
     const v8 fx = x - x0, fy = y - y0;
-    float lx[8], ly[8], lfx[8], lfy[8], sr[8], sg[8], sb[8];
-    vstore8(x0, 0, lx);
-    vstore8(y0, 0, ly);
-    vstore8(fx, 0, lfx);
-    vstore8(fy, 0, lfy);
-    for (int i = 0; i < 8; ++i) {
+    float lx[LANES], ly[LANES], lfx[LANES], lfy[LANES], sr[LANES], sg[LANES], sb[LANES];
+    VSTORE(x0, 0, lx);
+    VSTORE(y0, 0, ly);
+    VSTORE(fx, 0, lfx);
+    VSTORE(fy, 0, lfy);
+    for (int i = 0; i < LANES; ++i) {
         int xi0 = ((int)lx[i]) % width;
         xi0 = xi0 < 0 ? xi0 + width : xi0;
         const int xi1 = (xi0 + 1) % width;
@@ -78,13 +82,13 @@ inline void sample_map(__global const float *map, v8 dx, v8 dy, v8 dz, v8 *r, v8
         sg[i] = s.y;
         sb[i] = s.z;
     }
-    *r = vload8(0, sr);
-    *g = vload8(0, sg);
-    *b = vload8(0, sb);
+    *r = VLOAD(0, sr);
+    *g = VLOAD(0, sg);
+    *b = VLOAD(0, sb);
 }
 #endif
 
-__kernel void relight(const int COUNT,                // pixels, a multiple of 8
+__kernel void relight(const int COUNT,                // pixels, a multiple of LANES
                       __global const float *pixels,  // planes: nx ny nz vx vy vz r g b, COUNT each
                       __global const float *lights,  // per light: x y z, diffuse rgb, specular rgb
                       const int light_count,
@@ -92,14 +96,14 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of 8
                       __global const float *map,     // the prefiltered specular map (SPECULAR 2)
                       __global float *out)           // planes r g b, COUNT each
 {
-    const int o = get_global_id(0) * 8;
+    const int o = get_global_id(0) * LANES;
     if (o >= COUNT)
         return;
-    const v8 nx = vload8(0, pixels + o), ny = vload8(0, pixels + COUNT + o), nz = vload8(0, pixels + 2 * COUNT + o);
+    const v8 nx = VLOAD(0, pixels + o), ny = VLOAD(0, pixels + COUNT + o), nz = VLOAD(0, pixels + 2 * COUNT + o);
     v8 r = (v8)(extra[0]), g = (v8)(extra[1]), b = (v8)(extra[2]);
 #if SPECULAR != 0
-    const v8 vx = vload8(0, pixels + 3 * COUNT + o), vy = vload8(0, pixels + 4 * COUNT + o),
-             vz = vload8(0, pixels + 5 * COUNT + o);
+    const v8 vx = VLOAD(0, pixels + 3 * COUNT + o), vy = VLOAD(0, pixels + 4 * COUNT + o),
+             vz = VLOAD(0, pixels + 5 * COUNT + o);
     const v8 nv = nx * vx + ny * vy + nz * vz;
 #endif
 
@@ -121,7 +125,7 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of 8
 #endif
 #if SPECULAR == 1
         // R·V = 2 (N·L)(N·V) − L·V, without forming R; no lobe behind the surface. Where
-        // (R·V)^n < 1e-7 in all eight lanes (R·V under LOBE_CUTOFF) the lobe is skipped.
+        // (R·V)^n < 1e-7 in all lanes (R·V under LOBE_CUTOFF) the lobe is skipped.
         const v8 rv = 2.0f * nl * nv - (vx * light[0] + vy * light[1] + vz * light[2]);
         if (any(isgreater(rv, (v8)(LOBE_CUTOFF)) & isgreater(nl, (v8)(0.0f)))) {
             const v8 s = select((v8)(0.0f), lobe_power(fmax(rv, 0.0f)), isgreater(nl, (v8)(0.0f)));
@@ -172,11 +176,11 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of 8
 #endif
 
 #if TEXTURE
-    r *= vload8(0, pixels + 6 * COUNT + o);
-    g *= vload8(0, pixels + 7 * COUNT + o);
-    b *= vload8(0, pixels + 8 * COUNT + o);
+    r *= VLOAD(0, pixels + 6 * COUNT + o);
+    g *= VLOAD(0, pixels + 7 * COUNT + o);
+    b *= VLOAD(0, pixels + 8 * COUNT + o);
 #endif
-    vstore8(r, 0, out + o);
-    vstore8(g, 0, out + COUNT + o);
-    vstore8(b, 0, out + 2 * COUNT + o);
+    VSTORE(r, 0, out + o);
+    VSTORE(g, 0, out + COUNT + o);
+    VSTORE(b, 0, out + 2 * COUNT + o);
 }

@@ -19,6 +19,8 @@ from station.specular import SpecularMap
 __all__ = ["RelightKernel"]
 
 LANES = 8
+"""Pixels per work-item (the kernel's float vector width; 16 measured no faster here, within
+this machine's noise)."""
 WORK_GROUP = 32
 BLOCK = 256
 """Lights per partial sum in the kernel's light loop."""
@@ -48,6 +50,7 @@ class RelightKernel:
             f"-DSPECULAR_SCALE={material.ks * 2 * np.pi / (n + 1) / material.attenuation_k!r}f",
             f"-DLOBE_CUTOFF={LOBE_FLOOR ** (1.0 / n) if n > 0 else -1.0!r}f",
             f"-DBLOCK={BLOCK}",
+            f"-DLANES={LANES}",
             "-cl-denorms-are-zero",
         ]
         self.options = tuple(options)
