@@ -173,6 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
     rel.add_argument("--backend", default="opencl", help="opencl (default) or numpy (the float64 reference)")
     rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
 
+    ben = sub.add_parser("bench", help="run a benchmark of the source checkout's bench/ folder")
+    ben.add_argument("name", help=f"one of: {', '.join(BENCHMARKS)}")
+    ben.add_argument("--repeats", type=int, help="repeats per measurement (each benchmark has its default)")
+
     demo = sub.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help="TOML file with options (see station.config)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
@@ -533,6 +537,34 @@ def cmd_relight(args: argparse.Namespace) -> int:
     return 0
 
 
+BENCHMARKS = {
+    "kernels": "opencl_kernels",
+    "normals": "normals",
+    "lights": "lights",
+    "specular": "specular",
+    "unwrap": "unwrap",
+    "ball": "ball",
+    "merge": "merge",
+    "response": "response",
+    "sources": "fake_sources",
+}
+"""``station bench NAME`` → ``bench/<file>.py`` in the source checkout."""
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import subprocess
+
+    if args.name not in BENCHMARKS:
+        raise StationError(f"no benchmark {args.name!r}; there are: {', '.join(BENCHMARKS)}")
+    script = Path(__file__).resolve().parent.parent / "bench" / f"{BENCHMARKS[args.name]}.py"
+    if not script.is_file():
+        raise StationError(
+            f"benchmarks live in the source checkout's bench/ folder, and {script} is not there"
+        )
+    extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
+    return subprocess.run([sys.executable, str(script), *extra], check=False).returncode
+
+
 def cmd_normals(args: argparse.Namespace) -> int:
     import time
 
@@ -697,6 +729,7 @@ COMMANDS = {
     "merge": cmd_merge,
     "ball": cmd_ball,
     "normals": cmd_normals,
+    "bench": cmd_bench,
     "relight": cmd_relight,
     "lights": cmd_lights,
     "unwrap": cmd_unwrap,

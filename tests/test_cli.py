@@ -9,7 +9,7 @@ import pytest
 from station.cli import main
 from station.imageio import read_image
 
-from .conftest import DEMO_FIXTURE, SMALL_CAMERA, SMALL_SUBJECT, run_station
+from .conftest import DEMO_FIXTURE, ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_station
 
 NULL_WALL = ["--wall", "null:"]
 
@@ -287,3 +287,12 @@ def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
     done = run_station(["unwrap", str(tmp_path / "p.exr"), "--out", str(tmp_path / "e.exr"), *extra])
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "e.exr").exists()
+
+
+def test_station_bench_names_every_benchmark_file_and_refuses_others():
+    from station.cli import BENCHMARKS
+
+    for name, script in BENCHMARKS.items():
+        assert (ROOT / "bench" / f"{script}.py").is_file(), name
+    result = run_station(["bench", "nonsense"])
+    assert result.returncode == 2 and "no benchmark 'nonsense'" in result.stderr
