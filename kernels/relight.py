@@ -38,6 +38,7 @@ class RelightKernel:
         self.material = material
         self.diffuse = {"none": 0, "lights": 1, "sh9": 2}[diffuse if material.kd > 0 else "none"]
         self.specular = {"none": 0, "lights": 1, "prefiltered": 2}[specular if material.ks > 0 else "none"]
+        self.uses_view = self.specular != 0
         n = material.shininess
         exponent = int(n) if float(n).is_integer() else -1
         options = [
@@ -79,20 +80,24 @@ class RelightKernel:
     def __call__(
         self,
         normals: np.ndarray,
-        views: np.ndarray,
+        views: np.ndarray | None,
         albedo: np.ndarray,
         lights: LightSet,
         rotation: np.ndarray,
         specular_map: SpecularMap | None = None,
     ) -> np.ndarray:
-        """Radiance (M, 3) float32 at M pixels from their normals, view vectors and albedo (M, 3)."""
+        """Radiance (M, 3) float32 at M pixels from their normals, view vectors and albedo (M, 3).
+
+        ``views`` may be None when the specular term is compiled out (nothing reads it then).
+        """
         count = len(normals)
         padded = -(-count // LANES) * LANES
         if padded == 0:
             return np.zeros((0, 3), np.float32)
         planes = np.zeros((9, padded), np.float32)
         planes[0:3, :count] = normals.T
-        planes[3:6, :count] = views.T
+        if views is not None:
+            planes[3:6, :count] = views.T
         planes[6:9, :count] = albedo.T
         ctx, q, mf = self.rt.context, self.rt.queue, cl.mem_flags
         pixels_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=planes)

@@ -123,10 +123,13 @@ class RelightStage:
         if self.backend == "opencl":
             where = np.flatnonzero(mask)
             n = np.take(normals.normals.reshape(-1, 3), where, axis=0)
-            points = np.take(normals.points_m.reshape(-1, 3), where, axis=0)
-            view = points * (-1.0 / np.sqrt(np.einsum("ij,ij->i", points, points)))[:, None]
+            kernel = self._kernel(specular)
+            view = None  # only the specular term looks at the view vector
+            if kernel.uses_view:
+                points = np.take(normals.points_m.reshape(-1, 3), where, axis=0)
+                view = points * (-1.0 / np.sqrt(np.einsum("ij,ij->i", points, points)))[:, None]
             albedo = np.take(frame.texture_rgb.reshape(-1, 3), where, axis=0)
-            shaded = self._kernel(specular)(n, view, albedo, lights, self.rotation, specular)
+            shaded = kernel(n, view, albedo, lights, self.rotation, specular)
             if not np.all(np.isfinite(shaded)):
                 raise StationError("relighting produced NaN or inf; check the lights and material")
             out.reshape(-1, 3)[where] = shaded
