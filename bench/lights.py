@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from station.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
+from station.benchmarking import median_ms
 from station.culling import cull_lights
 from station.envmap import latlong_solid_angles
 from station.lightset import LightSet, irradiance
@@ -37,15 +38,6 @@ MATERIALS = {
     "plastic ks=0.05 n=20": Material(ks=0.05, shininess=20),
     "glossy ks=0.5 n=200": Material(ks=0.5, shininess=200),
 }
-
-
-def _median_ms(work, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -68,13 +60,13 @@ def main() -> None:
             errors, times = [], []
             for name, env in maps.items():
                 env_map = EnvironmentMap(env, np.ones(solid.shape, bool), solid, 0)
-                times.append(_median_ms(lambda s=stage, e=env_map: s(e), repeats))
+                times.append(median_ms(lambda s=stage, e=env_map: s(e), repeats))
                 errors.append(nrmse(irradiance(stage(env_map), normals), references[name]))
             cells.append(f"{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
         print(f"{sampler_name:14s}" + "".join(f"{c:>18s}" for c in cells))
     errors, times = [], []
     for name, env in maps.items():
-        times.append(_median_ms(lambda env=env: sh9_coefficients(env, solid), repeats))
+        times.append(median_ms(lambda env=env: sh9_coefficients(env, solid), repeats))
         errors.append(nrmse(sh9_irradiance(sh9_coefficients(env, solid), normals), references[name]))
     print(f"{'SH9 (9 coeff.)':14s}{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
     print(

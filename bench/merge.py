@@ -12,8 +12,6 @@ error against the fake's true radiance over pixels that every method measured.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from functools import partial
 
 import cv2
@@ -21,19 +19,10 @@ import numpy as np
 
 from drivers.fake_camera import FakeMirrorBallCamera
 from kernels.runtime import runtime
+from station.benchmarking import median_ms
 from station.stages.merge import MergeStage, merge_reference
 
 BRACKETS = {3: (1 / 7680, 1 / 480, 1 / 30), 5: (1 / 30720, 1 / 7680, 1 / 1920, 1 / 480, 1 / 30)}
-
-
-def _median_ms(work, repeats: int) -> float:
-    work()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
 
 
 def _ours(stage: MergeStage, bracket) -> np.ndarray:
@@ -73,7 +62,7 @@ def main() -> None:
         print(f"\n{count} exposures, 360x360, 8-bit, noisy:")
         base = None
         for name, work in results.items():
-            ms = _median_ms(work, repeats)
+            ms = median_ms(work, repeats)
             radiance = np.asarray(work(), np.float64)
             error = np.abs(radiance - truth)[measured] / truth[measured]
             base = base or ms

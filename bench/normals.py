@@ -24,6 +24,7 @@ import numpy as np
 from drivers.fake_subject import FakeSubject
 from kernels.normals import NormalsKernel
 from station.accuracy import angle_deg, subject_interior
+from station.benchmarking import median_ms
 from station.frames import Intrinsics, SubjectFrame
 from station.imageio import read_image
 from station.stages.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NORMAL_METHODS, NormalsStage
@@ -34,15 +35,6 @@ OPENCV = {
     "cv2 FALS": cv2.RgbdNormals_RGBD_NORMALS_METHOD_FALS,
     "cv2 SRI": cv2.RgbdNormals_RGBD_NORMALS_METHOD_SRI,
 }
-
-
-def _median_ms(work, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
 
 
 def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]:
@@ -80,14 +72,14 @@ def main() -> None:
             normals = kernel(frame)
             inner = subject_interior(frame.mask, truth.part) & normals.valid
             errors.append(angle_deg(normals.normals[inner], truth.normals[inner]).mean())
-        ms = _median_ms(lambda s=stage: s(read[True][0]), repeats)
-        stage_ms = _median_ms(lambda s=kernel: s(read[True][0]), 5 * repeats)
+        ms = median_ms(lambda s=stage: s(read[True][0]), repeats)
+        stage_ms = median_ms(lambda s=kernel: s(read[True][0]), 5 * repeats)
         frame = read[True][0]
         depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
         call = NormalsKernel(
             "eight" if name == "smoothed" else name, DEFAULT_EDGE_THRESHOLD, ADAPTIVE_CURVATURE
         )
-        call_ms = _median_ms(lambda c=call, d=depth, k=frame.intrinsics: c(d, k), 5 * repeats)
+        call_ms = median_ms(lambda c=call, d=depth, k=frame.intrinsics: c(d, k), 5 * repeats)
         print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:9.1f} {stage_ms:10.2f} {call_ms:10.2f}")
     for name, method in OPENCV.items():
         errors, times = [], []

@@ -20,7 +20,6 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 
 import numpy as np
 
@@ -30,6 +29,7 @@ from kernels.device import ENV_VAR, list_devices, measure_fma_gflops
 from kernels.normals import KERNEL_METHODS, NormalsKernel
 from kernels.relight import RelightKernel
 from kernels.runtime import runtime
+from station.benchmarking import median_ms
 from station.envmap import latlong_solid_angles
 from station.lightset import LightSet
 from station.material import Material
@@ -49,15 +49,6 @@ FLOPS_PER_PAIR = {"points": 22, "points+map": 12, "SH9+map": 0}
 """FLOPs per pixel and light that the light loop always does: N·L, the clamp and three FMAs
 (12); point-light specular adds L·V, R·V and the test (10). Lobes skipped under 1e-7 are
 not counted, nor the per-pixel map lookup and SH9 (no per-light work)."""
-
-
-def _median_ms(work, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
 
 
 def measure(repeats: int) -> None:
@@ -85,7 +76,7 @@ def measure(repeats: int) -> None:
         cells = []
         for count in COUNTS:
             lights = LightSet(*median_cut(env, solid, count), sh9=sh9_coefficients(env, solid))
-            ms = _median_ms(lambda k=kernel, s=lights: k(n, view, albedo, s, rotation, specular), repeats)
+            ms = median_ms(lambda k=kernel, s=lights: k(n, view, albedo, s, rotation, specular), repeats)
             args = (
                 n.astype(np.float64),
                 view.astype(np.float64),
@@ -94,7 +85,7 @@ def measure(repeats: int) -> None:
                 material,
                 rotation,
             )
-            numpy_ms = _median_ms(
+            numpy_ms = median_ms(
                 lambda a=args, d=diffuse, m=specular if path == "prefiltered" else None: phong(
                     *a, specular_map=m, diffuse=d
                 ),
@@ -107,8 +98,8 @@ def measure(repeats: int) -> None:
     print("normals, 512²: kernel call ms / numpy ms")
     for method in KERNEL_METHODS:
         call = NormalsKernel(method, DEFAULT_EDGE_THRESHOLD, ADAPTIVE_CURVATURE)
-        ms = _median_ms(lambda c=call: c(depth, frame.intrinsics), repeats)
-        numpy_ms = _median_ms(lambda m=method: NormalsStage(m)(frame), max(2, repeats // 10))
+        ms = median_ms(lambda c=call: c(depth, frame.intrinsics), repeats)
+        numpy_ms = median_ms(lambda m=method: NormalsStage(m)(frame), max(2, repeats // 10))
         print(f"  {method:10s} {ms:6.2f} / {numpy_ms:6.0f}")
     builds = runtime().build_ms
     for source in ("relight.cl", "normals.cl"):
