@@ -58,6 +58,8 @@ class RelightKernel:
         self.kernel = cl.Kernel(self.rt.program("relight.cl", self.options), "relight")
         self._map_key: object = None
         self._map_buf = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY, 16)
+        self._capacity = 0
+        self._lights_key: object = None
 
     def _light_table(self, lights: LightSet, rotation: np.ndarray) -> np.ndarray:
         m = self.material
@@ -100,11 +102,20 @@ class RelightKernel:
             planes[3:6, :count] = views.T
         planes[6:9, :count] = albedo.T
         ctx, q, mf = self.rt.context, self.rt.queue, cl.mem_flags
-        pixels_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=planes)
-        lights_buf = cl.Buffer(
-            ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._light_table(lights, rotation)
-        )
-        extra_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._extra(lights, rotation))
+        if self._capacity < padded:  # the subject's pixel buffers grow, and are kept
+            self._capacity = padded + padded // 4
+            self._pixels_buf = cl.Buffer(ctx, mf.READ_ONLY, 9 * self._capacity * 4)
+            self._out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 3 * self._capacity * 4)
+        cl.enqueue_copy(q, self._pixels_buf, planes)
+        if self._lights_key != (id(lights), rotation.tobytes()):  # lights change per probe, not frame
+            self._lights_buf = cl.Buffer(
+                ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._light_table(lights, rotation)
+            )
+            self._extra_buf = cl.Buffer(
+                ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._extra(lights, rotation)
+            )
+            self._lights_key = (id(lights), rotation.tobytes())
+            self._lights = lights  # keeps id() unique while the key is held
         if self.specular == 2:
             if specular_map is None:
                 raise ValueError("the prefiltered specular path needs a specular map")
@@ -113,20 +124,19 @@ class RelightKernel:
                 self._map_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=data)
                 self._map_key = specular_map
         out = np.empty((3, padded), np.float32)
-        out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
         groups = padded // LANES
         self.kernel(
             q,
             (-(-groups // WORK_GROUP) * WORK_GROUP,),
             (WORK_GROUP,),
             np.int32(padded),
-            pixels_buf,
-            lights_buf,
+            self._pixels_buf,
+            self._lights_buf,
             np.int32(lights.count),
-            extra_buf,
+            self._extra_buf,
             self._map_buf,
-            out_buf,
+            self._out_buf,
         )
-        cl.enqueue_copy(q, out, out_buf)
+        cl.enqueue_copy(q, out, self._out_buf)
         q.finish()
         return out[:, :count].T
