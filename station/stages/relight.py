@@ -119,29 +119,28 @@ class RelightStage:
         if self.diffuse == "sh9" and lights.sh9 is None:
             raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
         mask = normals.valid
-        out = np.zeros((*mask.shape, 3), dtype=np.float32)
+        where = np.flatnonzero(mask)
+
+        def gather(image: np.ndarray) -> np.ndarray:
+            return np.take(image.reshape(-1, 3), where, axis=0)
+
         if self.backend == "opencl":
-            where = np.flatnonzero(mask)
-            n = np.take(normals.normals.reshape(-1, 3), where, axis=0)
             kernel = self._kernel(specular)
             view = None  # only the specular term looks at the view vector
             if kernel.uses_view:
-                points = np.take(normals.points_m.reshape(-1, 3), where, axis=0)
+                points = gather(normals.points_m)
                 view = points * (-1.0 / np.sqrt(np.einsum("ij,ij->i", points, points)))[:, None]
-            albedo = np.take(frame.texture_rgb.reshape(-1, 3), where, axis=0)
-            shaded = kernel(n, view, albedo, lights, self.rotation, specular)
-            if not np.all(np.isfinite(shaded)):
-                raise StationError("relighting produced NaN or inf; check the lights and material")
-            out.reshape(-1, 3)[where] = shaded
-            return RelitFrame(
-                linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s
+            shaded = kernel(
+                gather(normals.normals), view, gather(frame.texture_rgb), lights, self.rotation, specular
             )
         else:
-            n = normals.normals[mask].astype(np.float64)
-            points = normals.points_m[mask].astype(np.float64)
+            points = gather(normals.points_m).astype(np.float64)
             view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
-            albedo = frame.texture_rgb[mask].astype(np.float64)
-            out[mask] = phong(
+            n, albedo = (
+                gather(normals.normals).astype(np.float64),
+                gather(frame.texture_rgb).astype(np.float64),
+            )
+            shaded = phong(
                 n,
                 view,
                 albedo,
@@ -151,8 +150,10 @@ class RelightStage:
                 specular_map=specular,
                 diffuse=self.diffuse,
             )
-        if not np.all(np.isfinite(out)):
+        if not np.all(np.isfinite(shaded)):
             raise StationError("relighting produced NaN or inf; check the lights and material")
+        out = np.zeros((*mask.shape, 3), dtype=np.float32)
+        out.reshape(-1, 3)[where] = shaded
         return RelitFrame(linear_rgb=out, mask=mask, sequence=frame.sequence, timestamp_s=frame.timestamp_s)
 
     def _kernel(self, specular: SpecularMap | None):
