@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from drivers.fake_camera import FakeMirrorBallCamera
+from station.accuracy import crop_boxes
 from station.ballfit import find_ball
 from station.imageio import read_image
 
 PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "mirrorball"
-CROPS = {"lamp.jpg": (151, 110, 145, 119), "store.jpg": (97, 125, 102, 113)}
-"""(top, bottom, left, right) margins from params.txt."""
 
 
 def main() -> None:
@@ -58,20 +57,18 @@ def main() -> None:
                 f"{d_over_r:5d} {offset:7.0f} {axis:8.4f} {100 * ratio:+7.2f}% "
                 f"{centre:>16s} {radius:>7s} {ms:6.0f}"
             )
-    for name, (top, bottom, left, right) in CROPS.items():
-        path = PHOTOS / name
-        if not path.is_file():
-            print(f"{name}: not present at {path}")
-            continue
-        pixels = read_image(path)
+    if not PHOTOS.is_dir():
+        print(f"real photos not present at {PHOTOS}")
+        return
+    for name, box in crop_boxes(PHOTOS).items():
+        pixels = read_image(PHOTOS / name)
         start = time.perf_counter()
         outline = find_ball(pixels)
         seconds = time.perf_counter() - start
-        size = pixels.shape[0]
         (x, y), r = outline.centre_px, outline.radius_px
         print(
             f"{name}: circle x {x - r:.1f}..{x + r:.1f}, y {y - r:.1f}..{y + r:.1f} against the crop box "
-            f"x {left}..{size - right}, y {top}..{size - bottom}; "
+            f"x {box.left}..{box.right}, y {box.top}..{box.bottom}; "
             f"rms {outline.rms_px:.2f} px, {seconds:.1f} s"
         )
 

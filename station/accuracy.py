@@ -9,6 +9,8 @@ probes of ``../shared/data/probes`` when present, all area-averaged to one size.
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -19,7 +21,9 @@ from station.envmap import latlong_directions, latlong_solid_angles
 
 __all__ = [
     "PROBES",
+    "CropBox",
     "angle_deg",
+    "crop_boxes",
     "evaluation_maps",
     "exact_irradiance",
     "exact_lobe",
@@ -96,3 +100,42 @@ def subject_interior(mask: np.ndarray, part: np.ndarray) -> np.ndarray:
         region = (part == value).astype(np.uint8)
         inner &= ~(cv2.dilate(region, ring).astype(bool) & ~region.astype(bool))
     return inner
+
+
+@dataclass(frozen=True)
+class CropBox:
+    """Where a real mirror-ball photo's circle must lie: the image less its crop margins (pixels)."""
+
+    left: int
+    right: int
+    top: int
+    bottom: int
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.left + self.right) / 2, (self.top + self.bottom) / 2
+
+    @property
+    def half_size(self) -> float:
+        return min(self.right - self.left, self.bottom - self.top) / 2
+
+
+def crop_boxes(folder: Path) -> dict[str, CropBox]:
+    """File name → :class:`CropBox`, read from the folder's ``params.txt`` (a JavaScript-like list
+    of objects with ``path``, ``width``, ``height`` and ``crop: {top, bot, left, right}``)."""
+    boxes = {}
+    text = (folder / "params.txt").read_text()
+    for entry in re.split(r"\n\s*\}\s*\n", text):
+        path = re.search(r'path:\s*"([^"]+)"', entry)
+        if path is None:
+            continue
+        width = int(re.search(r'width:\s*"?(\d+)', entry).group(1))
+        height = int(re.search(r'height:\s*"?(\d+)', entry).group(1))
+        margin = {
+            k: int(re.search(rf"{k}:\s*(\d+)", entry.split("crop")[1]).group(1))
+            for k in ("top", "bot", "left", "right")
+        }
+        boxes[Path(path.group(1)).name] = CropBox(
+            margin["left"], width - margin["right"], margin["top"], height - margin["bot"]
+        )
+    return boxes

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.fake_camera import FakeMirrorBallCamera
+from station.accuracy import crop_boxes
 from station.ballfit import find_ball
 from station.errors import StationError
 from station.frames import Intrinsics
@@ -84,31 +85,16 @@ def test_no_ball_is_one_clear_error():
         find_ball(np.full((64, 64, 3), np.nan, np.float32))
 
 
-CROPS = {
-    "lamp.jpg": {"top": 151, "bot": 110, "left": 145, "right": 119},
-    "store.jpg": {"top": 97, "bot": 125, "left": 102, "right": 113},
-}
-"""Crop margins from ``mirrorball/params.txt``: the ball's circle lies inside the image less these."""
-
-
-def _crop_box(name: str, size: int) -> tuple[float, float, float]:
-    m = CROPS[name]
-    left, right, top, bottom = m["left"], size - m["right"], m["top"], size - m["bot"]
-    return (left + right) / 2, (top + bottom) / 2, min(right - left, bottom - top) / 2
-
-
 def test_real_ball_lies_in_its_crop_box(shared_data):
     pixels = read_image(shared_data / "mirrorball" / "lamp.jpg")
     outline = find_ball(pixels)
-    half = _crop_box("lamp.jpg", pixels.shape[0])[2]
-    m = CROPS["lamp.jpg"]
-    size = pixels.shape[0]
+    box = crop_boxes(shared_data / "mirrorball")["lamp.jpg"]
     x, y, r = *outline.centre_px, outline.radius_px
     # Inside the box to within 2 px, and touching it within 0.3% on three sides (a cap hides
     # the lamp's bottom, where the box is looser).
-    assert x - r > m["left"] - 2 and x + r < size - m["right"] + 2
-    assert y - r > m["top"] - 2 and y + r < size - m["bot"] + 2
-    assert r > 0.997 * half and outline.rms_px < 1.0
+    assert x - r > box.left - 2 and x + r < box.right + 2
+    assert y - r > box.top - 2 and y + r < box.bottom + 2
+    assert r > 0.997 * box.half_size and outline.rms_px < 1.0
 
 
 def test_real_dome_mirror_is_found_at_its_lip(shared_data):
@@ -117,9 +103,9 @@ def test_real_dome_mirror_is_found_at_its_lip(shared_data):
     # concentric with the box; the radius needs --ball by hand for such a mirror.
     pixels = read_image(shared_data / "mirrorball" / "store.jpg")
     outline = find_ball(pixels)
-    cx, cy, half = _crop_box("store.jpg", pixels.shape[0])
-    assert outline.centre_px == pytest.approx((cx, cy), abs=0.01 * half)
-    assert 1.0 < outline.radius_px / half < 1.06
+    box = crop_boxes(shared_data / "mirrorball")["store.jpg"]
+    assert outline.centre_px == pytest.approx(box.centre, abs=0.01 * box.half_size)
+    assert 1.0 < outline.radius_px / box.half_size < 1.06
 
 
 def test_station_ball_prints_and_writes_d_over_r(tmp_path):

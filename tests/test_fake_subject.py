@@ -4,11 +4,8 @@ import numpy as np
 import pytest
 
 from drivers.fake_subject import BODY, BODY_CENTRE_M, HEAD_PIVOT, FakeSubject
+from station.accuracy import angle_deg
 from station.errors import StationError
-
-
-def _angle_deg(a, b):
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
 
 
 def test_depth_points_lie_on_their_ellipsoids():
@@ -48,7 +45,7 @@ def test_analytic_normals_match_the_surface_of_the_depth_map():
     smooth = (inner >= 0) & np.all(
         [np.roll(subject.truth.part, s, axis=a)[1:-1, 1:-1] == inner for s in (1, -1) for a in (0, 1)], axis=0
     )
-    error = _angle_deg(n[smooth], normals[1:-1, 1:-1][smooth])
+    error = angle_deg(n[smooth], normals[1:-1, 1:-1][smooth])
     assert np.median(error) < 0.1
     assert np.percentile(error, 99) < 2.0
     # normals face the camera

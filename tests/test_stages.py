@@ -5,6 +5,7 @@ import pytest
 
 from drivers.fake_camera import FakeMirrorBallCamera
 from drivers.fake_subject import FakeSubject
+from station.accuracy import angle_deg
 from station.envmap import latlong_directions, latlong_solid_angles, sample_latlong
 from station.errors import StationError
 from station.frames import Intrinsics, SubjectFrame
@@ -20,10 +21,6 @@ from station.tonemap import MID_GREY, auto_exposure, tonemap_srgb8
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 BRACKET = (1 / 120000, 1 / 7500, 1 / 480, 1 / 30)
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)  # the calibration bracket: 3 exposures, 2 stops apart
-
-
-def _angle_deg(a, b):
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
 
 
 @pytest.mark.parametrize("noise, median_tol", [(False, 0.005), (True, 0.025)])
@@ -134,7 +131,7 @@ def test_four_neighbour_normals_match_the_analytic_ones():
     frame = subject.read()
     normals = NormalsStage()(frame)
     assert np.array_equal(normals.valid, frame.mask)  # silhouette pixels get a normal too
-    error = _angle_deg(normals.normals[frame.mask], subject.truth.normals[frame.mask])
+    error = angle_deg(normals.normals[frame.mask], subject.truth.normals[frame.mask])
     assert np.median(error) < 0.1
     assert np.percentile(error, 95) < 1.0
 
