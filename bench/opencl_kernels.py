@@ -7,9 +7,11 @@ Relight: the fake subject's pixels with a normal (about 79k of 512²), lit by N 
 lights of the sky (N = 16, 64, 144, 512), material k_s = 0.05, n = 20, with texture, per
 path: point lights for both terms, point-light diffuse with the prefiltered specular map,
 SH9 diffuse with the map. Reported: the median time of one kernel call (host packing,
-upload, kernel, download) and of the float64 numpy reference in the same run, their
-ratio, and the call's arithmetic (pixels × lights × FLOPs per pair) as a fraction of the
-device's measured FMA peak (``kernels/fma_probe.cl``; the probe's own peak, so an estimate).
+upload, kernel, download), of the kernel alone (OpenCL profiling events), of the float64
+numpy reference in the same run, the call's speed-up over numpy, and the kernel's
+arithmetic (pixels × lights × FLOPs per pair) as a fraction of the device's FMA peak
+measured in the same run (``kernels/fma_probe.cl``).
+Then the orthographic view model (one V) against per-pixel V, in time and error.
 Normals: the kernel call per stencil. Last, the programs' build times (one per option set).
 """
 
@@ -29,6 +31,7 @@ from kernels.device import ENV_VAR, list_devices, measure_fma_gflops
 from kernels.normals import KERNEL_METHODS, NormalsKernel
 from kernels.relight import RelightKernel
 from kernels.runtime import runtime
+from station.accuracy import nrmse
 from station.benchmarking import median_ms
 from station.envmap import latlong_solid_angles
 from station.lightset import LightSet
@@ -37,7 +40,7 @@ from station.sampling import median_cut
 from station.sh9 import sh9_coefficients
 from station.specular import PhongPrefilter
 from station.stages.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NormalsStage
-from station.stages.relight import phong
+from station.stages.relight import ORTHOGRAPHIC_VIEW, phong
 
 COUNTS = (16, 64, 144, 512)
 PATHS = {
@@ -45,10 +48,11 @@ PATHS = {
     "points+map": ("lights", "prefiltered"),
     "SH9+map": ("sh9", "prefiltered"),
 }
-FLOPS_PER_PAIR = {"points": 22, "points+map": 12, "SH9+map": 0}
-"""FLOPs per pixel and light that the light loop always does: N·L, the clamp and three FMAs
-(12); point-light specular adds L·V, R·V and the test (10). Lobes skipped under 1e-7 are
-not counted, nor the per-pixel map lookup and SH9 (no per-light work)."""
+FLOPS_PER_PAIR = {"points": 29, "points+map": 13, "SH9+map": 0}
+"""FLOPs per pixel and light in the light loop (an FMA counts 2): N·L, the clamp, × k_d and
+three FMAs into the colour (13); point-light specular adds L·R_v, the clamp, x^20 by square
+and multiply (6), the back-face select and the FMA with k_s (16). The per-pixel work (the map
+lookup, SH9, R_v) is not counted."""
 
 
 def measure(repeats: int) -> None:
@@ -67,8 +71,11 @@ def measure(repeats: int) -> None:
     material = Material(ks=0.05, shininess=20.0)
     specular = PhongPrefilter(material.shininess)(env)
     rotation = np.eye(3)
-    print(f"relight, {mask.sum()} pixels: kernel call ms / numpy ms (×faster) / fraction of peak")
-    print(f"{'path':12s}" + "".join(f"{c:>30d}" for c in COUNTS))
+    print(
+        f"relight, {mask.sum()} pixels: call ms, kernel alone ms / numpy ms (call ×faster) / "
+        "kernel's fraction of peak"
+    )
+    print(f"{'path':12s}" + "".join(f"{c:>32d}" for c in COUNTS))
     for name, (diffuse, path) in PATHS.items():
         kernel = RelightKernel(
             material, diffuse=diffuse, specular=path, texture=True, map_height=specular.radiance.shape[0]
@@ -76,7 +83,13 @@ def measure(repeats: int) -> None:
         cells = []
         for count in COUNTS:
             lights = LightSet(*median_cut(env, solid, count), sh9=sh9_coefficients(env, solid))
-            ms = median_ms(lambda k=kernel, s=lights: k(n, view, albedo, s, rotation, specular), repeats)
+            kernel_ms: list[float] = []
+
+            def call(k: RelightKernel = kernel, s: LightSet = lights, times: list[float] = kernel_ms) -> None:
+                k(n, view, albedo, s, rotation, specular)
+                times.append(k.kernel_ms)
+
+            ms = median_ms(call, repeats)
             args = (
                 n.astype(np.float64),
                 view.astype(np.float64),
@@ -91,9 +104,13 @@ def measure(repeats: int) -> None:
                 ),
                 max(2, repeats // 10),
             )
-            gflops = mask.sum() * lights.count * FLOPS_PER_PAIR[name] / (ms * 1e6)
-            cells.append(f"{ms:6.2f} / {numpy_ms:6.0f} ({numpy_ms / ms:4.0f}×) / {gflops / peak:4.0%}")
-        print(f"{name:12s}" + "".join(f"{c:>30s}" for c in cells))
+            alone = statistics.median(kernel_ms)
+            gflops = mask.sum() * lights.count * FLOPS_PER_PAIR[name] / (alone * 1e6)
+            cells.append(
+                f"{ms:5.2f} {alone:5.2f} / {numpy_ms:5.0f} ({numpy_ms / ms:3.0f}×) / {gflops / peak:4.0%}"
+            )
+        print(f"{name:12s}" + "".join(f"{c:>32s}" for c in cells))
+    _orthographic_view(n, view, albedo, env, solid, material, repeats)
     depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
     print("normals, 512²: kernel call ms / numpy ms")
     for method in KERNEL_METHODS:
@@ -105,6 +122,30 @@ def measure(repeats: int) -> None:
     for source in ("relight.cl", "normals.cl"):
         times = [ms for (name, _), ms in builds.items() if name == source]
         print(f"{source} built {len(times)} times for these scenes, median {statistics.median(times):.0f} ms")
+
+
+def _orthographic_view(
+    n: np.ndarray,
+    view: np.ndarray,
+    albedo: np.ndarray,
+    env: np.ndarray,
+    solid: np.ndarray,
+    material: Material,
+    repeats: int,
+) -> None:
+    """The one-V build against per-pixel V: time saved, and the error against the float64
+    perspective render (the subject's own geometry, so how close orthographic is for it)."""
+    lights = LightSet(*median_cut(env, solid, 144))
+    truth = phong(*(a.astype(np.float64) for a in (n, view, albedo)), lights, material, np.eye(3))
+    ortho_view = np.broadcast_to(ORTHOGRAPHIC_VIEW, view.shape)
+    print("view model, points path, 144 lights: call ms / relative RMS against perspective float64")
+    for per_pixel, v in ((True, view), (False, ortho_view)):
+        kernel = RelightKernel(
+            material, diffuse="lights", specular="lights", texture=True, per_pixel_view=per_pixel
+        )
+        ms = median_ms(lambda k=kernel, vv=v: k(n, vv, albedo, lights, np.eye(3)), repeats)
+        error = nrmse(kernel(n, v, albedo, lights, np.eye(3)), truth)
+        print(f"  {'perspective' if per_pixel else 'orthographic':12s} {ms:6.2f} / {error:.2e}")
 
 
 def main() -> None:

@@ -44,6 +44,13 @@ class DeviceInfo:
     def signature(self) -> str:
         return f"{self.platform}|{self.platform_version}|{self.device}"
 
+    @property
+    def float_lanes(self) -> int:
+        """Pixels per work-item for the vector kernels: 16 where PoCL targets AVX-512 (it names
+        the device after its LLVM target, 25% faster than 8 there), else 8 (pip's PoCL 3.0
+        cannot compile float16 for its generic x86-64 target)."""
+        return 16 if "avx512" in self.device else 8
+
     def describe(self) -> str:
         kind = self.kind.split("|")[-1].strip()
         return f"{self.device} ({kind}) on {self.platform_version.split('  ')[0].strip()}"
@@ -83,23 +90,28 @@ def list_devices() -> list[DeviceInfo]:
     return found
 
 
-def measure_fma_gflops(info: DeviceInfo, *, global_size: int = 4096, iterations: int = 2048) -> float:
-    """Single-precision FMA GFLOP/s of a device, best of three runs after a warm-up."""
+def measure_fma_gflops(
+    info: DeviceInfo, *, builtin: bool = False, global_size: int = 4096, iterations: int = 2048
+) -> float:
+    """Single-precision multiply-add GFLOP/s of a device (``kernels/fma_probe.cl``): the best
+    of eight runs, since a peak is what the device reaches when nothing else on a shared
+    machine gets in the way. ``builtin`` times the fma() builtin instead, for ranking."""
     import pyopencl as cl
 
     context = cl.Context([info.open()])
     queue = cl.CommandQueue(context)
     source = resources.files("kernels").joinpath("fma_probe.cl").read_text()
-    program = cl.Program(context, source).build()
+    options = [f"-DLANES={info.float_lanes}", f"-DBUILTIN={int(builtin)}", "-cl-mad-enable"]
+    program = cl.Program(context, source).build(options=options)
     kernel = cl.Kernel(program, "fma_probe")
     out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4 * global_size)
     kernel.set_args(out, np.float32(0.999), np.float32(0.001), np.int32(iterations))
     best = np.inf
-    for _ in range(4):
+    for _ in range(8):
         start = time.perf_counter()
         cl.enqueue_nd_range_kernel(queue, kernel, (global_size,), None).wait()
         best = min(best, time.perf_counter() - start)
-    return global_size * iterations * 4 * 8 * 2 / best / 1e9
+    return global_size * iterations * 8 * info.float_lanes * 2 / best / 1e9
 
 
 def _ranking_cache() -> Path:
@@ -108,7 +120,8 @@ def _ranking_cache() -> Path:
 
 
 def cached_gflops(info: DeviceInfo) -> float:
-    """:func:`measure_fma_gflops`, remembered across runs for the same platform and driver."""
+    """:func:`measure_fma_gflops` of the fma() builtin (the ranking), remembered across runs
+    for the same platform and driver."""
     path = _ranking_cache()
     try:
         cache = json.loads(path.read_text())
@@ -116,7 +129,7 @@ def cached_gflops(info: DeviceInfo) -> float:
         cache = {}
     if info.signature not in cache:
         try:
-            cache[info.signature] = measure_fma_gflops(info)
+            cache[info.signature] = measure_fma_gflops(info, builtin=True)
         except Exception:
             cache[info.signature] = 0.0
         try:

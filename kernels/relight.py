@@ -18,27 +18,35 @@ from station.specular import SpecularMap
 
 __all__ = ["RelightKernel"]
 
-LANES = 8
-"""Pixels per work-item (the kernel's float vector width; 16 measured no faster here, within
-this machine's noise)."""
-WORK_GROUP = 32
+WORK_GROUP = 16
+"""Work-items per group (8 to 32 measured the same here, within noise)."""
 BLOCK = 256
 """Lights per partial sum in the kernel's light loop."""
-LOBE_FLOOR = 1e-7
-"""A point light's Phong lobe under this is skipped for a group of eight pixels."""
 
 
 class RelightKernel:
     """Eq. 4 at compacted pixels for one material and choice of paths."""
 
     def __init__(
-        self, material: Material, *, diffuse: str, specular: str, texture: bool, map_height: int = 0
+        self,
+        material: Material,
+        *,
+        diffuse: str,
+        specular: str,
+        texture: bool,
+        map_height: int = 0,
+        per_pixel_view: bool = True,
+        lanes: int | None = None,
+        work_group: int = WORK_GROUP,
     ) -> None:
         self.rt = runtime()
+        self.lanes = lanes or self.rt.device.float_lanes
+        self.work_group = work_group
         self.material = material
         self.diffuse = {"none": 0, "lights": 1, "sh9": 2}[diffuse if material.kd > 0 else "none"]
         self.specular = {"none": 0, "lights": 1, "prefiltered": 2}[specular if material.ks > 0 else "none"]
-        self.uses_view = self.specular != 0
+        self.uses_view = self.specular != 0 and per_pixel_view
+        self.texture = texture
         n = material.shininess
         exponent = int(n) if float(n).is_integer() else -1
         options = [
@@ -47,12 +55,15 @@ class RelightKernel:
             f"-DEXPONENT={exponent}",
             f"-DSHININESS={float(n)!r}f",
             f"-DTEXTURE={int(texture)}",
+            f"-DVIEW={int(per_pixel_view)}",
             f"-DMAP_H={max(map_height, 2)}",
+            f"-DKD={material.kd!r}f",
+            f"-DKS={material.ks!r}f",
             f"-DSPECULAR_SCALE={material.ks * 2 * np.pi / (n + 1) / material.attenuation_k!r}f",
-            f"-DLOBE_CUTOFF={LOBE_FLOOR ** (1.0 / n) if n > 0 else -1.0!r}f",
             f"-DBLOCK={BLOCK}",
-            f"-DLANES={LANES}",
+            f"-DLANES={self.lanes}",
             "-cl-denorms-are-zero",
+            "-cl-mad-enable",
         ]
         self.options = tuple(options)
         self.kernel = cl.Kernel(self.rt.program("relight.cl", self.options), "relight")
@@ -60,13 +71,14 @@ class RelightKernel:
         self._map_buf = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY, 16)
         self._capacity = 0
         self._lights_key: object = None
+        self.kernel_ms = 0.0
+        """The last call's kernel time alone, without packing and transfers."""
 
     def _light_table(self, lights: LightSet, rotation: np.ndarray) -> np.ndarray:
         m = self.material
-        table = np.zeros((max(lights.count, 1), 9), np.float32)
+        table = np.zeros((max(lights.count, 1), 6), np.float32)
         table[: lights.count, 0:3] = lights.directions @ rotation.T
-        table[: lights.count, 3:6] = lights.power_rgb * (m.kd / m.attenuation_k)
-        table[: lights.count, 6:9] = lights.power_rgb * (m.ks / m.attenuation_k)
+        table[: lights.count, 3:6] = lights.power_rgb / m.attenuation_k
         return table
 
     def _extra(self, lights: LightSet, rotation: np.ndarray) -> np.ndarray:
@@ -83,28 +95,28 @@ class RelightKernel:
         self,
         normals: np.ndarray,
         views: np.ndarray | None,
-        albedo: np.ndarray,
+        albedo: np.ndarray | None,
         lights: LightSet,
         rotation: np.ndarray,
         specular_map: SpecularMap | None = None,
     ) -> np.ndarray:
         """Radiance (M, 3) float32 at M pixels from their normals, view vectors and albedo (M, 3).
 
-        ``views`` may be None when the specular term is compiled out (nothing reads it then).
+        ``views`` is read only when :attr:`uses_view` (a specular term with per-pixel view),
+        and ``albedo`` only with texture; either may be None otherwise.
         """
         count = len(normals)
-        padded = -(-count // LANES) * LANES
+        padded = -(-count // self.lanes) * self.lanes
         if padded == 0:
             return np.zeros((0, 3), np.float32)
-        planes = np.zeros((9, padded), np.float32)
-        planes[0:3, :count] = normals.T
-        if views is not None:
-            planes[3:6, :count] = views.T
-        planes[6:9, :count] = albedo.T
+        inputs = [normals] + ([views] if self.uses_view else []) + ([albedo] if self.texture else [])
+        planes = np.zeros((3 * len(inputs), padded), np.float32)
+        for i, values in enumerate(inputs):
+            planes[3 * i : 3 * i + 3, :count] = values.T
         ctx, q, mf = self.rt.context, self.rt.queue, cl.mem_flags
         if self._capacity < padded:  # the subject's pixel buffers grow, and are kept
             self._capacity = padded + padded // 4
-            self._pixels_buf = cl.Buffer(ctx, mf.READ_ONLY, 9 * self._capacity * 4)
+            self._pixels_buf = cl.Buffer(ctx, mf.READ_ONLY, 9 * self._capacity * 4)  # the most planes
             self._out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 3 * self._capacity * 4)
         cl.enqueue_copy(q, self._pixels_buf, planes)
         if self._lights_key != (id(lights), rotation.tobytes()):  # lights change per probe, not frame
@@ -124,11 +136,11 @@ class RelightKernel:
                 self._map_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=data)
                 self._map_key = specular_map
         out = np.empty((3, padded), np.float32)
-        groups = padded // LANES
-        self.kernel(
+        groups = padded // self.lanes
+        event = self.kernel(
             q,
-            (-(-groups // WORK_GROUP) * WORK_GROUP,),
-            (WORK_GROUP,),
+            (-(-groups // self.work_group) * self.work_group,),
+            (self.work_group,),
             np.int32(padded),
             self._pixels_buf,
             self._lights_buf,
@@ -139,4 +151,5 @@ class RelightKernel:
         )
         cl.enqueue_copy(q, out, self._out_buf)
         q.finish()
+        self.kernel_ms = (event.profile.end - event.profile.start) * 1e-6
         return out[:, :count].T

@@ -22,7 +22,9 @@ class Runtime:
     def __init__(self, device: DeviceInfo) -> None:
         self.device = device
         self.context = cl.Context([device.open()])
-        self.queue = cl.CommandQueue(self.context)
+        # Profiling lets benchmarks separate a kernel's own time from the host's packing and
+        # transfers; it costs nothing measurable on PoCL.
+        self.queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
         self._programs: dict[tuple[str, tuple[str, ...]], cl.Program] = {}
         self.build_ms: dict[tuple[str, tuple[str, ...]], float] = {}
 

@@ -171,6 +171,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rel.add_argument("--normals", default="four", help="normal method: four, eight, adaptive or smoothed")
     rel.add_argument("--backend", default="opencl", help="opencl (default) or numpy (the float64 reference)")
+    rel.add_argument(
+        "--view",
+        default="perspective",
+        help="perspective (default: V per pixel) or orthographic (V along the axis)",
+    )
     rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
 
     ben = sub.add_parser("bench", help="run a benchmark of the source checkout's bench/ folder")
@@ -522,7 +527,7 @@ def cmd_relight(args: argparse.Namespace) -> int:
         env = load_environment(f"file:{args.env}")
         specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
     normals = NormalsStage(args.normals, backend=args.backend)(frame)
-    stage = RelightStage(material, backend=args.backend)
+    stage = RelightStage(material, backend=args.backend, view=args.view)
     stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
     start = time.perf_counter()
     relit = stage(frame, normals, lights, specular)

@@ -9,7 +9,7 @@ Sections and keys (every key optional)::
                specular (prefiltered|lights), reuse_threshold
     [normals]  method (four|eight|adaptive|smoothed), edge_threshold, backend (opencl|numpy)
     [material] ka, kd, ks, shininess, attenuation_k
-    [relight]  backend (opencl|numpy)
+    [relight]  backend (opencl|numpy), view (perspective|orthographic)
     [kernels]  device (as STATION_CL_DEVICE, which wins when both are set)
 
 Command-line options override the file.
@@ -48,7 +48,7 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     },
     "normals": {"method": str, "edge_threshold": (int, float), "backend": str},
     "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
-    "relight": {"backend": str},
+    "relight": {"backend": str, "view": str},
     "kernels": {"device": str},
 }
 
@@ -101,5 +101,6 @@ def pipeline_settings(config: dict[str, dict[str, Any]]) -> PipelineSettings:
         edge_threshold=float(normals.get("edge_threshold", defaults.edge_threshold)),
         normal_backend=normals.get("backend", defaults.normal_backend),
         relight_backend=config["relight"].get("backend", defaults.relight_backend),
+        view=config["relight"].get("view", defaults.view),
         material=Material(**{k: float(v) for k, v in config["material"].items()}),
     )

@@ -58,6 +58,7 @@ class PipelineSettings:
     normal_method: str = "four"
     normal_backend: str = "opencl"
     relight_backend: str = "opencl"
+    view: str = "perspective"
     edge_threshold: float = 0.05
     material: Material = field(default_factory=Material)
 
@@ -147,7 +148,7 @@ class Pipeline:
             PhongPrefilter(s.material.shininess, s.env_width, s.env_height) if prefiltered else None
         )
         self.normals = NormalsStage(s.normal_method, s.edge_threshold, s.normal_backend)
-        self.relight = RelightStage(s.material, diffuse=s.diffuse, backend=s.relight_backend)
+        self.relight = RelightStage(s.material, diffuse=s.diffuse, backend=s.relight_backend, view=s.view)
         self.times = StageTimes()
         self._current: Lighting | None = None
 

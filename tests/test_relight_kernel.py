@@ -33,12 +33,14 @@ FRAME = FakeSubject(motion=False).read()
 NORMALS = NormalsStage("four")(FRAME)
 
 
-def _both(material: Material, lights: LightSet, diffuse: str, specular: bool):
+def _both(material: Material, lights: LightSet, diffuse: str, specular: bool, view: str = "perspective"):
     specular_map = PhongPrefilter(material.shininess)(ENV) if specular else None
-    kernel = RelightStage(material, ROTATION, diffuse=diffuse, backend="opencl")(
+    kernel = RelightStage(material, ROTATION, diffuse=diffuse, backend="opencl", view=view)(
         FRAME, NORMALS, lights, specular_map
     )
-    reference = RelightStage(material, ROTATION, diffuse=diffuse)(FRAME, NORMALS, lights, specular_map)
+    reference = RelightStage(material, ROTATION, diffuse=diffuse, view=view)(
+        FRAME, NORMALS, lights, specular_map
+    )
     return kernel.linear_rgb, reference.linear_rgb
 
 
@@ -58,6 +60,19 @@ def test_huge_exponents_stay_finite_and_close(prefiltered):
     kernel, reference = _both(Material(ks=1.0, shininess=1e4), LIGHTS, "lights", prefiltered)
     assert np.all(np.isfinite(kernel))
     _assert_close(kernel, reference, rtol=1e-3 if not prefiltered else 1e-4)
+
+
+@pytest.mark.parametrize("prefiltered", [False, True])
+def test_orthographic_view_compiles_the_view_planes_out_and_matches_its_reference(prefiltered):
+    material = Material(ks=0.5, shininess=20.0)
+    kernel, reference = _both(material, LIGHTS, "lights", prefiltered, view="orthographic")
+    _assert_close(kernel, reference)
+    perspective = _both(material, LIGHTS, "lights", prefiltered)[1]
+    assert not np.allclose(reference, perspective, rtol=1e-3)  # V really is one vector now
+    stage = RelightStage(material, ROTATION, backend="opencl", view="orthographic")
+    stage(FRAME, NORMALS, LIGHTS)
+    kernel_object = next(iter(stage._kernels.values()))
+    assert "-DVIEW=0" in kernel_object.options and not kernel_object.uses_view
 
 
 def test_matte_scenes_compile_the_specular_term_out():

@@ -5,7 +5,9 @@
 P_i is a light's RGB power (∫ L dΩ, see :mod:`station.stages.lights`) and I_a = π · the
 light set's ambient radiance. Lights are distant, so r_i = 0 and the attenuation is the
 constant 1/k (``attenuation_k``, default 1). V points from the surface to the subject
-camera, per pixel; R_i reflects L_i about N. With k_d = 1/π a white Lambertian surface
+camera, per pixel (``view="perspective"``), or along the optical axis for all pixels
+(``view="orthographic"``: cheaper, and close when the subject is small against its
+distance); R_i reflects L_i about N. With k_d = 1/π a white Lambertian surface
 returns radiance E/π. Lights are turned from the probe's world frame into the subject
 camera's frame by ``rotation`` (default: the two frames coincide).
 
@@ -34,7 +36,7 @@ from station.sh9 import sh9_irradiance
 from station.specular import SpecularMap
 from station.stages.normals import NormalMap
 
-__all__ = ["DIFFUSE_PATHS", "RelightStage", "RelitFrame", "phong"]
+__all__ = ["DIFFUSE_PATHS", "VIEW_MODELS", "RelightStage", "RelitFrame", "phong"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,9 @@ class RelitFrame:
 
 
 DIFFUSE_PATHS = ("lights", "sh9")
+VIEW_MODELS = ("perspective", "orthographic")
+ORTHOGRAPHIC_VIEW = np.array([0.0, 0.0, -1.0])
+"""The view vector of every pixel for an orthographic camera: back along the optical axis."""
 
 
 def phong(
@@ -98,9 +103,13 @@ class RelightStage:
         *,
         diffuse: str = "lights",
         backend: str = "numpy",
+        view: str = "perspective",
     ) -> None:
         if diffuse not in DIFFUSE_PATHS:
             raise StationError(f"diffuse path {diffuse!r} is not one of {', '.join(DIFFUSE_PATHS)}")
+        if view not in VIEW_MODELS:
+            raise StationError(f"view model {view!r} is not one of {', '.join(VIEW_MODELS)}")
+        self.view = view
         if backend not in ("opencl", "numpy"):
             raise StationError(f"unknown relight backend {backend!r}; choose opencl or numpy")
         self.diffuse = diffuse
@@ -134,8 +143,11 @@ class RelightStage:
                 gather(normals.normals), view, gather(frame.texture_rgb), lights, self.rotation, specular
             )
         else:
-            points = gather(normals.points_m).astype(np.float64)
-            view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+            if self.view == "perspective":
+                points = gather(normals.points_m).astype(np.float64)
+                view = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+            else:
+                view = np.broadcast_to(ORTHOGRAPHIC_VIEW, (len(where), 3))
             n, albedo = (
                 gather(normals.normals).astype(np.float64),
                 gather(frame.texture_rgb).astype(np.float64),
@@ -164,6 +176,11 @@ class RelightStage:
             from kernels.relight import RelightKernel
 
             self._kernels[key] = RelightKernel(
-                self.material, diffuse=self.diffuse, specular=path, texture=True, map_height=key[1]
+                self.material,
+                diffuse=self.diffuse,
+                specular=path,
+                texture=True,
+                map_height=key[1],
+                per_pixel_view=self.view == "perspective",
             )
         return self._kernels[key]
