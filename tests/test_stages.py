@@ -16,7 +16,7 @@ from station.stages.merge import HdrImage, MergeStage
 from station.stages.normals import NormalsStage
 from station.stages.relight import RelightStage
 from station.stages.unwrap import EnvironmentMap, UnwrapStage
-from station.tonemap import MID_GREY, auto_exposure, tonemap_srgb8
+from station.tonemap import MID_GREY, auto_exposure, srgb8_exact, tonemap_srgb8
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 BRACKET = (1 / 120000, 1 / 7500, 1 / 480, 1 / 30)
@@ -203,3 +203,14 @@ def test_tonemap_puts_the_median_at_mid_grey_and_never_emits_nan():
     codes = tonemap_srgb8(linear, exposure)
     assert codes.dtype == np.uint8 and codes[0, 0].tolist() == [0, 0, 0]
     assert 117 <= codes[1, 1, 0] <= 119
+
+
+def test_the_tone_curve_table_is_within_one_code_of_the_exact_curve():
+    rng = np.random.default_rng(3)
+    linear = rng.lognormal(-2.0, 2.0, (256, 256, 3)).astype(np.float32)
+    linear[0, :6, 0] = [np.nan, np.inf, -np.inf, -1.0, 0.0, 1e30]
+    codes = tonemap_srgb8(linear, 1.7)
+    exact = srgb8_exact(linear.astype(np.float64) * np.float32(1.7))
+    difference = np.abs(codes.astype(int) - exact)
+    assert difference.max() <= 1 and difference.mean() < 0.02
+    assert codes[0, :6, 0].tolist() == [0, 255, 0, 0, 0, 255]
