@@ -53,6 +53,10 @@ class Camera(ABC):
     def close(self) -> None:  # noqa: B027 - most cameras hold nothing to release
         """Release the device."""
 
+    def reopen(self) -> None:  # noqa: B027 - sources without a device have nothing to reconnect
+        """Connect again after :class:`~station.errors.CameraDisconnected`; raises it again
+        while the device is still gone (the live loop retries with backoff)."""
+
     def factory_calibration(self) -> Calibration | None:
         """A calibration the source itself knows (a fake's truth, a fixture's calib.json), if any."""
         return None
@@ -99,6 +103,9 @@ class DepthSource(ABC):
     """A source of :class:`SubjectFrame`; use it as a context manager."""
 
     source_id: str = "subject"
+    paced: bool = False
+    """True when frames arrive on the source's own clock (a device, a paced replay): the live
+    loop then drops the oldest waiting frame rather than making the source wait."""
 
     def __enter__(self) -> DepthSource:
         return self

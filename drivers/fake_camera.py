@@ -12,6 +12,10 @@ with supersampling. Each frame then goes through a sensor model:
 pixel is saturated exactly when gain · x ≥ 1. Exposure changes reach the frames
 ``latency`` frames late. The rendering is done once at open; a frame costs only the
 sensor model, which is what lets the fake drive the live loop.
+
+``dropout_at_s`` ≥ 0 simulates an unplugged camera: that many seconds after the first
+grab, grabs raise :class:`~station.errors.CameraDisconnected` for ``dropout_s`` seconds,
+and :meth:`reopen` succeeds only once they have passed.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from drivers.camera import Camera
 from drivers.environments import load_environment
 from station.calibration import Calibration, InverseResponse, NoiseModel
 from station.envmap import sample_latlong
-from station.errors import StationError
+from station.errors import CameraDisconnected, StationError
 from station.frames import Frame, Intrinsics
 from station.mirrorball import BallGeometry, reflect_view_rays
 
@@ -108,6 +112,8 @@ class FakeMirrorBallCamera(Camera):
         env_height: int = 256,
         supersample: int = 3,
         reflectance: float = 1.0,
+        dropout_at_s: float = -1.0,
+        dropout_s: float = 2.0,
         response: FilmicResponse | None = None,
         source_id: str = "fake-mirrorball",
     ) -> None:
@@ -159,6 +165,9 @@ class FakeMirrorBallCamera(Camera):
         self._current_s = 1.0 / 60.0
         self._in_flight: deque[float] = deque()
         self._sequence = 0
+        self._dropout = (dropout_at_s, dropout_s)
+        self._first_grab_s: float | None = None
+        self._connected = True
 
     def factory_calibration(self) -> Calibration:
         """The true response and geometry: what a perfect ``station calibrate`` would find."""
@@ -194,7 +203,26 @@ class FakeMirrorBallCamera(Camera):
         steps = round(min(max(seconds, MIN_EXPOSURE_S), MAX_EXPOSURE_S) / EXPOSURE_STEP_S)
         return steps * EXPOSURE_STEP_S
 
+    def reopen(self) -> None:
+        if self._gone(time.monotonic()):
+            raise CameraDisconnected(f"{self.source_id} is still disconnected")
+        self._connected = True
+
+    def _gone(self, now: float) -> bool:
+        """Inside the configured dropout (``dropout_at_s`` after the first grab, for ``dropout_s``)."""
+        at, duration = self._dropout
+        if at < 0 or self._first_grab_s is None:
+            return False
+        return 0 <= now - self._first_grab_s - at < duration
+
     def grab(self) -> Frame:
+        now = time.monotonic()
+        if self._first_grab_s is None:
+            self._first_grab_s = now
+        if self._gone(now):
+            self._connected = False
+        if not self._connected:
+            raise CameraDisconnected(f"{self.source_id} stopped delivering frames (simulated dropout)")
         exposure_s = self._in_flight.popleft() if self._in_flight else self._current_s
         pixels = self.expose(exposure_s)
         self._sequence += 1

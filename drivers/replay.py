@@ -104,7 +104,10 @@ class ReplayCamera(Camera):
 
 
 class ReplaySubject(DepthSource):
-    """A subject stream of a fixture."""
+    """A subject stream of a fixture. A looping replay keeps the frames it has decoded (up to
+    ``CACHED_FRAMES``), so playing a short recording over and over costs no decoding."""
+
+    CACHED_FRAMES = 64
 
     def __init__(
         self, folder: str, *, stream: str | None = None, pace: bool = False, loop: bool = False
@@ -112,7 +115,19 @@ class ReplaySubject(DepthSource):
         self.fixture = Fixture(folder)
         self.stream = self.fixture.pick_stream("subject", stream)
         self.source_id = f"replay:{self.stream}"
+        self.paced = pace
         self._cursor = _Cursor(self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+        self._decoded: dict[int, SubjectFrame] | None = (
+            {} if loop and len(self._cursor.timestamps) <= self.CACHED_FRAMES else None
+        )
 
     def read(self) -> SubjectFrame:
-        return self.fixture.subject_frame(self.stream, self._cursor.next_index())
+        index = self._cursor.next_index()
+        if self._decoded is None:
+            return self.fixture.subject_frame(self.stream, index)
+        if index not in self._decoded:
+            frame = self.fixture.subject_frame(self.stream, index)
+            for array in (frame.depth_m, frame.texture_rgb, frame.mask):
+                array.setflags(write=False)  # shared by every later read of this frame
+            self._decoded[index] = frame
+        return self._decoded[index]

@@ -1,4 +1,8 @@
-"""One OpenCL context and queue per process, on the device :mod:`kernels.device` picks, and a program cache.
+"""One OpenCL context per process, on the device :mod:`kernels.device` picks, a queue per
+thread, and a program cache.
+
+The live loop lights and shades in separate threads; each thread's kernels go to its own
+in-order queue, so one thread's ``finish`` never waits for the other's work.
 
 Programs are built once per (source file, build options) and kept; the build time of
 each is recorded in ``build_ms`` so benchmarks can report it.
@@ -6,6 +10,7 @@ each is recorded in ``build_ms`` so benchmarks can report it.
 
 from __future__ import annotations
 
+import threading
 import time
 from importlib import resources
 
@@ -17,34 +22,46 @@ __all__ = ["Runtime", "runtime"]
 
 
 class Runtime:
-    """A context, an in-order queue and the programs built on them."""
+    """A context, in-order queues (one per thread) and the programs built on them."""
 
     def __init__(self, device: DeviceInfo) -> None:
         self.device = device
         self.context = cl.Context([device.open()])
-        # Profiling lets benchmarks separate a kernel's own time from the host's packing and
-        # transfers; it costs nothing measurable on PoCL.
-        self.queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
+        self._local = threading.local()
+        self._lock = threading.Lock()
         self._programs: dict[tuple[str, tuple[str, ...]], cl.Program] = {}
         self.build_ms: dict[tuple[str, tuple[str, ...]], float] = {}
+
+    @property
+    def queue(self) -> cl.CommandQueue:
+        """The calling thread's queue. Profiling lets benchmarks separate a kernel's own time
+        from the host's packing and transfers; it costs nothing measurable on PoCL."""
+        queue = getattr(self._local, "queue", None)
+        if queue is None:
+            queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
+            self._local.queue = queue
+        return queue
 
     def program(self, source: str, options: tuple[str, ...] = ()) -> cl.Program:
         """The built program for ``kernels/<source>`` with ``options``, built on first use."""
         key = (source, tuple(options))
-        if key not in self._programs:
-            text = resources.files("kernels").joinpath(source).read_text()
-            start = time.perf_counter()
-            self._programs[key] = cl.Program(self.context, text).build(options=list(options))
-            self.build_ms[key] = (time.perf_counter() - start) * 1e3
-        return self._programs[key]
+        with self._lock:
+            if key not in self._programs:
+                text = resources.files("kernels").joinpath(source).read_text()
+                start = time.perf_counter()
+                self._programs[key] = cl.Program(self.context, text).build(options=list(options))
+                self.build_ms[key] = (time.perf_counter() - start) * 1e3
+            return self._programs[key]
 
 
 _runtime: Runtime | None = None
+_runtime_lock = threading.Lock()
 
 
 def runtime() -> Runtime:
     """The process-wide runtime on the selected device (announced once on stderr)."""
     global _runtime
-    if _runtime is None:
-        _runtime = Runtime(select_device())
-    return _runtime
+    with _runtime_lock:
+        if _runtime is None:
+            _runtime = Runtime(select_device())
+        return _runtime

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
-from collections.abc import Sequence
-from contextlib import ExitStack
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, closing, contextmanager
 from pathlib import Path
 
 from station.errors import StationError
@@ -77,11 +80,16 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", help="TOML file with options (see station.config)")
     run.add_argument("--camera", help="probe camera URI")
     run.add_argument("--subject", help="subject depth+texture URI")
-    run.add_argument("--wall", action="append", help="wall output URI (files:DIR, null:); repeatable")
+    run.add_argument(
+        "--wall",
+        action="append",
+        help="wall output URI, repeatable: files:DIR, null:, video:FILE.mp4, http://127.0.0.1:PORT, window:",
+    )
     run.add_argument("--frames", type=int, help="stop after N subject frames")
     run.add_argument("--calib", help="calib.json; default: the camera's own, if it has one")
     run.add_argument("--exposures", type=_exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     run.add_argument("--summary", help="write the run summary JSON here")
+    run.add_argument("--telemetry", help="write one JSON line of live stats per second here")
 
     cal = sub.add_parser("calibrate", help="fit the camera response on site and write calib.json")
     cal.add_argument(
@@ -273,13 +281,15 @@ def _run(
     calib: str | None,
     exposures: list[float] | None,
     on_status=None,
+    telemetry_path: str | None = None,
 ):
     from drivers.sources import open_camera, open_subject
     from station.calibration import Calibration
     from station.config import pipeline_settings
-    from station.live import run_loop
+    from station.live import LiveLoop, LoopSettings
     from station.pipeline import Pipeline
-    from station.wall import open_wall
+    from station.telemetry import Telemetry
+    from station.walls import open_wall
 
     if not camera_uri or not subject_uri:
         raise StationError(
@@ -289,9 +299,9 @@ def _run(
         raise StationError("station run needs at least one --wall, such as files:out/frames or null:")
     if frames is not None and frames < 1:
         raise StationError(f"--frames {frames} must be at least 1")
-    lighting_every = config["run"].get("lighting_every", 1)
-    if lighting_every < 1:
-        raise StationError(f"lighting_every = {lighting_every} must be at least 1")
+    interval = float(config["run"].get("lighting_interval_s", LoopSettings.lighting_interval_s))
+    if not (interval >= 0 and math.isfinite(interval)):
+        raise StationError(f"lighting_interval_s = {interval} must be a finite number of seconds, 0 or more")
     settings = pipeline_settings(config)
     if "device" in config["kernels"]:
         from kernels.device import ENV_VAR
@@ -304,19 +314,42 @@ def _run(
         if calibration is None:
             raise StationError(f"{camera_uri} has no calibration of its own; pass --calib calib.json")
         pipeline = Pipeline(calibration, settings)
-        opened = [open_wall(text) for text in walls]
+        opened = []
+        for text in walls:  # the loop's wall threads close them; these callbacks cover a failed start
+            opened.append(open_wall(text))
+            stack.callback(opened[-1].close)
         for wall in opened:
-            stack.callback(wall.close)
-        return run_loop(
+            if hasattr(wall, "url"):
+                print(f"{wall.name}: open {wall.url} in a browser", file=sys.stderr)
+        telemetry = stack.enter_context(closing(Telemetry(telemetry_path, on_status=on_status, log=_final)))
+        loop = LiveLoop(
             camera,
             subject,
             opened,
             pipeline,
-            frames=frames,
-            exposures_s=exposures,
-            lighting_every=lighting_every,
-            on_status=on_status,
+            LoopSettings(frames=frames, exposures_s=exposures, lighting_interval_s=interval),
+            telemetry,
         )
+        with _stop_on_sigterm(loop):
+            return loop.run()
+
+
+@contextmanager
+def _stop_on_sigterm(loop) -> Iterator[None]:
+    """SIGTERM ends the loop as Ctrl-C does: outputs flushed and finalised, exit 0."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame) -> None:
+        loop.result.interrupted = True
+        loop.stop()
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _status(line: str) -> None:
@@ -328,8 +361,9 @@ def _status(line: str) -> None:
 
 
 def _final(line: str) -> None:
-    """The closing line, replacing a status line left on a terminal."""
-    print("\r\x1b[K" * sys.stderr.isatty() + line, file=sys.stderr)
+    """A line of its own (a warning, a reconnect, the closing summary), replacing a status
+    line left on a terminal."""
+    print("\r\x1b[K" * sys.stderr.isatty() + line, file=sys.stderr, flush=True)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -352,6 +386,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         option("calib"),
         None if exposures is None else [float(t) for t in exposures],
         on_status=_status,
+        telemetry_path=args.telemetry,
     )
     summary = result.summary()
     _final(f"done: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}")
@@ -552,6 +587,7 @@ BENCHMARKS = {
     "merge": "merge",
     "response": "response",
     "sources": "fake_sources",
+    "loop": "live_loop",
 }
 """``station bench NAME`` → ``bench/<file>.py`` in the source checkout."""
 

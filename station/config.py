@@ -3,7 +3,7 @@
 Sections and keys (every key optional)::
 
     [run]      camera, subject (URIs), wall (list of wall URIs), frames, calib (path),
-               exposures_s (list of seconds), lighting_every
+               exposures_s (list of seconds), lighting_interval_s
     [envmap]   width, height, supersample (taps per texel side; 1 is fastest)
     [lights]   method, count, cull_threshold, diffuse (lights|sh9),
                specular (prefiltered|lights), reuse_threshold
@@ -35,7 +35,7 @@ SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
         "frames": int,
         "calib": str,
         "exposures_s": list,
-        "lighting_every": int,
+        "lighting_interval_s": (int, float),
     },
     "envmap": {"width": int, "height": int, "supersample": int},
     "lights": {

@@ -7,9 +7,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from station.envmap import directions_to_latlong
 from station.imageio import write_image
 from station.live import LastFrame
+from station.probe_view import environment_with_lights
 from station.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["contact_sheet", "write_contact_sheet"]
@@ -29,11 +29,7 @@ def contact_sheet(last: LastFrame) -> np.ndarray:
     """The four tiles side by side, 8-bit sRGB."""
     hdr = last.lighting.hdr.radiance
     probe = tonemap_srgb8(hdr, auto_exposure(hdr))
-    env = last.lighting.env
-    env8 = tonemap_srgb8(env.radiance, auto_exposure(env.radiance))
-    h, w = env8.shape[:2]
-    for x, y in directions_to_latlong(last.lighting.lights.directions, w, h):
-        cv2.circle(env8, (round(x), round(y)), 1, (255, 40, 40), -1, cv2.LINE_AA)
+    env8 = environment_with_lights(last.lighting.env.radiance, last.lighting.lights)
     normals = np.where(last.normals.valid[..., None], last.normals.normals * 0.5 + 0.5, 0.0)
     normals8 = np.rint(np.clip(normals, 0, 1) * 255).astype(np.uint8)
     tiles = [

@@ -5,7 +5,7 @@ can print the message without a traceback. Programming errors stay ordinary
 exceptions and keep their tracebacks.
 """
 
-__all__ = ["EndOfStream", "FixtureError", "StaleFrameError", "StationError"]
+__all__ = ["CameraDisconnected", "EndOfStream", "FixtureError", "StaleFrameError", "StationError"]
 
 
 class StationError(Exception):
@@ -18,6 +18,10 @@ class FixtureError(StationError):
 
 class StaleFrameError(StationError):
     """A camera kept delivering frames with the old exposure after a change."""
+
+
+class CameraDisconnected(StationError):  # noqa: N818 - a device state, named as the operator says it
+    """A camera went away (unplugged, timed out); :meth:`drivers.camera.Camera.reopen` may bring it back."""
 
 
 class EndOfStream(Exception):  # noqa: N818 - an ending, not an error

@@ -11,6 +11,7 @@ were made from, so a slow drift still adds up to a refresh.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
@@ -105,15 +106,21 @@ class StageTimes:
 
     def __init__(self, window: int = 600) -> None:
         self.ms: dict[str, deque[float]] = defaultdict(lambda: deque(maxlen=window))
+        self._lock = threading.Lock()  # the live loop's threads time their stages here at once
 
     def run(self, name: str, work: Callable[[], T]) -> T:
         start = time.perf_counter()
         result = work()
-        self.ms[name].append((time.perf_counter() - start) * 1e3)
+        self.add(name, (time.perf_counter() - start) * 1e3)
         return result
 
+    def add(self, name: str, ms: float) -> None:
+        with self._lock:
+            self.ms[name].append(ms)
+
     def medians(self) -> dict[str, float]:
-        return {name: float(np.median(values)) for name, values in self.ms.items()}
+        with self._lock:
+            return {name: float(np.median(values)) for name, values in self.ms.items()}
 
 
 class Pipeline:

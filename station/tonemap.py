@@ -43,7 +43,8 @@ def srgb8_exact(linear: np.ndarray) -> np.ndarray:
 def _code_table() -> np.ndarray:
     bins = np.arange(1 << (32 - _DROPPED_BITS), dtype=np.uint32) << _DROPPED_BITS
     centres = (bins | (1 << (_DROPPED_BITS - 1))).view(np.float32)
-    table = srgb8_exact(centres.astype(np.float64))
+    with np.errstate(invalid="ignore"):  # the NaN bins' bit patterns include signalling NaNs
+        table = srgb8_exact(centres.astype(np.float64))
     table[np.uint32(0x7F800000) >> _DROPPED_BITS] = 255  # +inf shares its bin with NaNs
     return table
 

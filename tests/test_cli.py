@@ -47,8 +47,20 @@ def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
     linear = read_image(exrs[0])
     assert np.all(np.isfinite(linear)) and linear.max() > 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["frames"] == 3 and summary["lighting_updates"] == 3
-    assert {"merge", "unwrap", "lights", "normals", "relight", "wall"} <= set(summary["stage_ms"])
+    assert summary["frames"] == 3 and summary["lighting_updates"] >= 1
+    assert summary["shown"] == {f"files:{tmp_path / 'wall'}": 3, "null:": 3}
+    stages = {
+        "capture",
+        "merge",
+        "unwrap",
+        "lights",
+        "subject",
+        "normals",
+        "relight",
+        "tonemap",
+        "show files",
+    }
+    assert stages <= set(summary["stage_ms"])
     assert "done: 3 frames" in capsys.readouterr().err
 
 
@@ -57,13 +69,13 @@ def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
     config = tmp_path / "station.toml"
     config.write_text(
         f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'
-        'lighting_every = 2\n[lights]\nmethod = "latlong"\ncount = 32\ncull_threshold = 0.2\n'
+        'lighting_interval_s = 0.2\n[lights]\nmethod = "latlong"\ncount = 32\ncull_threshold = 0.2\n'
         '[kernels]\ndevice = "PoCL"\n'
     )
     assert main(["run", "--config", str(config), "--summary", str(tmp_path / "s.json")]) == 0
     assert os.environ["STATION_CL_DEVICE"] == "PoCL"
     summary = json.loads((tmp_path / "s.json").read_text())
-    assert summary["frames"] == 2 and summary["lighting_updates"] == 1
+    assert summary["frames"] == 2 and summary["lighting_updates"] >= 1
     # 32 sampled; a fifth of the mean total is a high bar, so the dim ones fold into ambient.
     assert summary["lights_sampled"] == 32 and 0 < summary["lights"] < 32
 

@@ -1,0 +1,155 @@
+"""The live loop end to end: fps and latency replaying the bundled fixture as fast as possible.
+
+    .venv/bin/python bench/live_loop.py [--frames 600] [--repeats 3] [--soak 10000]
+
+Each OpenCL device found is measured in a process of its own (``STATION_CL_DEVICE``). The
+loop relights the fixture's 512² subject with 144 median-cut lights and the prefiltered
+specular map (the fixture's calibration, a 360×180 map), lighting from its brackets once a
+second, into:
+
+- ``null:`` (frames accepted and discarded): the loop's own throughput;
+- ``files:`` writing every PNG and EXR (and PNG only), in the background;
+- for a peer in the same run, the spine's sequential loop: light every 30th frame, then
+  read, shade, tone-map and drop each frame, one after the other in one thread.
+
+Reported: the median over repeats of fps and of p50/p99 end-to-end latency (subject frame
+read to wall done). ``--soak N`` then runs N frames into ``null:`` and reports the resident
+memory after the first 1,000 (the warm-up) and at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from drivers.sources import open_camera, open_subject
+from kernels.device import ENV_VAR, list_devices
+from kernels.runtime import runtime
+from station.live import LiveLoop, LoopSettings
+from station.pipeline import Pipeline, PipelineSettings
+from station.telemetry import Telemetry
+from station.tonemap import auto_exposure, tonemap_srgb8
+from station.walls import open_wall
+
+FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "demo"
+URI = f"replay://{FIXTURE}?loop=1"
+SETTINGS = PipelineSettings(light_count=144)
+
+
+def _pipeline(camera) -> Pipeline:
+    return Pipeline(camera.factory_calibration(), SETTINGS)
+
+
+def pipelined(wall_uri: str, frames: int) -> tuple[float, float | None, float | None]:
+    with open_camera(URI) as camera, open_subject(URI) as subject:
+        loop = LiveLoop(
+            camera,
+            subject,
+            [open_wall(wall_uri)],
+            _pipeline(camera),
+            LoopSettings(frames=frames),
+            Telemetry(),
+        )
+        result = loop.run()
+    return result.fps, result.latency_ms["p50"], result.latency_ms["p99"]
+
+
+def sequential(frames: int) -> float:
+    with open_camera(URI) as camera, open_subject(URI) as subject:
+        pipeline = _pipeline(camera)
+        exposure = None
+        start = time.perf_counter()
+        for index in range(frames):
+            if index % 30 == 0:
+                lighting = pipeline.light(camera.capture_bracket())
+            frame = subject.read()
+            _, relit = pipeline.shade(frame, lighting)
+            exposure = exposure or auto_exposure(relit.linear_rgb, relit.mask)
+            tonemap_srgb8(relit.linear_rgb, exposure)
+        return frames / (time.perf_counter() - start)
+
+
+def _rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def soak(frames: int) -> None:
+    with open_camera(URI) as camera, open_subject(URI) as subject:
+        loop = LiveLoop(
+            camera, subject, [open_wall("null:")], _pipeline(camera), LoopSettings(frames=frames), Telemetry()
+        )
+        thread = threading.Thread(target=loop.run)
+        thread.start()
+        warm = None
+        while thread.is_alive():
+            if warm is None and loop.result.frames >= 1000:
+                warm = _rss_mb()
+            time.sleep(0.2)
+        thread.join()
+    end = _rss_mb()
+    print(
+        f"soak: {loop.result.frames} frames at {loop.result.fps:.1f} fps; RSS {warm:.1f} MB after 1,000 "
+        f"frames, {end:.1f} MB at the end ({end - warm:+.1f} MB)"
+    )
+
+
+def measure(frames: int, repeats: int, soak_frames: int) -> None:
+    print(f"\n{runtime().device.describe()}")
+    with tempfile.TemporaryDirectory() as folder:
+        cases = {
+            "null:": "null:",
+            "files: (PNG + EXR)": f"files:{folder}/both",
+            "files: (PNG only)": f"files:{folder}/png?exr=0",
+        }
+        print(
+            f"{'wall':22s} {'fps':>7s} {'p50 ms':>8s} {'p99 ms':>8s}"
+            f"   (median of {repeats} runs of {frames} frames)"
+        )
+        for name, uri in cases.items():
+            runs = [pipelined(uri, frames) for _ in range(repeats)]
+            fps = statistics.median(r[0] for r in runs)
+            p50 = statistics.median(r[1] for r in runs)
+            p99 = statistics.median(r[2] for r in runs)
+            print(f"{name:22s} {fps:7.1f} {p50:8.1f} {p99:8.1f}")
+        peer = statistics.median(sequential(frames) for _ in range(repeats))
+        print(f"{'sequential (peer)':22s} {peer:7.1f}")
+    if soak_frames:
+        soak(soak_frames)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=600)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--soak", type=int, default=0, help="frames of the memory soak (0: none)")
+    parser.add_argument("--here", action="store_true", help="measure only the device this process selects")
+    args = parser.parse_args()
+    if args.here:
+        measure(args.frames, args.repeats, args.soak)
+        return
+    for info in list_devices():
+        env = {**os.environ, ENV_VAR: info.device}
+        command = [
+            sys.executable,
+            __file__,
+            "--here",
+            "--frames",
+            str(args.frames),
+            "--repeats",
+            str(args.repeats),
+        ]
+        subprocess.run([*command, "--soak", str(args.soak)], env=env, check=False)
+
+
+if __name__ == "__main__":
+    main()

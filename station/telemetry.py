@@ -1,0 +1,128 @@
+"""The live loop's once-a-second record: JSON lines to ``--telemetry FILE`` and a status line.
+
+Each record holds ``fps`` over the last second, p50 and p99 end-to-end latency (subject
+frame in to wall done) over the last second, milliseconds per stage (medians over the
+stage window), the lights kept, the exposures of the latest good bracket, dropped frames
+and the warnings raised since the last record. Warnings also go to the log at once, each
+distinct message once per incident (:meth:`Telemetry.warn` with a key ends an incident
+when :meth:`Telemetry.resolve` is called).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+__all__ = ["Telemetry", "percentiles_ms"]
+
+
+def percentiles_ms(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"p50": None, "p99": None}
+    p50, p99 = np.percentile(values, [50, 99])
+    return {"p50": round(float(p50), 2), "p99": round(float(p99), 2)}
+
+
+class Telemetry:
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        *,
+        on_status: Callable[[str], None] | None = None,
+        log: Callable[[str], None] | None = None,
+        period_s: float = 1.0,
+    ) -> None:
+        self.period_s = period_s
+        self.on_status = on_status
+        self.log = log or (lambda message: None)
+        self._file: IO[str] | None = open(path, "w", encoding="utf-8") if path else None  # noqa: SIM115
+        self._lock = threading.Lock()
+        self._latest_ms: deque[float] = deque(maxlen=100_000)
+        self._all_ms: deque[float] = deque(maxlen=20_000)
+        self._warnings: list[str] = []
+        self._open_incidents: set[str] = set()
+        self.warning_count = 0
+        self._last_tick = time.perf_counter()
+        self._frames_at_last_tick = 0
+        self.records = 0
+
+    def frame_shown(self, latency_ms: float) -> None:
+        with self._lock:
+            self._latest_ms.append(latency_ms)
+            self._all_ms.append(latency_ms)
+
+    def warn(self, message: str, key: str | None = None) -> None:
+        """Record and log a warning; with ``key``, only the first of an incident is logged."""
+        with self._lock:
+            if key is not None:
+                if key in self._open_incidents:
+                    return
+                self._open_incidents.add(key)
+            self._warnings.append(message)
+            self.warning_count += 1
+        self.log(f"warning: {message}")
+
+    def resolve(self, key: str, message: str | None = None) -> None:
+        """End an incident (the next warning with ``key`` is logged again)."""
+        with self._lock:
+            was_open = key in self._open_incidents
+            self._open_incidents.discard(key)
+        if was_open and message:
+            self.log(message)
+
+    def latency_ms(self) -> dict[str, float | None]:
+        """p50 and p99 over the whole run (its last 20,000 frames)."""
+        with self._lock:
+            return percentiles_ms(list(self._all_ms))
+
+    def due(self, now: float) -> bool:
+        return now - self._last_tick >= self.period_s
+
+    def tick(self, now: float, frames: int, snapshot: dict) -> dict:
+        """Close one period: the record of it, written and shown."""
+        with self._lock:
+            latencies, self._latest_ms = list(self._latest_ms), deque(maxlen=100_000)
+            warnings, self._warnings = self._warnings, []
+        elapsed = now - self._last_tick
+        fps = (frames - self._frames_at_last_tick) / elapsed if elapsed > 0 else 0.0
+        self._last_tick, self._frames_at_last_tick = now, frames
+        record = {
+            "time": round(time.time(), 3),
+            "frames": frames,
+            "fps": round(fps, 2),
+            "latency_ms": percentiles_ms(latencies),
+            **snapshot,
+            "warnings": warnings,
+        }
+        if self._file is not None:
+            self._file.write(json.dumps(record) + "\n")
+            self._file.flush()
+        self.records += 1
+        if self.on_status is not None:
+            self.on_status(status_line(record))
+        return record
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+def status_line(record: dict) -> str:
+    latency = record["latency_ms"]
+    stages = " ".join(f"{name} {ms:.1f}" for name, ms in record.get("stage_ms", {}).items())
+    p50 = "–" if latency["p50"] is None else f"{latency['p50']:.0f}"
+    p99 = "–" if latency["p99"] is None else f"{latency['p99']:.0f}"
+    dropped = record.get("dropped", {})
+    return (
+        f"{record['frames']} frames, {record['fps']:.1f} fps, latency p50 {p50} p99 {p99} ms, "
+        f"{record.get('lights', 0)} lights, dropped {sum(dropped.values()) if dropped else 0} | "
+        f"ms: {stages}"
+    )

@@ -1,0 +1,20 @@
+"""``null:``: accepts frames and discards them, for benchmarks."""
+
+from __future__ import annotations
+
+from station.errors import StationError
+from station.walls.base import Wall, WallFrame
+
+__all__ = ["NullWall"]
+
+
+class NullWall(Wall):
+    name = "null:"
+
+    def __init__(self, target: str, options: dict[str, str]) -> None:
+        if target or options:
+            raise StationError("the null: wall takes no folder or options")
+        self.frames = 0
+
+    def show(self, frame: WallFrame) -> None:
+        self.frames += 1
