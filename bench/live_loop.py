@@ -10,7 +10,8 @@ second, into:
 - ``null:`` (frames accepted and discarded): the loop's own throughput;
 - ``files:`` writing every PNG and EXR (and PNG only), in the background;
 - for a peer in the same run, the spine's sequential loop: light every 30th frame, then
-  read, shade, tone-map and drop each frame, one after the other in one thread.
+  read, shade, tone-map and drop each frame, one after the other in one thread (its
+  latency is its frame time, which holds the bracket's work every 30th frame).
 
 Reported: the median over repeats of fps and of p50/p99 end-to-end latency (subject frame
 read to wall done). ``--soak N`` then runs N frames into ``null:`` and reports the resident
@@ -34,7 +35,7 @@ from kernels.device import ENV_VAR, list_devices
 from kernels.runtime import runtime
 from station.live import LiveLoop, LoopSettings
 from station.pipeline import Pipeline, PipelineSettings
-from station.telemetry import Telemetry
+from station.telemetry import Telemetry, percentiles_ms
 from station.tonemap import auto_exposure, tonemap_srgb8
 from station.walls import open_wall
 
@@ -61,19 +62,26 @@ def pipelined(wall_uri: str, frames: int) -> tuple[float, float | None, float | 
     return result.fps, result.latency_ms["p50"], result.latency_ms["p99"]
 
 
-def sequential(frames: int) -> float:
+def sequential(frames: int) -> tuple[float, float | None, float | None]:
+    """The peer's fps and frame-time percentiles (its latency: a frame waits for the bracket
+    work done before it in the same thread)."""
     with open_camera(URI) as camera, open_subject(URI) as subject:
         pipeline = _pipeline(camera)
         exposure = None
+        frame_ms = []
         start = time.perf_counter()
         for index in range(frames):
+            begin = time.perf_counter()
             if index % 30 == 0:
                 lighting = pipeline.light(camera.capture_bracket())
             frame = subject.read()
             _, relit = pipeline.shade(frame, lighting)
             exposure = exposure or auto_exposure(relit.linear_rgb, relit.mask)
             tonemap_srgb8(relit.linear_rgb, exposure)
-        return frames / (time.perf_counter() - start)
+            frame_ms.append((time.perf_counter() - begin) * 1e3)
+        fps = frames / (time.perf_counter() - start)
+    latency = percentiles_ms(frame_ms)
+    return fps, latency["p50"], latency["p99"]
 
 
 def _rss_mb() -> float:
@@ -115,14 +123,11 @@ def measure(frames: int, repeats: int, soak_frames: int) -> None:
             f"{'wall':22s} {'fps':>7s} {'p50 ms':>8s} {'p99 ms':>8s}"
             f"   (median of {repeats} runs of {frames} frames)"
         )
-        for name, uri in cases.items():
-            runs = [pipelined(uri, frames) for _ in range(repeats)]
-            fps = statistics.median(r[0] for r in runs)
-            p50 = statistics.median(r[1] for r in runs)
-            p99 = statistics.median(r[2] for r in runs)
+        rows = {name: [pipelined(uri, frames) for _ in range(repeats)] for name, uri in cases.items()}
+        rows["sequential (peer)"] = [sequential(frames) for _ in range(repeats)]
+        for name, runs in rows.items():
+            fps, p50, p99 = (statistics.median(r[k] for r in runs) for k in range(3))
             print(f"{name:22s} {fps:7.1f} {p50:8.1f} {p99:8.1f}")
-        peer = statistics.median(sequential(frames) for _ in range(repeats))
-        print(f"{'sequential (peer)':22s} {peer:7.1f}")
     if soak_frames:
         soak(soak_frames)
 

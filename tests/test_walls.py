@@ -13,6 +13,7 @@ import threading
 import time
 import urllib.request
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -82,6 +83,20 @@ def test_environment_faces_look_where_they_say():
     assert [w.fov_deg for w in walls] == [60.0, 90.0]
     with pytest.raises(StationError, match="name:yaw,pitch"):
         parse_wall_directions("front:0")
+
+
+def test_faces_wall_rewrites_one_png_per_wall_when_the_lighting_changes(tmp_path):
+    wall = open_wall(f"faces:{tmp_path}?walls=front:0,0,90;floor:0,-90,120&size=32")
+    wall.show(_frame(0))
+    assert not list(tmp_path.iterdir())  # no lighting yet
+    wall.lighting(SimpleNamespace(env=SimpleNamespace(radiance=load_environment("sky", 90))))
+    wall.show(_frame(1))
+    wall.show(_frame(2))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["floor.png", "front.png"] and wall.updates == 1
+    front, floor = read_image(tmp_path / "front.png"), read_image(tmp_path / "floor.png")
+    assert front.shape == (32, 32, 3) and front.mean() > floor.mean()
+    with pytest.raises(StationError, match="size"):
+        open_wall(f"faces:{tmp_path}?size=3")
 
 
 def _get(url: str, timeout: float = 5.0) -> tuple[str, bytes]:

@@ -4,7 +4,8 @@
 - ``null:`` — discards frames, for benchmarks;
 - ``video:FILE.mp4`` — cv2.VideoWriter (:mod:`station.walls.video`);
 - ``http://127.0.0.1:PORT`` — a live web page (:mod:`station.walls.http`);
-- ``window:`` — a fullscreen projector window through pygame (:mod:`station.walls.window`).
+- ``window:`` — a fullscreen projector window through pygame (:mod:`station.walls.window`);
+- ``faces:DIR`` — the environment as faces for surround projectors (:mod:`station.walls.faces`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from urllib.parse import parse_qsl
 
 from station.errors import StationError
 from station.walls.base import Wall, WallFrame
+from station.walls.faces import FacesWall
 from station.walls.files import FilesWall
 from station.walls.http import HttpWall
 from station.walls.null import NullWall
@@ -29,6 +31,7 @@ WALLS: dict[str, Callable[[str, dict[str, str]], Wall]] = {
     "video": VideoWall,
     "http": HttpWall,
     "window": WindowWall,
+    "faces": FacesWall,
 }
 
 
