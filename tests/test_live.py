@@ -109,19 +109,19 @@ def test_loop_relights_every_frame_with_telemetry_once_a_period(tmp_path):
 def test_a_camera_dropout_keeps_the_wall_lit_and_is_logged_once():
     logged: list[str] = []
     wall = RecordingWall()
-    camera = open_camera(f"{SMALL_CAMERA}&dropout_at_s=0.3&dropout_s=1.0")
+    camera = open_camera(f"{SMALL_CAMERA}&dropout_at_s=0.3&dropout_s=2.0")
     with camera, open_subject(SMALL_SUBJECT) as subject:
         loop = _loop(camera, subject, [wall], Telemetry(log=logged.append), lighting_interval_s=0.05)
-        _stop_after(loop, 2.5)
+        _stop_after(loop, 3.5)
         start = time.perf_counter()
         result = loop.run()
     assert result.camera_reconnects == 1
     disconnects = [line for line in logged if "disconnected" in line]
     assert len(disconnects) == 1 and "last good lighting" in disconnects[0]
     assert any("reconnected after" in line for line in logged)
-    # Frames kept coming during the outage (from 0.3 s after the first grab, for 1 s).
-    during = [t - start for t in wall.shown_at if 0.6 < t - start < 1.2]
-    assert len(during) >= 3
+    # Frames kept coming all through the 2 s outage (from 0.3 s after the first grab).
+    during = [t - start for t in wall.shown_at if 0.6 < t - start < 2.2]
+    assert len(during) >= 10 and np.max(np.diff([0.6, *during, 2.2])) < 0.5
     assert all(np.isfinite(f.linear_rgb).all() for f in wall.frames)
 
 

@@ -1,13 +1,17 @@
 """``files:DIR``: a PNG (tone-mapped 8-bit sRGB) and, unless ``?exr=0``, a linear float32
 EXR per frame, ``frame_NNNNNN``, each written whole or not at all (OpenImageIO).
 
-The two files of a frame are written at once, in two threads (OpenImageIO lets go of the
-GIL while it encodes): 11.7 ms a frame against 17.7 ms one after the other here.
+Files are written by a small pool of threads (OpenImageIO lets go of the GIL while it
+encodes), up to ``IN_FLIGHT`` frames at once: a frame's PNG and EXR took 17.7 ms one after
+the other here, 11.7 ms side by side, and the loop then keeps both cores busy. ``show``
+returns once the frame is handed to the pool; ``close`` waits for every file, and the
+first write that failed is raised by the next ``show`` or by ``close``.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from station.errors import StationError
@@ -15,6 +19,9 @@ from station.imageio import write_image
 from station.walls.base import Wall, WallFrame
 
 __all__ = ["FilesWall"]
+
+IN_FLIGHT = 3
+"""Frames being written at once; more only queue up for the same two cores."""
 
 
 class FilesWall(Wall):
@@ -32,19 +39,22 @@ class FilesWall(Wall):
         self.folder.mkdir(parents=True, exist_ok=True)
         self.name = f"files:{self.folder}"
         self.exr = options.get("exr", "1") not in ("0", "false", "no")
-        self._exr_writer = ThreadPoolExecutor(1, thread_name_prefix="exr") if self.exr else None
+        self._pool = ThreadPoolExecutor(2 * IN_FLIGHT, thread_name_prefix="files-wall")
+        self._writing: deque[Future] = deque()
         self.written = 0
 
     def show(self, frame: WallFrame) -> None:
+        while len(self._writing) >= (2 if self.exr else 1) * IN_FLIGHT:
+            self._writing.popleft().result()
         stem = self.folder / f"frame_{frame.index:06d}"
-        exr = None
-        if self._exr_writer is not None:
-            exr = self._exr_writer.submit(write_image, stem.with_suffix(".exr"), frame.linear_rgb)
-        write_image(stem.with_suffix(".png"), frame.srgb8)
-        if exr is not None:
-            exr.result()
+        self._writing.append(self._pool.submit(write_image, stem.with_suffix(".png"), frame.srgb8))
+        if self.exr:
+            self._writing.append(self._pool.submit(write_image, stem.with_suffix(".exr"), frame.linear_rgb))
         self.written += 1
 
     def close(self) -> None:
-        if self._exr_writer is not None:
-            self._exr_writer.shutdown()
+        try:
+            while self._writing:
+                self._writing.popleft().result()
+        finally:
+            self._pool.shutdown()
