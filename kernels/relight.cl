@@ -113,7 +113,7 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of L
     const vecf vx = VLOAD(0, pixels + 3 * COUNT + o), vy = VLOAD(0, pixels + 4 * COUNT + o),
                vz = VLOAD(0, pixels + 5 * COUNT + o);
 #else
-    const vecf vx = (vecf)(0.0f), vy = (vecf)(0.0f), vz = (vecf)(-1.0f);  // along the optical axis
+    const vecf vx = (vecf)(0.0f), vy = (vecf)(0.0f), vz = (vecf)(1.0f);  // back along the optical axis (−z)
 #endif
     const vecf nv = nx * vx + ny * vy + nz * vz;
     const vecf rvx = 2.0f * nv * nx - vx, rvy = 2.0f * nv * ny - vy, rvz = 2.0f * nv * nz - vz;

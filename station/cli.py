@@ -186,6 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
 
+    rep = sub.add_parser("report", help="error against run time for every approximation, as report.md")
+    rep.add_argument("--out", required=True, help="folder for report.md, the CSVs and the plots")
+    rep.add_argument("--quick", action="store_true", help="fewer sizes and repeats (for CI)")
+
     ben = sub.add_parser("bench", help="run a benchmark of the source checkout's bench/ folder")
     ben.add_argument("name", help=f"one of: {', '.join(BENCHMARKS)}")
     ben.add_argument("--repeats", type=int, help="repeats per measurement (each benchmark has its default)")
@@ -592,6 +596,14 @@ BENCHMARKS = {
 """``station bench NAME`` → ``bench/<file>.py`` in the source checkout."""
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from station.report import build_report
+
+    path = build_report(args.out, quick=args.quick)
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     import subprocess
 
@@ -771,6 +783,7 @@ COMMANDS = {
     "ball": cmd_ball,
     "normals": cmd_normals,
     "bench": cmd_bench,
+    "report": cmd_report,
     "relight": cmd_relight,
     "lights": cmd_lights,
     "unwrap": cmd_unwrap,

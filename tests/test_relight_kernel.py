@@ -11,6 +11,7 @@ import pytest
 
 from drivers.environments import load_environment
 from drivers.fake_subject import FakeSubject
+from station.accuracy import nrmse
 from station.envmap import latlong_directions, latlong_solid_angles
 from station.imageio import read_image, write_image
 from station.lightset import LightSet
@@ -19,7 +20,7 @@ from station.sampling import median_cut
 from station.sh9 import sh9_coefficients
 from station.specular import PhongPrefilter
 from station.stages.normals import NormalsStage
-from station.stages.relight import RelightStage
+from station.stages.relight import ORTHOGRAPHIC_VIEW, RelightStage
 
 from .conftest import run_station
 
@@ -69,6 +70,10 @@ def test_orthographic_view_compiles_the_view_planes_out_and_matches_its_referenc
     _assert_close(kernel, reference)
     perspective = _both(material, LIGHTS, "lights", prefiltered)[1]
     assert not np.allclose(reference, perspective, rtol=1e-3)  # V really is one vector now
+    assert nrmse(reference, perspective) < 0.05  # ... and the right one: the subject is far away
+    points = NORMALS.points_m[NORMALS.valid]
+    mean_view = -np.mean(points / np.linalg.norm(points, axis=-1, keepdims=True), axis=0)
+    assert np.degrees(np.arccos(mean_view @ ORTHOGRAPHIC_VIEW / np.linalg.norm(mean_view))) < 5
     stage = RelightStage(material, ROTATION, backend="opencl", view="orthographic")
     stage(FRAME, NORMALS, LIGHTS)
     kernel_object = next(iter(stage._kernels.values()))

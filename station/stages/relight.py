@@ -51,8 +51,9 @@ class RelitFrame:
 
 DIFFUSE_PATHS = ("lights", "sh9")
 VIEW_MODELS = ("perspective", "orthographic")
-ORTHOGRAPHIC_VIEW = np.array([0.0, 0.0, -1.0])
-"""The view vector of every pixel for an orthographic camera: back along the optical axis."""
+ORTHOGRAPHIC_VIEW = np.array([0.0, 0.0, 1.0])
+"""The view vector of every pixel for an orthographic camera: back along the optical axis
+(the camera looks along −z, see :meth:`station.frames.Intrinsics.back_project`)."""
 
 
 def phong(

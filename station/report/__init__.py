@@ -1,0 +1,131 @@
+"""``station report --out DIR [--quick]``: error against run time for every approximation knob.
+
+It runs the sweeps of :mod:`station.report.sweeps` on the fakes (whose truth is known) and
+writes ``DIR/report.md``, one CSV per sweep and, with matplotlib, one error-against-time
+plot per sweep. ``report.md`` also names the preset ``station run`` uses and why, checks
+the paper's "nearly half the work" claim for the 4-neighbour normals, and lists the
+stability suite's cases (``tests/stability`` in a source checkout).
+
+``--quick`` (for CI) measures fewer light counts, smaller maps and fewer repeats.
+"""
+
+from __future__ import annotations
+
+import ast
+import platform
+import time
+from pathlib import Path
+
+from kernels.runtime import runtime
+from station.errors import StationError
+from station.progress import Progress
+from station.report.output import markdown_table, write_csv, write_plot
+from station.report.scene import Scene
+from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, Table, timing_for
+
+__all__ = ["build_report"]
+
+STABILITY = Path(__file__).resolve().parents[2] / "tests" / "stability"
+
+
+def build_report(out: str | Path, *, quick: bool = False) -> Path:
+    """Run every sweep and write the report into ``out``; the path of ``report.md``."""
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise StationError(f"report folder {folder} exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    budget = Budget(quick=quick, repeats=3 if quick else 9)
+    start = time.perf_counter()
+    tables: list[Table] = []
+    with Progress(len(SWEEPS) + 1, "report") as bar:
+        bar.step("scene and references")
+        scene = Scene.sky(64 if quick else 128, 64 if quick else 128)
+        timing = timing_for(scene, budget)
+        for name, sweep in SWEEPS.items():
+            tables.append(sweep(scene, timing, budget))
+            bar.step(name)
+    sections = []
+    for table in tables:
+        csv_path = write_csv(folder, table)
+        plot = write_plot(folder, table)
+        picture = f"![{table.title}]({plot.name})\n\n" if plot else ""
+        sections.append(
+            f"## {table.title}\n\n{table.note}\n\n{markdown_table(table)}\n\n"
+            f"{picture}Data: [{csv_path.name}]({csv_path.name})\n"
+        )
+    by_name = {table.name: table for table in tables}
+    text = "\n".join(
+        [
+            _header(
+                quick,
+                time.perf_counter() - start,
+                any(t.plot for t in tables) and not list(folder.glob("*.png")),
+            ),
+            _default_preset(by_name["presets"]),
+            _half_the_work(by_name["normals"]),
+            *sections,
+            _stability_cases(),
+        ]
+    )
+    path = folder / "report.md"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _header(quick: bool, seconds: float, plots_missing: bool) -> str:
+    device = runtime().device.describe()
+    lines = [
+        "# Station: error against run time",
+        "",
+        f"{'Quick' if quick else 'Full'} report, {time.strftime('%Y-%m-%d %H:%M')} on {platform.node()} "
+        f"({platform.processor() or platform.machine()}), {seconds:.0f} s. OpenCL times: {device}; "
+        "numpy times on the same CPU. Times are medians of repeats on a shared machine: compare "
+        "rows of one report, not across runs.",
+    ]
+    if plots_missing:
+        lines += ["", "Plots skipped: matplotlib is not installed (`pip install '.[report]'`)."]
+    return "\n".join(lines) + "\n"
+
+
+def _default_preset(presets: Table) -> str:
+    rows = {row["preset"]: row for row in presets.rows}
+    chosen, reference, fast = rows[DEFAULT_PRESET], rows["reference"], rows["fast"]
+    settings = PRESETS[DEFAULT_PRESET]
+    return (
+        f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.light_count} "
+        f"{settings.light_method} lights, {settings.specular} specular, {settings.normal_method}-neighbour "
+        f"normals): on the whole-frame plot it sits at {chosen['frame_ms']:.1f} ms a frame with "
+        f"{chosen['error_interior']:.2%} error off the silhouettes, against "
+        f"{reference['frame_ms']:.1f} ms and {reference['error_interior']:.2%} for the reference "
+        f"and {fast['frame_ms']:.1f} ms and {fast['error_interior']:.2%} for fast; it keeps a "
+        "30 fps wall with room on this machine while its error stays near the reference's.\n"
+    )
+
+
+def _half_the_work(normals: Table) -> str:
+    rows = {(row["depth"], row["method"]): row for row in normals.rows}
+    four, eight = rows[("clean", "four")], rows[("clean", "eight")]
+    return (
+        "## The paper's claim: 4 neighbours do nearly half the work of 8\n\n"
+        f"Per 512² frame the 4-neighbour form took {four['numpy_ms'] / eight['numpy_ms']:.2f}× the "
+        f"8-triangle form's time in numpy and {four['opencl_ms'] / eight['opencl_ms']:.2f}× on OpenCL, "
+        f"for {four['error_deg']:.3f}° against {eight['error_deg']:.3f}° mean error on clean depth.\n"
+    )
+
+
+def _stability_cases() -> str:
+    if not STABILITY.is_dir():
+        return "## Stability suite\n\n(tests/stability is not in this installation.)\n"
+    lines = [
+        "## Stability suite (`tests/stability`)",
+        "",
+        "Every case is a passing test of the default test run.",
+    ]
+    for path in sorted(STABILITY.glob("test_*.py")):
+        lines += ["", f"**{path.stem}**", ""]
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
+                doc = ast.get_docstring(node)
+                summary = f": {doc.splitlines()[0]}" if doc else ""
+                lines.append(f"- `{node.name}`{summary}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,102 @@
+"""The scene every report sweep measures against: the fake subject under the sky with a sun.
+
+Errors are taken at a reduced subject resolution (where the high-accuracy reference is
+affordable), times at the loop's real size (512²). The reference relit image is an
+all-pixel float64 render: every texel of the environment map a light of its own power,
+through the same eq. 4 (:func:`station.stages.relight.phong`), with the subject's analytic
+normals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from drivers.environments import load_environment
+from drivers.fake_subject import FakeSubject
+from station.envmap import latlong_directions, latlong_solid_angles
+from station.frames import SubjectFrame
+from station.lightset import LightSet
+from station.material import Material
+from station.stages.relight import phong
+from station.stages.unwrap import EnvironmentMap
+
+__all__ = ["TERMS", "Pixels", "Scene"]
+
+TERMS = ("diffuse", "specular", "total")
+REFERENCE_CHUNK = 256
+"""Pixels per block of the all-texel reference render (keeps its matrices small)."""
+
+
+@dataclass(frozen=True)
+class Pixels:
+    """The subject's pixels with a normal: unit normals, unit view vectors, albedo (M, 3)."""
+
+    normals: np.ndarray
+    views: np.ndarray
+    albedo: np.ndarray
+
+    @classmethod
+    def of(cls, frame: SubjectFrame, normals: np.ndarray, valid: np.ndarray) -> Pixels:
+        points = frame.intrinsics.back_project(frame.depth_m)[valid]
+        views = -points / np.linalg.norm(points, axis=-1, keepdims=True)
+        return cls(normals[valid].astype(np.float64), views, frame.texture_rgb[valid].astype(np.float64))
+
+
+class Scene:
+    """An environment (the sky with its sun unless given), the subject at two sizes, and the
+    reference renders (cached per material)."""
+
+    @classmethod
+    def sky(cls, env_height: int, subject_size: int) -> Scene:
+        return cls(load_environment("sky", env_height), subject_size)
+
+    def __init__(self, radiance: np.ndarray, subject_size: int) -> None:
+        env_height = radiance.shape[0]
+        solid = latlong_solid_angles(2 * env_height, env_height)
+        self.env = EnvironmentMap(radiance, np.ones(solid.shape, bool), solid, 0)
+        small = FakeSubject(width=subject_size, height=subject_size, motion=False)
+        self.frame = small.read()
+        self.truth = small.truth
+        self.valid = np.isfinite(self.truth.normals).all(axis=-1) & self.frame.mask
+        self.pixels = Pixels.of(self.frame, self.truth.normals, self.valid)
+        self.full_frame = FakeSubject(motion=False).read()
+        self._references: dict[Material, dict[str, np.ndarray]] = {}
+
+    @cached_property
+    def every_texel(self) -> LightSet:
+        """The environment as one light per texel: the reference's light set."""
+        height, width = self.env.solid_angle_sr.shape
+        power = self.env.radiance.reshape(-1, 3).astype(np.float64) * self.env.solid_angle_sr.reshape(-1, 1)
+        return LightSet(
+            latlong_directions(width, height).reshape(-1, 3), power, self.env.solid_angle_sr.reshape(-1)
+        )
+
+    def render(self, lights: LightSet, material: Material, **paths) -> dict[str, np.ndarray]:
+        """Diffuse, specular and total radiance (M, 3) of ``lights`` at the scene's pixels."""
+        p = self.pixels
+        matte = Material(material.ka, material.kd, 0.0, material.shininess, material.attenuation_k)
+        diffuse = phong(
+            p.normals, p.views, p.albedo, lights, matte, np.eye(3), diffuse=paths.get("diffuse", "lights")
+        )
+        total = phong(p.normals, p.views, p.albedo, lights, material, np.eye(3), **paths)
+        return {"diffuse": diffuse, "specular": total - diffuse, "total": total}
+
+    def reference(self, material: Material) -> dict[str, np.ndarray]:
+        """The all-texel float64 render of the scene for ``material``."""
+        if material not in self._references:
+            p, lights = self.pixels, self.every_texel
+            parts: dict[str, list[np.ndarray]] = {term: [] for term in TERMS}
+            matte = Material(material.ka, material.kd, 0.0, material.shininess, material.attenuation_k)
+            for start in range(0, len(p.normals), REFERENCE_CHUNK):
+                block = slice(start, start + REFERENCE_CHUNK)
+                args = (p.normals[block], p.views[block], p.albedo[block], lights)
+                diffuse = phong(*args, matte, np.eye(3))
+                total = phong(*args, material, np.eye(3))
+                parts["diffuse"].append(diffuse)
+                parts["specular"].append(total - diffuse)
+                parts["total"].append(total)
+            self._references[material] = {term: np.concatenate(values) for term, values in parts.items()}
+        return self._references[material]

@@ -1,0 +1,429 @@
+"""The report's sweeps: for every approximation knob, its error against a high-accuracy
+reference and its run time (the median of repeats, on the OpenCL device the run selected).
+
+Each sweep returns a :class:`Table`. Errors are nRMSE (:func:`station.accuracy.nrmse`) on
+the relit image against the all-texel float64 render of :class:`~station.report.scene.Scene`,
+unless a table says otherwise; times are measured at the loop's size (512², 360×180 maps
+for the loop's own stages).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from drivers.fake_camera import FakeMirrorBallCamera
+from drivers.fake_subject import FakeSubject
+from kernels.relight import RelightKernel
+from station.accuracy import angle_deg, nrmse, subject_interior
+from station.benchmarking import median_ms
+from station.calibration import NoiseModel
+from station.culling import cull_lights
+from station.frames import Bracket
+from station.lightset import LightSet
+from station.material import Material
+from station.pipeline import Lighting, Pipeline, PipelineSettings
+from station.report.scene import TERMS, Pixels, Scene
+from station.response import RESPONSE_METHODS, opencv_response, recover_response
+from station.specular import PhongPrefilter
+from station.stages.lights import SAMPLERS, LightsStage
+from station.stages.merge import merge_reference
+from station.stages.normals import NORMAL_METHODS, NormalsStage
+from station.stages.relight import phong
+from station.tonemap import auto_exposure, tonemap_srgb8
+
+__all__ = ["SWEEPS", "Table"]
+
+PLASTIC = Material(ks=0.05, shininess=20.0)
+"""The loop's default material: the sweeps' material unless one says otherwise."""
+
+
+@dataclass
+class Table:
+    """One sweep's rows (dicts of the same keys), what it measured, and the plot it wants."""
+
+    name: str
+    title: str
+    note: str
+    rows: list[dict] = field(default_factory=list)
+    plot: tuple[str, str, str] | None = None
+    """(x column, y column, series column) for an error-against-time plot."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much a sweep may measure: the quick report for CI, the full one here."""
+
+    quick: bool
+    repeats: int
+
+    @property
+    def counts(self) -> tuple[int, ...]:
+        return (16, 64) if self.quick else (16, 32, 64, 128, 256)
+
+
+class _Timing:
+    """The OpenCL relight time of a light set at the loop's 512² (kernel call, median of repeats)."""
+
+    def __init__(self, scene: Scene, budget: Budget) -> None:
+        frame = scene.full_frame
+        normals = NormalsStage("four")(frame)
+        self.pixels = Pixels.of(frame, normals.normals, normals.valid)
+        self.budget = budget
+        self._kernels: dict[tuple, RelightKernel] = {}
+
+    def relight_ms(
+        self,
+        lights: LightSet,
+        material: Material,
+        specular: str = "lights",
+        diffuse: str = "lights",
+        specular_map=None,
+    ) -> float:
+        key = (material, specular, diffuse, 0 if specular_map is None else specular_map.radiance.shape[0])
+        if key not in self._kernels:
+            self._kernels[key] = RelightKernel(
+                material, diffuse=diffuse, specular=specular, texture=True, map_height=key[3]
+            )
+        kernel, p = self._kernels[key], self.pixels
+        return median_ms(
+            lambda: kernel(p.normals, p.views, p.albedo, lights, np.eye(3), specular_map), self.budget.repeats
+        )
+
+
+def _errors(scene: Scene, lights: LightSet, material: Material, **paths) -> dict[str, float]:
+    """nRMSE per term; a term the material leaves out (a zero reference) is not reported."""
+    estimate, truth = scene.render(lights, material, **paths), scene.reference(material)
+    return {f"error_{term}": nrmse(estimate[term], truth[term]) for term in TERMS if np.any(truth[term])}
+
+
+def lights_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "lights",
+        "Lights: sampler × N",
+        "Relit-image nRMSE (diffuse, specular, total) of N point lights for both terms, k_s = 0.05, "
+        "n = 20, against the all-texel render; ms: sampling the map (numpy) and relighting 512² "
+        "with them (OpenCL kernel call).",
+        plot=("relight_ms", "error_total", "sampler"),
+    )
+    for sampler in SAMPLERS:
+        for count in budget.counts:
+            stage = LightsStage(sampler, count)
+            sample_ms = median_ms(lambda s=stage: s(scene.env), budget.repeats)
+            lights = stage(scene.env)
+            table.rows.append(
+                {
+                    "sampler": sampler,
+                    "count": lights.count,
+                    **_errors(scene, lights, PLASTIC),
+                    "sample_ms": sample_ms,
+                    "relight_ms": timing.relight_ms(lights, PLASTIC),
+                }
+            )
+    return table
+
+
+def specular_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "specular",
+        "Specular path: 128 point lights against the prefiltered map",
+        "Specular-term nRMSE (k_s = 0.5) against the all-texel render; ms: building the map "
+        "(once per probe) and relighting 512² (diffuse from the same 128 median-cut lights).",
+        plot=("relight_ms", "error_specular", "path"),
+    )
+    lights = LightsStage("median-cut", 128)(scene.env)
+    height, width = scene.env.solid_angle_sr.shape
+    for shininess in (10.0, 50.0, 200.0):
+        material = Material(ks=0.5, shininess=shininess)
+        prefilter = PhongPrefilter(shininess, width, height)
+        build_ms = median_ms(
+            lambda p=prefilter: p(scene.env.radiance, scene.env.sequence + 1), budget.repeats
+        )
+        specular_map = prefilter(scene.env.radiance, scene.env.sequence)
+        for path, extra in (("points", {}), ("prefiltered", {"specular_map": specular_map})):
+            kernel_path = "lights" if path == "points" else "prefiltered"
+            table.rows.append(
+                {
+                    "n": shininess,
+                    "path": path,
+                    **_errors(scene, lights, material, **extra),
+                    "build_ms": build_ms if path == "prefiltered" else 0.0,
+                    "relight_ms": timing.relight_ms(
+                        lights, material, kernel_path, specular_map=extra.get("specular_map")
+                    ),
+                }
+            )
+    return table
+
+
+def sh9_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "sh9",
+        "Diffuse: SH9 against point lights",
+        "Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512².",
+        plot=("relight_ms", "error_diffuse", "path"),
+    )
+    matte = Material(ks=0.0)
+    for count in budget.counts:
+        stage = LightsStage("median-cut", count, sh9=True)
+        lights = stage(scene.env)
+        table.rows.append(
+            {
+                "path": f"{count} lights",
+                **_errors(scene, lights, matte),
+                "relight_ms": timing.relight_ms(lights, matte),
+            }
+        )
+    table.rows.append(
+        {
+            "path": "SH9",
+            **_errors(scene, lights, matte, diffuse="sh9"),
+            "relight_ms": timing.relight_ms(lights, matte, diffuse="sh9"),
+        }
+    )
+    return table
+
+
+def culling_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "culling",
+        "Culling threshold",
+        "128 median-cut lights for both terms (k_s = 0.05, n = 20), culled at each threshold "
+        "with the dropped power folded into the ambient term: lights kept, total nRMSE, and the "
+        "512² relight time saved against no culling.",
+        plot=("relight_ms", "error_total", "material"),
+    )
+    sampled = LightsStage("median-cut", 128)(scene.env)
+    base = timing.relight_ms(sampled, PLASTIC)
+    for threshold in (0.0, 0.001, 0.003, 0.01, 0.03):
+        kept = cull_lights(sampled, PLASTIC, threshold, point_specular=True)
+        ms = timing.relight_ms(kept, PLASTIC)
+        table.rows.append(
+            {
+                "material": "plastic",
+                "threshold": threshold,
+                "kept": kept.count,
+                **_errors(scene, kept, PLASTIC),
+                "relight_ms": ms,
+                "saved_ms": base - ms,
+            }
+        )
+    return table
+
+
+def normals_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "normals",
+        "Normals: stencil and smoothing, clean and noisy depth",
+        "Mean angle (°) to the fake subject's analytic normals over its interior; ms per 512² "
+        "frame, numpy (float64 reference) and OpenCL stage.",
+        plot=("opencl_ms", "error_deg", "depth"),
+    )
+    for noise in (False, True):
+        source = FakeSubject(noise=noise, motion=False)
+        frame = source.read()
+        inner = subject_interior(frame.mask, source.truth.part)
+        for method in NORMAL_METHODS:
+            numpy_stage, opencl_stage = NormalsStage(method), NormalsStage(method, backend="opencl")
+            normals = opencl_stage(frame)
+            good = inner & normals.valid
+            table.rows.append(
+                {
+                    "depth": "noisy" if noise else "clean",
+                    "method": method,
+                    "error_deg": float(angle_deg(normals.normals[good], source.truth.normals[good]).mean()),
+                    "numpy_ms": median_ms(lambda s=numpy_stage, f=frame: s(f), max(2, budget.repeats // 2)),
+                    "opencl_ms": median_ms(lambda s=opencl_stage, f=frame: s(f), budget.repeats),
+                }
+            )
+    return table
+
+
+def precision_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "precision",
+        "Precision: the float32 OpenCL kernel against the float64 reference",
+        "The same lights and material through both; max relative difference (over pixels above "
+        "1e-3 of the peak) and nRMSE, per path, at 512²; ms of each.",
+    )
+    frame = scene.full_frame
+    normals = NormalsStage("four")(frame)
+    p = Pixels.of(frame, normals.normals, normals.valid)
+    height, width = scene.env.solid_angle_sr.shape
+    specular_map = PhongPrefilter(PLASTIC.shininess, width, height)(scene.env.radiance, 0)
+    lights = LightsStage("median-cut", 128, sh9=True)(scene.env)
+    for name, diffuse, specular in (
+        ("points", "lights", "lights"),
+        ("points+map", "lights", "prefiltered"),
+        ("SH9+map", "sh9", "prefiltered"),
+    ):
+        spec = specular_map if specular == "prefiltered" else None
+        kernel = RelightKernel(PLASTIC, diffuse=diffuse, specular=specular, texture=True, map_height=height)
+        f32 = kernel(p.normals, p.views, p.albedo, lights, np.eye(3), spec).astype(np.float64)
+        f64 = phong(
+            p.normals, p.views, p.albedo, lights, PLASTIC, np.eye(3), specular_map=spec, diffuse=diffuse
+        )
+        big = np.abs(f64) > 1e-3 * np.abs(f64).max()
+        table.rows.append(
+            {
+                "path": name,
+                "max_rel": float(np.max(np.abs(f32 - f64)[big] / np.abs(f64)[big])),
+                "nrmse": nrmse(f32, f64),
+                "float32_ms": median_ms(
+                    lambda k=kernel, s=spec: k(p.normals, p.views, p.albedo, lights, np.eye(3), s),
+                    budget.repeats,
+                ),
+                "float64_ms": median_ms(
+                    lambda s=spec, d=diffuse: phong(
+                        p.normals, p.views, p.albedo, lights, PLASTIC, np.eye(3), specular_map=s, diffuse=d
+                    ),
+                    max(2, budget.repeats // 4),
+                ),
+            }
+        )
+    return table
+
+
+def _radiance_error(radiance: np.ndarray, truth: np.ndarray, measured: np.ndarray) -> float:
+    """Median relative error after the one global scale a recovered response leaves free."""
+    r, t = radiance[measured].astype(np.float64), truth[measured].astype(np.float64)
+    scale = np.median(t / np.maximum(r, 1e-30))
+    return float(np.median(np.abs(r * scale - t) / t))
+
+
+def merge_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "merge",
+        "Merge: response method × exposures",
+        "The fake 8-bit camera (200² probe, noisy), exposures 2 stops apart: the response fitted "
+        "from the bracket by each method (and OpenCV's CalibrateDebevec + MergeDebevec), then "
+        "merged; median relative radiance error against the true radiance over pixels measured "
+        "in some frame; ms: fit plus merge.",
+        plot=("ms", "error", "method"),
+    )
+    camera = FakeMirrorBallCamera(width=200, height=200, bits=8, env_height=128, supersample=1)
+    truth = camera.truth.radiance
+    for count in (2, 3, 5):
+        exposures = tuple(1 / 30 / 4.0**k for k in reversed(range(count)))
+        bracket = camera.capture_bracket(exposures)
+        exact = merge_reference(bracket, camera.factory_calibration().response)
+        measured = ~(exact.saturated | exact.dark).any(axis=-1) & camera.truth.ball_mask
+        for method in RESPONSE_METHODS:
+
+            def ours(m: str = method, b: Bracket = bracket) -> np.ndarray:
+                fit = recover_response(b, m)
+                return merge_reference(b, fit.response, NoiseModel()).radiance
+
+            table.rows.append(_merge_row(f"{method}", count, ours, truth, measured, budget))
+
+        def opencv(b: Bracket = bracket) -> np.ndarray:
+            response = opencv_response(b, "debevec")
+            images = [np.ascontiguousarray(f.pixels[..., ::-1]) for f in b.frames]
+            times = np.array(b.exposures_s, np.float32)
+            crf = response.table[:, None, ::-1].astype(np.float32)
+            return cv2.createMergeDebevec().process(images, times, crf)[..., ::-1]
+
+        table.rows.append(_merge_row("cv2 Debevec", count, opencv, truth, measured, budget))
+    return table
+
+
+def _merge_row(
+    method: str, count: int, work: Callable[[], np.ndarray], truth, measured, budget: Budget
+) -> dict:
+    start = time.perf_counter()
+    radiance = work()
+    first_ms = (time.perf_counter() - start) * 1e3
+    ms = first_ms if budget.quick else median_ms(work, max(1, budget.repeats // 4))
+    return {
+        "method": method,
+        "exposures": count,
+        "error": _radiance_error(radiance, truth, measured),
+        "ms": ms,
+    }
+
+
+PRESETS = {
+    "fast": PipelineSettings(
+        env_width=180, env_height=90, env_supersample=1, light_count=32, diffuse="sh9", view="orthographic"
+    ),
+    "balanced": PipelineSettings(),
+    "reference": PipelineSettings(
+        env_width=720,
+        env_height=360,
+        env_supersample=3,
+        light_method="variance-min",
+        light_count=256,
+        normal_method="eight",
+        cull_threshold=0.0,
+    ),
+}
+"""End-to-end presets; ``balanced`` is what ``station run`` uses (PipelineSettings' defaults)."""
+DEFAULT_PRESET = "balanced"
+
+
+def presets_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "presets",
+        "Whole frame: end-to-end presets",
+        "The whole chain from a bracket of the fake camera (10-bit, noisy, sky with a sun 1e4×) "
+        "through merge, unwrap, lights and specular map, and from the subject's depth through "
+        "normals and relight; error: nRMSE of the relit frame against the all-texel render of "
+        "the camera's true environment with the subject's analytic normals, over every pixel and "
+        "over the interior (off silhouettes and creases, where any stencil straddles a jump in "
+        "the true normal and which every preset shares). frame_ms: normals, "
+        "relight and tone map of a 512² frame; lighting_ms: one bracket's lighting (its own thread).",
+        plot=("frame_ms", "error_interior", "preset"),
+    )
+    camera = FakeMirrorBallCamera(
+        env_height=64 if budget.quick else 128, supersample=1 if budget.quick else 2
+    )
+    truth = Scene(camera.truth.environment, 2 * scene.frame.intrinsics.width)
+    reference = truth.reference(PLASTIC)["total"]
+    interior = subject_interior(truth.frame.mask, truth.truth.part)[truth.valid]
+    bracket = camera.capture_bracket()
+    for name, settings in PRESETS.items():
+        pipeline = Pipeline(camera.factory_calibration(), dataclasses.replace(settings, reuse_threshold=0.0))
+        lighting_ms = median_ms(lambda p=pipeline: p.light(bracket), max(1, budget.repeats // 4))
+        lighting = pipeline.light(bracket)
+        _, relit = pipeline.shade(truth.frame, lighting)
+        estimate = relit.linear_rgb[truth.valid]
+        both = relit.mask[truth.valid]
+        inner = both & interior
+        exposure = auto_exposure(relit.linear_rgb, relit.mask)
+
+        def frame(p: Pipeline = pipeline, e: float = exposure, light: Lighting = lighting) -> None:
+            _, full = p.shade(scene.full_frame, light)
+            tonemap_srgb8(full.linear_rgb, e)
+
+        table.rows.append(
+            {
+                "preset": name,
+                "error_total": nrmse(estimate[both], reference[both]),
+                "error_interior": nrmse(estimate[inner], reference[inner]),
+                "frame_ms": median_ms(frame, budget.repeats),
+                "lighting_ms": lighting_ms,
+                "lights": lighting.lights.count,
+            }
+        )
+    return table
+
+
+SWEEPS: dict[str, Callable[[Scene, _Timing, Budget], Table]] = {
+    "lights": lights_sweep,
+    "specular": specular_sweep,
+    "sh9": sh9_sweep,
+    "culling": culling_sweep,
+    "normals": normals_sweep,
+    "precision": precision_sweep,
+    "merge": merge_sweep,
+    "presets": presets_sweep,
+}
+
+
+def timing_for(scene: Scene, budget: Budget) -> _Timing:
+    return _Timing(scene, budget)
