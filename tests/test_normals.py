@@ -56,6 +56,7 @@ def _frame(depth: np.ndarray, focal: float = 100.0) -> SubjectFrame:
     )
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("method", list(NORMAL_METHODS))
 def test_millimetres_give_the_same_normals_as_metres(method):
     yy, xx = np.mgrid[0:40, 0:40]
@@ -65,6 +66,7 @@ def test_millimetres_give_the_same_normals_as_metres(method):
     np.testing.assert_allclose(a, b, atol=1e-5)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("method", list(NORMAL_METHODS))
 def test_a_ninety_degree_fold_keeps_each_face_and_stays_finite(method):
     """Two planes meeting at 90° (a roof ridge along the image's vertical), 1 m away."""
@@ -92,6 +94,7 @@ def test_adaptive_takes_four_neighbours_where_the_surface_is_smooth():
     )
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("method", list(NORMAL_METHODS))
 def test_missing_and_bad_depth_and_islands_have_no_normal(method):
     depth = np.full((16, 16), 1.0, np.float64)

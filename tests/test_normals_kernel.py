@@ -39,6 +39,7 @@ def test_kernel_matches_the_reference_on_the_fake_subject(method, noise):
     _compare(FakeSubject(noise=noise, motion=False).read(), method)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("method", ["four", "eight", "adaptive"])
 def test_kernel_handles_borders_odd_widths_bad_depth_and_islands(method):
     """37 columns (not a multiple of the 8 lanes), depth up to the image's edge, and the stiff cases."""

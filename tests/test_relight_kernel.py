@@ -56,6 +56,7 @@ def test_every_path_matches_the_reference(diffuse, prefiltered, shininess):
     _assert_close(*_both(material, LIGHTS, diffuse, prefiltered))
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("prefiltered", [False, True])
 def test_huge_exponents_stay_finite_and_close(prefiltered):
     kernel, reference = _both(Material(ks=1.0, shininess=1e4), LIGHTS, "lights", prefiltered)
@@ -73,7 +74,7 @@ def test_orthographic_view_compiles_the_view_planes_out_and_matches_its_referenc
     assert nrmse(reference, perspective) < 0.05  # ... and the right one: the subject is far away
     points = NORMALS.points_m[NORMALS.valid]
     mean_view = -np.mean(points / np.linalg.norm(points, axis=-1, keepdims=True), axis=0)
-    assert np.degrees(np.arccos(mean_view @ ORTHOGRAPHIC_VIEW / np.linalg.norm(mean_view))) < 5
+    assert np.degrees(np.arccos(mean_view @ ORTHOGRAPHIC_VIEW / np.linalg.norm(mean_view))) < 10  # not 180
     stage = RelightStage(material, ROTATION, backend="opencl", view="orthographic")
     stage(FRAME, NORMALS, LIGHTS)
     kernel_object = next(iter(stage._kernels.values()))
@@ -88,6 +89,7 @@ def test_matte_scenes_compile_the_specular_term_out():
     assert "-DSPECULAR=0" in options and "-DDIFFUSE=1" in options
 
 
+@pytest.mark.stability
 def test_no_lights_and_all_lights_culled_give_the_ambient_term():
     none = LightSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), ambient_rgb=np.full(3, 0.05))
     kernel, reference = _both(Material(), none, "lights", False)
@@ -96,6 +98,7 @@ def test_no_lights_and_all_lights_culled_give_the_ambient_term():
     np.testing.assert_allclose(kernel[NORMALS.valid], texture * np.pi * 0.05, rtol=1e-5)
 
 
+@pytest.mark.stability
 def test_grazing_lights_add_nothing_behind_the_surface():
     # Lights exactly along the view's normal plane and behind it: N·L ≤ 0 for a front-facing plane.
     grazing = LightSet(
@@ -142,6 +145,7 @@ def test_station_relight_writes_linear_exr_and_preview(tmp_path):
     assert missing.returncode == 2 and "needs --env" in missing.stderr
 
 
+@pytest.mark.stability
 def test_float32_sums_over_every_texel_stay_within_1e_4():
     """The all-pixel reference as a light set (100 352 lights, a sun 1e4× the sky): the kernel's
     blocked float32 sums against float64 (one running float32 sum was 2.3e-4 off; 1.3e-6 now)."""

@@ -33,6 +33,7 @@ def _irradiance_error(name: str, sampler, count: int) -> float:
     return nrmse(irradiance(LightSet(*sampler(MAPS[name], SOLID, count)), NORMALS), _reference(name))
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("name", list(SAMPLERS))
 @pytest.mark.parametrize("count", [1, 16, 128, 256])
 def test_every_sampler_conserves_energy_with_a_huge_single_pixel_sun(name, count):
@@ -48,6 +49,7 @@ def test_every_sampler_conserves_energy_with_a_huge_single_pixel_sun(name, count
     assert abs(len(directions) - count) <= max(2, 0.05 * count)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("sampler", [median_cut, variance_min])
 def test_the_sun_gets_its_own_light_in_its_own_direction(sampler):
     env = load_environment("sky", 180, sun=0.0).astype(np.float32)

@@ -40,6 +40,7 @@ def test_a_constant_sky_gives_the_lobe_integral_exactly(shininess, rtol):
     np.testing.assert_allclose(lobe, 2.0 * 2.0 * np.pi / (shininess + 1.0), rtol=rtol)
 
 
+@pytest.mark.stability
 def test_a_sun_1e5_times_the_sky_stays_in_place_and_keeps_its_energy():
     env = load_environment("sky", 180, sun=0.0).astype(np.float32)
     env[50, 200] = 1e5 * np.median(env)

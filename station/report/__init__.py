@@ -4,7 +4,8 @@ It runs the sweeps of :mod:`station.report.sweeps` on the fakes (whose truth is 
 writes ``DIR/report.md``, one CSV per sweep and, with matplotlib, one error-against-time
 plot per sweep. ``report.md`` also names the preset ``station run`` uses and why, checks
 the paper's "nearly half the work" claim for the 4-neighbour normals, and lists the
-stability suite's cases (``tests/stability`` in a source checkout).
+stability suite's cases (``tests/stability`` and the tests marked ``stability``, in a
+source checkout).
 
 ``--quick`` (for CI) measures fewer light counts, smaller maps and fewer repeats.
 """
@@ -25,7 +26,7 @@ from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, Table
 
 __all__ = ["build_report"]
 
-STABILITY = Path(__file__).resolve().parents[2] / "tests" / "stability"
+TESTS = Path(__file__).resolve().parents[2] / "tests"
 
 
 def build_report(out: str | Path, *, quick: bool = False) -> Path:
@@ -114,18 +115,27 @@ def _half_the_work(normals: Table) -> str:
 
 
 def _stability_cases() -> str:
-    if not STABILITY.is_dir():
-        return "## Stability suite\n\n(tests/stability is not in this installation.)\n"
+    """Every test of ``tests/stability`` and every test elsewhere marked ``stability``, by file."""
+    if not TESTS.is_dir():
+        return "## Stability suite\n\n(the tests are not in this installation.)\n"
     lines = [
-        "## Stability suite (`tests/stability`)",
+        "## Stability suite",
         "",
-        "Every case is a passing test of the default test run.",
+        "Each stiff or extreme case is a named test of the default test run: `tests/stability/`, "
+        "and the tests elsewhere marked `@pytest.mark.stability`.",
     ]
-    for path in sorted(STABILITY.glob("test_*.py")):
-        lines += ["", f"**{path.stem}**", ""]
-        for node in ast.parse(path.read_text(encoding="utf-8")).body:
-            if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
-                doc = ast.get_docstring(node)
-                summary = f": {doc.splitlines()[0]}" if doc else ""
-                lines.append(f"- `{node.name}`{summary}")
+    for path in sorted(TESTS.rglob("test_*.py")):
+        every = path.parent.name == "stability"
+        cases = [
+            node
+            for node in ast.parse(path.read_text(encoding="utf-8")).body
+            if isinstance(node, ast.FunctionDef)
+            and node.name.startswith("test_")
+            and (every or any("stability" in ast.unparse(d) for d in node.decorator_list))
+        ]
+        if cases:
+            lines += ["", f"**{path.relative_to(TESTS.parent)}**", ""]
+        for node in cases:
+            doc = ast.get_docstring(node)
+            lines.append(f"- `{node.name}`" + (f": {doc.splitlines()[0]}" if doc else ""))
     return "\n".join(lines) + "\n"
