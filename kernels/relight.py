@@ -41,6 +41,7 @@ class RelightKernel:
     ) -> None:
         self.rt = runtime()
         self.lanes = lanes or self.rt.device.float_lanes
+        self.map_height = map_height
         self.work_group = work_group
         self.material = material
         self.diffuse = {"none": 0, "lights": 1, "sh9": 2}[diffuse if material.kd > 0 else "none"]
@@ -131,6 +132,9 @@ class RelightKernel:
         if self.specular == 2:
             if specular_map is None:
                 raise ValueError("the prefiltered specular path needs a specular map")
+            rows = specular_map.radiance.shape[0]
+            if rows != self.map_height:  # MAP_H is compiled in
+                raise ValueError(f"this kernel was built for a {self.map_height}-row map, not {rows}")
             if self._map_key is not specular_map:
                 data = np.ascontiguousarray(specular_map.radiance, np.float32)
                 self._map_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=data)

@@ -163,3 +163,16 @@ def test_float32_sums_over_every_texel_stay_within_1e_4():
     kernel = RelightStage(material, backend="opencl")(frame, normals, every).linear_rgb
     reference = RelightStage(material)(frame, normals, every).linear_rgb
     np.testing.assert_allclose(kernel[normals.valid], reference[normals.valid], rtol=1e-4)
+
+
+def test_a_map_of_another_height_than_the_kernel_was_built_for_is_refused():
+    from kernels.relight import RelightKernel
+
+    specular_map = PhongPrefilter(20.0)(ENV)
+    rows = specular_map.radiance.shape[0]
+    kernel = RelightKernel(
+        Material(), diffuse="lights", specular="prefiltered", texture=True, map_height=rows + 1
+    )
+    n = NORMALS.normals[NORMALS.valid]
+    with pytest.raises(ValueError, match=f"{rows + 1}-row map, not {rows}"):
+        kernel(n, -n, FRAME.texture_rgb[NORMALS.valid], LIGHTS, ROTATION, specular_map)

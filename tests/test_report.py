@@ -18,7 +18,9 @@ def report(tmp_path_factory):
 
 def test_every_sweep_has_a_table_and_a_csv_of_error_against_time(report):
     text = (report / "report.md").read_text()
-    for name in SWEEPS:
+    skipped_when_quick = {"memorial", "real_probes"}  # the real-data sweeps run in the full report
+    assert text.count("(No rows: skipped in this run.)") == len(skipped_when_quick)
+    for name in set(SWEEPS) - skipped_when_quick:
         rows = list(csv.DictReader((report / f"{name}.csv").open()))
         assert rows, name
         columns = set(rows[0])

@@ -47,6 +47,9 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
             bar.step(name)
     sections = []
     for table in tables:
+        if not table.rows:
+            sections.append(f"## {table.title}\n\n{table.note}\n\n(No rows: skipped in this run.)\n")
+            continue
         csv_path = write_csv(folder, table)
         plot = write_plot(folder, table)
         picture = f"![{table.title}]({plot.name})\n\n" if plot else ""

@@ -51,17 +51,35 @@ class Scene:
 
     @classmethod
     def sky(cls, env_height: int, subject_size: int) -> Scene:
-        return cls(load_environment("sky", env_height), subject_size)
+        return cls.fake(load_environment("sky", env_height), subject_size)
 
-    def __init__(self, radiance: np.ndarray, subject_size: int) -> None:
+    @classmethod
+    def fake(cls, radiance: np.ndarray, subject_size: int) -> Scene:
+        """The fake subject at ``subject_size``² under ``radiance``."""
+        small = FakeSubject(width=subject_size, height=subject_size, motion=False)
+        frame = small.read()
+        return cls(radiance, frame, small.truth.normals, small.truth.part)
+
+    def __init__(
+        self,
+        radiance: np.ndarray,
+        frame: SubjectFrame,
+        true_normals: np.ndarray,
+        part: np.ndarray | None = None,
+        stride: int = 1,
+    ) -> None:
+        """``true_normals`` (H, W, 3) are the subject's exact normals; the reference is taken at
+        every ``stride``-th pixel each way (:attr:`valid` marks them)."""
         env_height = radiance.shape[0]
         solid = latlong_solid_angles(2 * env_height, env_height)
         self.env = EnvironmentMap(radiance, np.ones(solid.shape, bool), solid, 0)
-        small = FakeSubject(width=subject_size, height=subject_size, motion=False)
-        self.frame = small.read()
-        self.truth = small.truth
-        self.valid = np.isfinite(self.truth.normals).all(axis=-1) & self.frame.mask
-        self.pixels = Pixels.of(self.frame, self.truth.normals, self.valid)
+        self.frame = frame
+        self.part = part
+        self.valid = np.isfinite(true_normals).all(axis=-1) & frame.mask
+        sparse = np.zeros_like(self.valid)
+        sparse[::stride, ::stride] = True
+        self.valid &= sparse
+        self.pixels = Pixels.of(frame, true_normals, self.valid)
         self.full_frame = FakeSubject(motion=False).read()
         self._references: dict[Material, dict[str, np.ndarray]] = {}
 

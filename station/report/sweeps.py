@@ -13,23 +13,30 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
 
+from drivers.environments import load_environment
 from drivers.fake_camera import FakeMirrorBallCamera
 from drivers.fake_subject import FakeSubject
+from drivers.files import FilesCamera
+from drivers.fixture import Fixture
+from drivers.replay import ReplayCamera, ReplaySubject
+from drivers.sources import open_camera
 from kernels.relight import RelightKernel
-from station.accuracy import angle_deg, nrmse, subject_interior
+from station.accuracy import PROBES, angle_deg, nrmse, subject_interior
 from station.benchmarking import median_ms
 from station.calibration import NoiseModel
 from station.culling import cull_lights
 from station.frames import Bracket
+from station.imageio import read_image
 from station.lightset import LightSet
 from station.material import Material
 from station.pipeline import Lighting, Pipeline, PipelineSettings
 from station.report.scene import TERMS, Pixels, Scene
-from station.response import RESPONSE_METHODS, opencv_response, recover_response
+from station.response import RESPONSE_METHODS, cross_exposure_consistency, opencv_response, recover_response
 from station.specular import PhongPrefilter
 from station.stages.lights import SAMPLERS, LightsStage
 from station.stages.merge import merge_reference
@@ -39,6 +46,9 @@ from station.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["SWEEPS", "Table"]
 
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = ROOT / "fixtures" / "demo"
+MEMORIAL = ROOT.parent / "shared" / "data" / "memorial"
 PLASTIC = Material(ks=0.05, shininess=20.0)
 """The loop's default material: the sweeps' material unless one says otherwise."""
 
@@ -263,7 +273,13 @@ def precision_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
         ("SH9+map", "sh9", "prefiltered"),
     ):
         spec = specular_map if specular == "prefiltered" else None
-        kernel = RelightKernel(PLASTIC, diffuse=diffuse, specular=specular, texture=True, map_height=height)
+        kernel = RelightKernel(
+            PLASTIC,
+            diffuse=diffuse,
+            specular=specular,
+            texture=True,
+            map_height=specular_map.radiance.shape[0],
+        )
         f32 = kernel(p.normals, p.views, p.albedo, lights, np.eye(3), spec).astype(np.float64)
         f64 = phong(
             p.normals, p.views, p.albedo, lights, PLASTIC, np.eye(3), specular_map=spec, diffuse=diffuse
@@ -382,25 +398,36 @@ def presets_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
     camera = FakeMirrorBallCamera(
         env_height=64 if budget.quick else 128, supersample=1 if budget.quick else 2
     )
-    truth = Scene(camera.truth.environment, 2 * scene.frame.intrinsics.width)
+    truth = Scene.fake(camera.truth.environment, 2 * scene.frame.intrinsics.width)
+    interior = subject_interior(truth.frame.mask, truth.part)
+    table.rows += _preset_rows(
+        truth, interior, camera.capture_bracket(), camera.factory_calibration(), scene, budget
+    )
+    return table
+
+
+def _preset_rows(
+    truth: Scene, interior: np.ndarray, bracket: Bracket, calibration, scene: Scene, budget: Budget
+) -> list[dict]:
+    """Each preset's whole-chain error on ``truth`` (from ``bracket`` and ``truth.frame``) and
+    its times (a 512² frame of ``scene``)."""
     reference = truth.reference(PLASTIC)["total"]
-    interior = subject_interior(truth.frame.mask, truth.truth.part)[truth.valid]
-    bracket = camera.capture_bracket()
+    rows = []
     for name, settings in PRESETS.items():
-        pipeline = Pipeline(camera.factory_calibration(), dataclasses.replace(settings, reuse_threshold=0.0))
+        pipeline = Pipeline(calibration, dataclasses.replace(settings, reuse_threshold=0.0))
         lighting_ms = median_ms(lambda p=pipeline: p.light(bracket), max(1, budget.repeats // 4))
         lighting = pipeline.light(bracket)
         _, relit = pipeline.shade(truth.frame, lighting)
         estimate = relit.linear_rgb[truth.valid]
         both = relit.mask[truth.valid]
-        inner = both & interior
+        inner = both & interior[truth.valid]
         exposure = auto_exposure(relit.linear_rgb, relit.mask)
 
         def frame(p: Pipeline = pipeline, e: float = exposure, light: Lighting = lighting) -> None:
             _, full = p.shade(scene.full_frame, light)
             tonemap_srgb8(full.linear_rgb, e)
 
-        table.rows.append(
+        rows.append(
             {
                 "preset": name,
                 "error_total": nrmse(estimate[both], reference[both]),
@@ -410,6 +437,84 @@ def presets_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
                 "lights": lighting.lights.count,
             }
         )
+    return rows
+
+
+def fixture_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "fixture",
+        "The bundled fixture, end to end, per preset",
+        "fixtures/demo replayed: its first bracket (8-bit) and first 512² subject frame through "
+        "each preset; error against the all-texel render of the fake camera's true environment "
+        "(area-averaged to 128×64) with the recorded analytic normals, at every 4th pixel each "
+        "way (every 2nd in the full report); interior: 2 px off the silhouette.",
+        plot=("frame_ms", "error_interior", "preset"),
+    )
+    if not (FIXTURE / "manifest.json").is_file():
+        return table
+    with ReplayCamera(str(FIXTURE)) as camera, ReplaySubject(str(FIXTURE)) as subject:
+        bracket, frame = camera.capture_bracket(), subject.read()
+        calibration = camera.factory_calibration()
+        uri = camera.fixture.streams[camera.stream]["uri"]
+    environment = open_camera(uri).truth.environment
+    environment = cv2.resize(environment, (128, 64), interpolation=cv2.INTER_AREA)
+    normals = read_image(FIXTURE / Fixture(str(FIXTURE)).streams["subject0"]["frames"][0]["truth_normals"])
+    truth = Scene(environment, frame, normals, stride=4 if budget.quick else 2)
+    interior = cv2.erode(frame.mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    table.rows += _preset_rows(truth, interior, bracket, calibration, scene, budget)
+    return table
+
+
+def real_probes_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "real_probes",
+        "Lights on the real probes of ../shared/data/probes",
+        "Each CC0 probe (area-averaged to the scene's map size) lights the fake subject; relit-"
+        "image nRMSE of 128 lights per sampler against that probe's all-texel render, and the "
+        "sampling time. Skipped in the quick report and where the data is absent.",
+        plot=None,
+    )
+    probes = sorted(PROBES.glob("*.exr")) if PROBES.is_dir() and not budget.quick else []
+    height = scene.env.solid_angle_sr.shape[0]
+    for path in probes:
+        radiance = cv2.resize(
+            load_environment(f"file:{path}"), (2 * height, height), interpolation=cv2.INTER_AREA
+        )
+        probe = Scene.fake(radiance, scene.frame.intrinsics.width)
+        for sampler in SAMPLERS:
+            stage = LightsStage(sampler, 128)
+            lights = stage(probe.env)
+            table.rows.append(
+                {
+                    "probe": path.stem,
+                    "sampler": sampler,
+                    **_errors(probe, lights, PLASTIC),
+                    "sample_ms": median_ms(lambda s=stage, e=probe.env: s(e), max(1, budget.repeats // 3)),
+                }
+            )
+    return table
+
+
+def memorial_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
+    table = Table(
+        "memorial",
+        "Response recovery on the real Memorial sequence",
+        "No truth here: the cross-exposure consistency, the RMS in stops of "
+        "(g(Z_a) − g(Z_b)) − log(t_a/t_b) over well-exposed pixel pairs, per channel, for each "
+        "method and OpenCV; ms of the fit. Skipped in the quick report and where "
+        "../shared/data/memorial is absent.",
+    )
+    if budget.quick or not MEMORIAL.is_dir():
+        return table
+    bracket = FilesCamera(str(MEMORIAL)).capture_bracket()
+    fits = {method: lambda m=method: recover_response(bracket, m).response for method in RESPONSE_METHODS}
+    fits["cv2 debevec"] = lambda: opencv_response(bracket, "debevec")
+    for name, fit in fits.items():
+        start = time.perf_counter()
+        response = fit()
+        ms = (time.perf_counter() - start) * 1e3
+        red, green, blue = cross_exposure_consistency(bracket, response)
+        table.rows.append({"method": name, "stops_r": red, "stops_g": green, "stops_b": blue, "fit_ms": ms})
     return table
 
 
@@ -421,7 +526,10 @@ SWEEPS: dict[str, Callable[[Scene, _Timing, Budget], Table]] = {
     "normals": normals_sweep,
     "precision": precision_sweep,
     "merge": merge_sweep,
+    "memorial": memorial_sweep,
+    "real_probes": real_probes_sweep,
     "presets": presets_sweep,
+    "fixture": fixture_sweep,
 }
 
 
