@@ -98,11 +98,15 @@ def _default_preset(presets: Table) -> str:
     return (
         f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.light_count} "
         f"{settings.light_method} lights, {settings.specular} specular, {settings.normal_method}-neighbour "
-        f"normals): on the whole-frame plot it sits at {chosen['frame_ms']:.1f} ms a frame with "
-        f"{chosen['error_interior']:.2%} error off the silhouettes, against "
-        f"{reference['frame_ms']:.1f} ms and {reference['error_interior']:.2%} for the reference "
-        f"and {fast['frame_ms']:.1f} ms and {fast['error_interior']:.2%} for fast; it keeps a "
-        "30 fps wall with room on this machine while its error stays near the reference's.\n"
+        f"normals). On the whole-frame plot it costs {chosen['frame_ms']:.1f} ms a frame and "
+        f"{chosen['lighting_ms']:.0f} ms a bracket for {chosen['error_interior']:.2%} error off the "
+        f"silhouettes; the reference costs {reference['frame_ms']:.1f} ms a frame but "
+        f"{reference['lighting_ms']:.0f} ms a bracket for {reference['error_interior']:.2%}, and fast "
+        f"{fast['frame_ms']:.1f} ms and {fast['lighting_ms']:.0f} ms for {fast['error_interior']:.2%}. "
+        f"Frames cost about the same, so the choice is the bracket: {DEFAULT_PRESET}'s leaves the "
+        "second core free for a live camera's several brackets a second and for a recording wall, "
+        "where the reference's would take most of it. A site whose light changes rarely can "
+        "choose the reference's settings in its config and gain the lower error.\n"
     )
 
 
