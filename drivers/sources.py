@@ -5,6 +5,7 @@
 ``fake://subject?…``       :class:`drivers.fake_subject.FakeSubject`
 ``replay://DIR?…``         :class:`drivers.replay.ReplayCamera` / :class:`drivers.replay.ReplaySubject`
 ``files://DIR``            :class:`drivers.files.FilesCamera` (cameras only)
+``v4l2:///dev/videoN?…``   :class:`drivers.v4l2.V4L2Camera` (width, height, fps, format, latency)
 =========================  ==========================================================
 """
 
@@ -19,6 +20,7 @@ from drivers.files import FilesCamera
 from drivers.fixture import Fixture
 from drivers.replay import ReplayCamera, ReplaySubject
 from drivers.uri import SourceUri, keyword_arguments, parse_uri
+from drivers.v4l2 import V4L2Camera
 from station.errors import StationError
 
 __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
@@ -44,10 +46,17 @@ def _with_folder(factory: Callable) -> Callable[[SourceUri], object]:
     return open_folder
 
 
+def _v4l2(uri: SourceUri) -> V4L2Camera:
+    if not uri.target.startswith("/dev/"):
+        raise StationError(f"{uri.text!r} names no device; use v4l2:///dev/videoN")
+    return V4L2Camera(uri.target, **keyword_arguments(uri, V4L2Camera, hidden=("capture_factory",)))
+
+
 CAMERA_SCHEMES: dict[str, Callable[[SourceUri], Camera]] = {
     "fake": _fake("mirrorball", FakeMirrorBallCamera),
     "replay": _with_folder(ReplayCamera),
     "files": _with_folder(FilesCamera),
+    "v4l2": _v4l2,
 }
 SUBJECT_SCHEMES: dict[str, Callable[[SourceUri], DepthSource]] = {
     "fake": _fake("subject", FakeSubject),

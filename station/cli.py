@@ -238,9 +238,13 @@ def cmd_devices(args: argparse.Namespace) -> int:
             mark = "*" if d == chosen else " "
             print(f" {mark} {d.describe()}")
         print(f"  (* = used: {reason})")
-    video = sorted(Path("/dev").glob("video*"))
+    from drivers.v4l2 import list_v4l2_devices
+
+    video = list_v4l2_devices()
     print("V4L2 cameras:")
-    print("\n".join(f"  {p}" for p in video) if video else "  none found under /dev/video*")
+    print(
+        "\n".join(f"  {uri:28s} {name}" for uri, name in video) if video else "  none found under /dev/video*"
+    )
     print("Simulated sources:")
     print("  fake://mirrorball?env=sky|panels|rainbow|file:PATH   probe camera with ground truth")
     print(
