@@ -6,6 +6,7 @@
 ``replay://DIR?…``         :class:`drivers.replay.ReplayCamera` / :class:`drivers.replay.ReplaySubject`
 ``files://DIR``            :class:`drivers.files.FilesCamera` (cameras only)
 ``v4l2:///dev/videoN?…``   :class:`drivers.v4l2.V4L2Camera` (width, height, fps, format, latency)
+``usb://VID:PID?…``        :class:`drivers.ptp.PtpCamera`, or a UVC webcam (:mod:`drivers.uvc`; ``index``)
 =========================  ==========================================================
 """
 
@@ -20,7 +21,7 @@ from drivers.files import FilesCamera
 from drivers.fixture import Fixture
 from drivers.replay import ReplayCamera, ReplaySubject
 from drivers.uri import SourceUri, keyword_arguments, parse_uri
-from drivers.v4l2 import V4L2Camera
+from drivers.v4l2 import V4L2Camera, open_capture
 from station.errors import StationError
 
 __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
@@ -52,11 +53,37 @@ def _v4l2(uri: SourceUri) -> V4L2Camera:
     return V4L2Camera(uri.target, **keyword_arguments(uri, V4L2Camera, hidden=("capture_factory",)))
 
 
+def _usb(uri: SourceUri) -> Camera:
+    """A PTP still camera, or a UVC webcam no kernel driver owns (exposure over USB, frames
+    through OpenCV's capture number ``index``)."""
+    from drivers.ptp import PtpCamera
+    from drivers.usb_devices import STILL_IMAGE, VIDEO, camera_class, find_usb_device, parse_vid_pid
+    from drivers.uvc import UvcCapture, UvcExposureControl
+
+    vid, pid = parse_vid_pid(uri.target)
+    device = find_usb_device(vid, pid)
+    kind = camera_class(device)
+    if kind == STILL_IMAGE:
+        return PtpCamera(vid, pid, **keyword_arguments(uri, PtpCamera, hidden=("backend",)))
+    if kind == VIDEO:
+        options = dict(uri.params)
+        index = int(options.pop("index", "0"))
+        control = UvcExposureControl(device)
+        rest = SourceUri(uri.text, uri.scheme, uri.target, options)
+        return V4L2Camera(
+            f"usb:{uri.target}",
+            capture_factory=lambda _: UvcCapture(open_capture(index), control),
+            **keyword_arguments(rest, V4L2Camera, hidden=("capture_factory",)),
+        )
+    raise StationError(f"USB device {uri.target} is neither a UVC webcam nor a PTP still camera")
+
+
 CAMERA_SCHEMES: dict[str, Callable[[SourceUri], Camera]] = {
     "fake": _fake("mirrorball", FakeMirrorBallCamera),
     "replay": _with_folder(ReplayCamera),
     "files": _with_folder(FilesCamera),
     "v4l2": _v4l2,
+    "usb": _usb,
 }
 SUBJECT_SCHEMES: dict[str, Callable[[SourceUri], DepthSource]] = {
     "fake": _fake("subject", FakeSubject),

@@ -38,7 +38,7 @@ from drivers.camera import Camera
 from station.errors import CameraDisconnected, StaleFrameError, StationError
 from station.frames import Frame
 
-__all__ = ["V4L2Camera", "list_v4l2_devices", "open_error"]
+__all__ = ["V4L2Camera", "list_v4l2_devices", "open_capture", "open_error"]
 
 EXPOSURE_UNIT_S = 1e-4
 """V4L2's exposure_time_absolute unit: 100 µs."""
@@ -68,6 +68,11 @@ def open_error(path: str) -> str | None:
 
 def _opencv_capture(path: str):
     return cv2.VideoCapture(path, cv2.CAP_V4L2)
+
+
+def open_capture(index: int):
+    """OpenCV's capture of camera number ``index`` on the platform's default backend."""
+    return cv2.VideoCapture(index)
 
 
 class V4L2Camera(Camera):

@@ -245,6 +245,14 @@ def cmd_devices(args: argparse.Namespace) -> int:
     print(
         "\n".join(f"  {uri:28s} {name}" for uri, name in video) if video else "  none found under /dev/video*"
     )
+    from drivers.usb_devices import list_usb_cameras
+
+    print("USB cameras (UVC and PTP, through pyusb):")
+    try:
+        cameras = list_usb_cameras()
+        print("\n".join(f"  {uri:28s} {kind}" for uri, kind in cameras) if cameras else "  none found")
+    except StationError as error:
+        print(f"  none listed: {error}")
     print("Simulated sources:")
     print("  fake://mirrorball?env=sky|panels|rainbow|file:PATH   probe camera with ground truth")
     print(

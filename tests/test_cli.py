@@ -112,6 +112,17 @@ def test_devices_lists_what_there_is(capsys):
     assert main(["devices"]) == 0
     printed = capsys.readouterr().out
     assert "OpenCL devices:" in printed and "fake://mirrorball" in printed and "V4L2 cameras:" in printed
+    assert "USB cameras (UVC and PTP, through pyusb):" in printed
+
+
+def test_devices_lists_usb_cameras_through_pyusb(capsys, monkeypatch):
+    from drivers import usb_devices
+
+    from .fake_usb import FakeBackend, FakePtpCamera
+
+    monkeypatch.setattr(usb_devices, "default_backend", FakeBackend(FakePtpCamera()))
+    assert main(["devices"]) == 0
+    assert "usb://04a9:3294" in capsys.readouterr().out
 
 
 def _corrupt_copy(tmp_path):

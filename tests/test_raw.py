@@ -8,48 +8,10 @@ from station.calibration import InverseResponse, NoiseModel
 from station.errors import StationError
 from station.stages.merge import merge_reference
 
+from .dng import BLACK, WHITE, write_dng
+
 pidng = pytest.importorskip("pidng.core", reason="pidng (a test dependency) writes the DNG brackets")
-
-BLACK, WHITE = 256, 16383  # a 14-bit sensor with a black pedestal
 TIMES = (1 / 250, 1 / 60, 1 / 15)
-
-
-def _write_dng(path, mosaic: np.ndarray, exposure_s: float) -> None:
-    from pidng.core import RAW2DNG, DNGTags, Tag
-    from pidng.defs import (
-        CalibrationIlluminant,
-        CFAPattern,
-        DNGVersion,
-        Orientation,
-        PhotometricInterpretation,
-    )
-
-    height, width = mosaic.shape
-    tags = DNGTags()
-    for tag, value in [
-        (Tag.ImageWidth, width),
-        (Tag.ImageLength, height),
-        (Tag.TileWidth, width),
-        (Tag.TileLength, height),
-        (Tag.Orientation, Orientation.Horizontal),
-        (Tag.PhotometricInterpretation, PhotometricInterpretation.Color_Filter_Array),
-        (Tag.SamplesPerPixel, 1),
-        (Tag.BitsPerSample, 16),
-        (Tag.CFARepeatPatternDim, [2, 2]),
-        (Tag.CFAPattern, CFAPattern.RGGB),
-        (Tag.BlackLevel, BLACK),
-        (Tag.WhiteLevel, WHITE),
-        (Tag.ColorMatrix1, [[1, 1], [0, 1], [0, 1], [0, 1], [1, 1], [0, 1], [0, 1], [0, 1], [1, 1]]),
-        (Tag.CalibrationIlluminant1, CalibrationIlluminant.D65),
-        (Tag.AsShotNeutral, [[1, 1], [1, 1], [1, 1]]),
-        (Tag.DNGVersion, DNGVersion.V1_4),
-        (Tag.DNGBackwardVersion, DNGVersion.V1_2),
-        (Tag.ExposureTime, [[1, round(1 / exposure_s)]]),
-    ]:
-        tags.set(tag, value)
-    writer = RAW2DNG()
-    writer.options(tags, path="", compress=False)
-    writer.convert(mosaic, filename=str(path))
 
 
 @pytest.fixture
@@ -60,7 +22,7 @@ def raw_bracket(tmp_path):
     for k, t in enumerate(TIMES):
         signal = radiance * t * 15 * (WHITE - BLACK) + rng.normal(0, 2.0, radiance.shape)
         mosaic = np.clip(np.rint(BLACK + signal), 0, WHITE).astype(np.uint16)
-        _write_dng(tmp_path / f"frame{k}.dng", mosaic, t)
+        write_dng(tmp_path / f"frame{k}.dng", mosaic, t)
     (tmp_path / "times.txt").write_text("\n".join(f"1/{round(1 / t)}" for t in TIMES))
     return FilesCamera(str(tmp_path)).capture_bracket(), radiance
 
