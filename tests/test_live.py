@@ -197,7 +197,7 @@ def test_nan_or_inf_never_reaches_a_wall():
 
 def test_a_paced_source_that_outruns_the_shading_drops_its_oldest_frames():
     class Paced(DepthSource):
-        """A frame every millisecond, on the source's own clock: far faster than shading."""
+        """A frame every 0.2 ms, on the source's own clock: ten times faster than shading 96²."""
 
         paced = True
 
@@ -206,7 +206,7 @@ def test_a_paced_source_that_outruns_the_shading_drops_its_oldest_frames():
             self.count = 0
 
         def read(self):
-            time.sleep(0.001)
+            time.sleep(0.0002)
             self.count += 1
             return dataclasses.replace(self.first, sequence=self.count)
 
