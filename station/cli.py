@@ -329,6 +329,8 @@ def _run(
         calibration = Calibration.load(calib) if calib else camera.factory_calibration()
         if calibration is None:
             raise StationError(f"{camera_uri} has no calibration of its own; pass --calib calib.json")
+        if camera.live and calibration.latency_frames is not None:
+            camera.exposure_latency = calibration.latency_frames  # what the step test measured
         pipeline = Pipeline(calibration, settings)
         opened = []
         for text in walls:  # the loop's wall threads close them; these callbacks cover a failed start
