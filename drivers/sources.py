@@ -50,7 +50,8 @@ def _with_folder(factory: Callable) -> Callable[[SourceUri], object]:
 def _v4l2(uri: SourceUri) -> V4L2Camera:
     if not uri.target.startswith("/dev/"):
         raise StationError(f"{uri.text!r} names no device; use v4l2:///dev/videoN")
-    return V4L2Camera(uri.target, **keyword_arguments(uri, V4L2Camera, hidden=("capture_factory",)))
+    hidden = ("capture_factory", "controls_factory")
+    return V4L2Camera(uri.target, **keyword_arguments(uri, V4L2Camera, hidden=hidden))
 
 
 def _usb(uri: SourceUri) -> Camera:
@@ -73,7 +74,7 @@ def _usb(uri: SourceUri) -> Camera:
         return V4L2Camera(
             f"usb:{uri.target}",
             capture_factory=lambda _: UvcCapture(open_capture(index), control),
-            **keyword_arguments(rest, V4L2Camera, hidden=("capture_factory",)),
+            **keyword_arguments(rest, V4L2Camera, hidden=("capture_factory", "controls_factory")),
         )
     raise StationError(f"USB device {uri.target} is neither a UVC webcam nor a PTP still camera")
 

@@ -12,6 +12,9 @@
   step test measures it) are dropped; then a frame must have moved in brightness, on the
   frame's middle, by at least half the exposure step (in codes, against the last frame of
   the old exposure) before it counts; up to ``max_stale_frames`` more are dropped waiting.
+- **Controls OpenCV does not expose** go through :mod:`drivers.v4l2_controls` (ioctls on
+  the node): the exposure's real range, used to clamp before writing, and a fixed frame
+  rate (``exposure_dynamic_framerate`` off).
 - **Faults**: a read that fails raises :class:`~station.errors.CameraDisconnected`, which
   the live loop answers by :meth:`V4L2Camera.reopen` with backoff. A device that cannot be
   opened is named in one sentence with the fix (the ``video`` group, the process holding it).
@@ -35,6 +38,7 @@ import cv2
 import numpy as np
 
 from drivers.camera import Camera
+from drivers.v4l2_controls import EXPOSURE_ABSOLUTE, EXPOSURE_AUTO_PRIORITY, V4L2Controls
 from station.errors import CameraDisconnected, StaleFrameError, StationError
 from station.frames import Frame
 
@@ -90,6 +94,7 @@ class V4L2Camera(Camera):
         format: str = "",
         latency: int = 2,
         capture_factory: Callable[[str], object] | None = None,
+        controls_factory: Callable[[str], V4L2Controls] | None = None,
     ) -> None:
         if format and len(format) != 4:
             raise StationError(f"format={format!r} is not a four-character code such as MJPG or YUYV")
@@ -98,6 +103,9 @@ class V4L2Camera(Camera):
         self.exposure_latency = latency
         self.requested = {"width": width, "height": height, "fps": fps, "format": format}
         self._factory = capture_factory or _opencv_capture
+        self._controls_factory = controls_factory or (V4L2Controls if capture_factory is None else None)
+        self._controls: V4L2Controls | None = None
+        self.exposure_range_units: tuple[int, int] | None = None
         self._capture = None
         self.applied: dict[str, object] = {}
         self.warnings: list[str] = []
@@ -136,8 +144,21 @@ class V4L2Camera(Camera):
         for key, value in wanted.items():
             if value and value != self.applied[key]:
                 self._warn(f"{self.path}: asked for {key} {value}, the device applied {self.applied[key]}")
+        if self._controls_factory is not None:
+            self._open_controls()
         if self._exposure_s is not None:  # a reopen keeps the exposure it had
             self.set_exposure(self._exposure_s)
+
+    def _open_controls(self) -> None:
+        """The exposure's real range, and a frame rate that long exposures may not stretch."""
+        self._controls = self._controls_factory(self.path)
+        exposure = self._controls.query(EXPOSURE_ABSOLUTE)
+        if exposure is not None:
+            self.exposure_range_units = (exposure.minimum, exposure.maximum)
+        if self._controls.query(EXPOSURE_AUTO_PRIORITY) is not None and not self._controls.set(
+            EXPOSURE_AUTO_PRIORITY, 0
+        ):
+            self._warn(f"{self.path} keeps a dynamic frame rate: long exposures may lengthen the latency")
 
     def _warn(self, message: str) -> None:
         self.warnings.append(message)
@@ -147,6 +168,9 @@ class V4L2Camera(Camera):
         if self._capture is not None:
             self._capture.release()
             self._capture = None
+        if self._controls is not None:
+            self._controls.close()
+            self._controls = None
 
     def reopen(self) -> None:
         self.close()
@@ -167,6 +191,15 @@ class V4L2Camera(Camera):
             raise StationError(f"exposure time {seconds!r} s must be positive and finite")
         capture = self._require()
         units = max(1, round(seconds / EXPOSURE_UNIT_S))
+        if self.exposure_range_units is not None:
+            low, high = self.exposure_range_units
+            if not low <= units <= high:
+                clamped = min(max(units, low), high)
+                self._warn(
+                    f"{self.path}: exposure {seconds:.6g} s is outside its range {low * EXPOSURE_UNIT_S:.6g}–"
+                    f"{high * EXPOSURE_UNIT_S:.6g} s; using {clamped * EXPOSURE_UNIT_S:.6g} s"
+                )
+                units = clamped
         before_s = self._exposure_s or float(capture.get(cv2.CAP_PROP_EXPOSURE)) * EXPOSURE_UNIT_S
         if self._last_level is None:  # the first change: one frame of the old exposure to compare with
             self._last_level = _middle_level(self.grab())

@@ -10,9 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers import v4l2
+from drivers import v4l2, v4l2_controls
 from drivers.sources import open_camera
 from drivers.v4l2 import V4L2Camera, list_v4l2_devices, open_error
+from drivers.v4l2_controls import V4L2Controls
 from station.errors import CameraDisconnected, StaleFrameError, StationError
 
 
@@ -195,3 +196,69 @@ def test_a_real_v4l2_camera_brackets():
     camera = V4L2Camera(path)
     bracket = camera.capture_bracket(camera.default_exposures()[:3])
     assert len(bracket.frames) == 3
+
+
+class FakeControls:
+    """A device's V4L2 controls answering the three ioctls (the patch point
+    ``drivers.v4l2_controls.IOCTL``): id → (minimum, maximum, step, default, value)."""
+
+    def __init__(self) -> None:
+        self.controls = {
+            v4l2_controls.EXPOSURE_AUTO: [0, 3, 1, 3, 3],
+            v4l2_controls.EXPOSURE_ABSOLUTE: [3, 2047, 1, 156, 156],
+            v4l2_controls.EXPOSURE_AUTO_PRIORITY: [0, 1, 1, 1, 1],
+        }
+        self.calls: list[int] = []
+
+    def __call__(self, fd: int, request: int, buffer: bytearray) -> int:
+        self.calls.append(request)
+        control = int.from_bytes(buffer[:4], "little")
+        if control not in self.controls:
+            raise OSError(errno.EINVAL, "Invalid argument")
+        minimum, maximum, step, default, value = self.controls[control]
+        if request == v4l2_controls.VIDIOC_QUERYCTRL:
+            name = b"Exposure Time, Absolute" if control == v4l2_controls.EXPOSURE_ABSOLUTE else b"control"
+            buffer[:] = v4l2_controls.QUERYCTRL.pack(control, 1, name, minimum, maximum, step, default, 0)
+        elif request == v4l2_controls.VIDIOC_G_CTRL:
+            buffer[:] = v4l2_controls.CONTROL.pack(control, value)
+        elif request == v4l2_controls.VIDIOC_S_CTRL:
+            wanted = v4l2_controls.CONTROL.unpack(buffer)[1]
+            if (
+                control == v4l2_controls.EXPOSURE_ABSOLUTE
+                and self.controls[v4l2_controls.EXPOSURE_AUTO][4] != 1
+            ):
+                raise OSError(errno.EACCES, "Permission denied")
+            self.controls[control][4] = min(max(wanted, minimum), maximum)
+        return 0
+
+
+@pytest.fixture
+def controls(monkeypatch, tmp_path):
+    fake = FakeControls()
+    monkeypatch.setattr(v4l2_controls, "IOCTL", fake)
+    node = tmp_path / "video7"
+    node.touch()  # the ioctls are faked; the node only has to open
+    return fake, str(node)
+
+
+def test_the_ioctl_layer_queries_reads_and_writes_controls(controls):
+    _, node = controls
+    device = V4L2Controls(node)
+    exposure = device.query(v4l2_controls.EXPOSURE_ABSOLUTE)
+    assert exposure == v4l2_controls.ControlRange("Exposure Time, Absolute", 3, 2047, 1, 156)
+    assert device.query(0x00980913) is None  # no gain control on this device
+    assert not device.set(v4l2_controls.EXPOSURE_ABSOLUTE, 40)  # EACCES while auto-exposure is on
+    assert device.set(v4l2_controls.EXPOSURE_AUTO, 1) and device.set(v4l2_controls.EXPOSURE_ABSOLUTE, 40)
+    assert device.get(v4l2_controls.EXPOSURE_ABSOLUTE) == 40
+    assert v4l2_controls.VIDIOC_QUERYCTRL == 0xC0445624 and v4l2_controls.VIDIOC_S_CTRL == 0xC008561C
+    device.close()
+
+
+def test_the_camera_fixes_the_frame_rate_and_clamps_to_the_real_exposure_range(controls, capsys):
+    fake, node = controls
+    camera, _ = _camera(controls_factory=lambda path: V4L2Controls(node))
+    assert fake.controls[v4l2_controls.EXPOSURE_AUTO_PRIORITY][4] == 0  # no dynamic frame rate
+    assert camera.exposure_range_units == (3, 2047)
+    assert camera.set_exposure(1e-5) == pytest.approx(3e-4)  # under the device's 3 × 100 µs
+    assert "outside its range 0.0003–0.2047 s; using 0.0003 s" in capsys.readouterr().err
+    camera.close()
