@@ -143,5 +143,7 @@ def test_a_real_ptp_camera_shoots_a_bracket():
     """On a machine with a camera: STATION_USB=VID:PID pytest -m hardware tests/test_usb.py."""
     import os
 
+    if "STATION_USB" not in os.environ:
+        pytest.skip("no PTP camera named: set STATION_USB to its VID:PID")
     camera = open_camera(f"usb://{os.environ['STATION_USB']}")
     assert len(camera.capture_bracket((1 / 250, 1 / 60)).frames) == 2

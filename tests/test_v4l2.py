@@ -193,6 +193,8 @@ def test_a_real_v4l2_camera_brackets():
     import os
 
     path = os.environ.get("STATION_V4L2", "/dev/video0")
+    if not os.path.exists(path):
+        pytest.skip(f"no V4L2 camera at {path} (set STATION_V4L2 to one)")
     camera = V4L2Camera(path)
     bracket = camera.capture_bracket(camera.default_exposures()[:3])
     assert len(bracket.frames) == 3
