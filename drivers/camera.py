@@ -14,10 +14,10 @@ from collections.abc import Sequence
 from fractions import Fraction
 
 from station.calibration import Calibration
-from station.errors import StaleFrameError, StationError
+from station.errors import CameraDisconnected, StaleFrameError, StationError
 from station.frames import Bracket, Frame, Intrinsics, SubjectFrame, check_exposures
 
-__all__ = ["Camera", "DepthSource", "parse_seconds"]
+__all__ = ["Camera", "DepthSource", "DeviceCamera", "parse_seconds"]
 
 EXPOSURE_MATCH_REL = 1e-3
 """How close a frame's exposure must be to the applied one to count as taken with it."""
@@ -97,6 +97,22 @@ class Camera(ABC):
             f"{self.source_id} still delivered frames at {frame.exposure_s:.6g} s "
             f"{self.exposure_latency + self.max_stale_frames + 1} frames after switching to {applied_s:.6g} s"
         )
+
+
+class DeviceCamera(Camera):
+    """A camera on a device that is opened, closed and opened again (V4L2, PTP): ``reopen``
+    closes it and runs ``_open``, and a device still gone is a CameraDisconnected."""
+
+    @abstractmethod
+    def _open(self) -> None:
+        """Open the device and apply the settings this camera holds (exposure, format)."""
+
+    def reopen(self) -> None:
+        self.close()
+        try:
+            self._open()
+        except StationError as error:
+            raise CameraDisconnected(str(error)) from None
 
 
 class DepthSource(ABC):

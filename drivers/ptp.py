@@ -23,7 +23,7 @@ import numpy as np
 import usb.core
 import usb.util
 
-from drivers.camera import Camera
+from drivers.camera import DeviceCamera
 from drivers.files import read_raw
 from drivers.usb_devices import STILL_IMAGE, describe_usb_error, find_usb_device
 from station.errors import CameraDisconnected, StationError
@@ -44,7 +44,7 @@ HEADER = struct.Struct("<IHHI")
 UNIT_S = 1e-4
 
 
-class PtpCamera(Camera):
+class PtpCamera(DeviceCamera):
     """A PTP still camera; see the module docstring."""
 
     live = True
@@ -100,13 +100,6 @@ class PtpCamera(Camera):
             self._transact(CLOSE_SESSION)
         usb.util.dispose_resources(self.device)
         self.device = None
-
-    def reopen(self) -> None:
-        self.close()
-        try:
-            self._open()
-        except StationError as error:
-            raise CameraDisconnected(str(error)) from None
 
     def _transact(self, code: int, *params: int, data: bytes | None = None) -> tuple[int, bytes]:
         """One operation: command, optional data out, then the data in (if any) and the response."""

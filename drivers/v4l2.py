@@ -37,7 +37,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivers.camera import Camera
+from drivers.camera import DeviceCamera
 from drivers.v4l2_controls import EXPOSURE_ABSOLUTE, EXPOSURE_AUTO_PRIORITY, V4L2Controls
 from station.errors import CameraDisconnected, StaleFrameError, StationError
 from station.frames import Frame
@@ -79,7 +79,7 @@ def open_capture(index: int):
     return cv2.VideoCapture(index)
 
 
-class V4L2Camera(Camera):
+class V4L2Camera(DeviceCamera):
     """A V4L2 camera; see the module docstring."""
 
     live = True
@@ -171,13 +171,6 @@ class V4L2Camera(Camera):
         if self._controls is not None:
             self._controls.close()
             self._controls = None
-
-    def reopen(self) -> None:
-        self.close()
-        try:
-            self._open()
-        except StationError as error:
-            raise CameraDisconnected(str(error)) from None
 
     # Exposure ------------------------------------------------------------------------
 
