@@ -57,5 +57,5 @@ def cull_lights(
         power_rgb=lights.power_rgb[keep],
         solid_angle_sr=lights.solid_angle_sr[keep],
         ambient_rgb=lights.ambient_rgb + dropped / (4.0 * np.pi),
-        sampled=lights.sampled or lights.count,
+        sampled=lights.sampled_count,
     )

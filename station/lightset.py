@@ -40,6 +40,11 @@ class LightSet:
     def count(self) -> int:
         return len(self.directions)
 
+    @property
+    def sampled_count(self) -> int:
+        """Lights the sampler made, before culling kept :attr:`count` of them."""
+        return self.sampled or self.count
+
     def save(self, path: str | Path) -> None:
         data = {
             "format": FORMAT,

@@ -111,7 +111,7 @@ class RunResult:
             "shown": self.shown,
             "stage_ms": {name: round(ms, 3) for name, ms in self.stage_ms.items()},
             "lights": lights.count if lights else 0,
-            "lights_sampled": (lights.sampled or lights.count) if lights else 0,
+            "lights_sampled": lights.sampled_count if lights else 0,
             "warnings": self.warnings,
             "tonemap_exposure": self.exposure,
             "interrupted": self.interrupted,
@@ -392,7 +392,7 @@ class LiveLoop:
         return {
             "stage_ms": {name: round(ms, 2) for name, ms in self.pipeline.times.medians().items()},
             "lights": lights.count if lights else 0,
-            "lights_sampled": (lights.sampled or lights.count) if lights else 0,
+            "lights_sampled": lights.sampled_count if lights else 0,
             "exposures_s": list(self._exposures),
             "lighting_updates": self.result.lighting_updates,
             "camera": self._camera_state,

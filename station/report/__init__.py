@@ -41,7 +41,7 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     with Progress(len(SWEEPS) + 1, "report") as bar:
         bar.step("scene and references")
         scene = Scene.sky(64 if quick else 128, 64 if quick else 128)
-        timing = timing_for(scene, budget)
+        timing = timing_for(budget)
         for name, sweep in SWEEPS.items():
             tables.append(sweep(scene, timing, budget))
             bar.step(name)

@@ -80,7 +80,6 @@ class Scene:
         sparse[::stride, ::stride] = True
         self.valid &= sparse
         self.pixels = Pixels.of(frame, true_normals, self.valid)
-        self.full_frame = FakeSubject(motion=False).read()
         self._references: dict[Material, dict[str, np.ndarray]] = {}
 
     @cached_property

@@ -78,10 +78,11 @@ class Budget:
 
 
 class _Timing:
-    """The OpenCL relight time of a light set at the loop's 512² (kernel call, median of repeats)."""
+    """The OpenCL relight time of a light set at the loop's 512² (kernel call, median of repeats),
+    on the fake subject at that size (``frame``, its ``pixels``), which every timed sweep shares."""
 
-    def __init__(self, scene: Scene, budget: Budget) -> None:
-        frame = scene.full_frame
+    def __init__(self, budget: Budget) -> None:
+        frame = self.frame = FakeSubject(motion=False).read()
         normals = NormalsStage("four")(frame)
         self.pixels = Pixels.of(frame, normals.normals, normals.valid)
         self.budget = budget
@@ -261,9 +262,7 @@ def precision_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
         "The same lights and material through both; max relative difference (over pixels above "
         "1e-3 of the peak) and nRMSE, per path, at 512²; ms of each.",
     )
-    frame = scene.full_frame
-    normals = NormalsStage("four")(frame)
-    p = Pixels.of(frame, normals.normals, normals.valid)
+    p = timing.pixels
     height, width = scene.env.solid_angle_sr.shape
     specular_map = PhongPrefilter(PLASTIC.shininess, width, height)(scene.env.radiance, 0)
     lights = LightsStage("median-cut", 128, sh9=True)(scene.env)
@@ -401,16 +400,16 @@ def presets_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
     truth = Scene.fake(camera.truth.environment, 2 * scene.frame.intrinsics.width)
     interior = subject_interior(truth.frame.mask, truth.part)
     table.rows += _preset_rows(
-        truth, interior, camera.capture_bracket(), camera.factory_calibration(), scene, budget
+        truth, interior, camera.capture_bracket(), camera.factory_calibration(), timing, budget
     )
     return table
 
 
 def _preset_rows(
-    truth: Scene, interior: np.ndarray, bracket: Bracket, calibration, scene: Scene, budget: Budget
+    truth: Scene, interior: np.ndarray, bracket: Bracket, calibration, timing: _Timing, budget: Budget
 ) -> list[dict]:
     """Each preset's whole-chain error on ``truth`` (from ``bracket`` and ``truth.frame``) and
-    its times (a 512² frame of ``scene``)."""
+    its times (the 512² frame of ``timing``)."""
     reference = truth.reference(PLASTIC)["total"]
     rows = []
     for name, settings in PRESETS.items():
@@ -424,7 +423,7 @@ def _preset_rows(
         exposure = auto_exposure(relit.linear_rgb, relit.mask)
 
         def frame(p: Pipeline = pipeline, e: float = exposure, light: Lighting = lighting) -> None:
-            _, full = p.shade(scene.full_frame, light)
+            _, full = p.shade(timing.frame, light)
             tonemap_srgb8(full.linear_rgb, e)
 
         rows.append(
@@ -461,7 +460,7 @@ def fixture_sweep(scene: Scene, timing: _Timing, budget: Budget) -> Table:
     normals = read_image(FIXTURE / Fixture(str(FIXTURE)).streams["subject0"]["frames"][0]["truth_normals"])
     truth = Scene(environment, frame, normals, stride=4 if budget.quick else 2)
     interior = cv2.erode(frame.mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    table.rows += _preset_rows(truth, interior, bracket, calibration, scene, budget)
+    table.rows += _preset_rows(truth, interior, bracket, calibration, timing, budget)
     return table
 
 
@@ -533,5 +532,5 @@ SWEEPS: dict[str, Callable[[Scene, _Timing, Budget], Table]] = {
 }
 
 
-def timing_for(scene: Scene, budget: Budget) -> _Timing:
-    return _Timing(scene, budget)
+def timing_for(budget: Budget) -> _Timing:
+    return _Timing(budget)
