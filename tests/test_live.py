@@ -88,7 +88,7 @@ def test_put_wait_waits_for_room_and_gives_up_on_stop():
 
 def test_loop_relights_every_frame_with_telemetry_once_a_period(tmp_path):
     wall, null = RecordingWall(), RecordingWall("slow:", delay_s=0.05)
-    telemetry = Telemetry(tmp_path / "telemetry.jsonl", period_s=0.2)
+    telemetry = Telemetry(tmp_path / "telemetry.jsonl", period_s=0.02)  # 40 small frames can take 0.1 s
     with open_camera(SMALL_CAMERA) as camera, open_subject(SMALL_SUBJECT) as subject:
         loop = _loop(camera, subject, [wall, null], telemetry, frames=40, lighting_interval_s=0.1)
         result = loop.run()
