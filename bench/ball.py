@@ -12,16 +12,16 @@ centre and radius in pixels (centred only), and the time of one fit. Real: the p
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import crop_boxes
-from station.ballfit import find_ball
-from station.imageio import read_image
+from station.core.checkout import SHARED_DATA
+from station.core.imageio import read_image
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.probe.ballfit import find_ball
+from station.report.accuracy import crop_boxes
 
-PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "mirrorball"
+PHOTOS = SHARED_DATA / "mirrorball"
 
 
 def main() -> None:

@@ -13,8 +13,8 @@ import argparse
 import statistics
 import time
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
 
 
 def _rate(work, count: int, repeats: int) -> float:

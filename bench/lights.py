@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/lights.py [--repeats 5]
 
-Maps: :func:`station.accuracy.evaluation_maps` at 360×180 (the 8 real probes when
+Maps: :func:`station.report.accuracy.evaluation_maps` at 360×180 (the 8 real probes when
 ``../shared/data`` is there, and the procedural sky and panels). Error: nRMSE of the
 irradiance at 2000 random normals against the exact all-pixel float64 integral, median
 over maps. Time: median over repeats and maps of one lights-stage call (numpy, this CPU;
@@ -21,15 +21,15 @@ import time
 
 import numpy as np
 
-from station.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
-from station.benchmarking import median_ms
-from station.culling import cull_lights
-from station.envmap import latlong_solid_angles
-from station.lightset import LightSet, irradiance
-from station.material import Material
-from station.sh9 import sh9_coefficients, sh9_irradiance
-from station.stages.lights import SAMPLERS, LightsStage
-from station.stages.unwrap import EnvironmentMap
+from station.core.envmap import latlong_solid_angles
+from station.core.lightset import LightSet, irradiance
+from station.core.material import Material
+from station.core.timing import median_ms
+from station.lighting.culling import cull_lights
+from station.lighting.lights import SAMPLERS, LightsStage
+from station.lighting.sh9 import sh9_coefficients, sh9_irradiance
+from station.probe.unwrap import EnvironmentMap
+from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 
 COUNTS = (16, 32, 64, 128, 256)
 THRESHOLDS = (0.0, 0.001, 0.003, 0.01, 0.03)

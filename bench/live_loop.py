@@ -30,16 +30,17 @@ import threading
 import time
 from pathlib import Path
 
-from drivers.sources import open_camera, open_subject
-from kernels.device import ENV_VAR, list_devices
-from kernels.runtime import runtime
-from station.live import LiveLoop, LoopSettings
-from station.pipeline import Pipeline, PipelineSettings
-from station.telemetry import Telemetry, percentiles_ms
-from station.tonemap import auto_exposure, tonemap_srgb8
+from station.core.checkout import DEMO_FIXTURE
+from station.drivers.sources import open_camera, open_subject
+from station.kernels.device import ENV_VAR, list_devices
+from station.kernels.runtime import runtime
+from station.loop.live import LiveLoop, LoopSettings
+from station.loop.pipeline import Pipeline, PipelineSettings
+from station.loop.telemetry import Telemetry, percentiles_ms
+from station.subject.tonemap import auto_exposure, tonemap_srgb8
 from station.walls import open_wall
 
-FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "demo"
+FIXTURE = DEMO_FIXTURE
 URI = f"replay://{FIXTURE}?loop=1"
 SETTINGS = PipelineSettings(light_count=144)
 

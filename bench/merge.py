@@ -17,10 +17,10 @@ from functools import partial
 import cv2
 import numpy as np
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from kernels.runtime import runtime
-from station.benchmarking import median_ms
-from station.stages.merge import MergeStage, merge_reference
+from station.core.timing import median_ms
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import MergeStage, merge_reference
+from station.kernels.runtime import runtime
 
 BRACKETS = {3: (1 / 7680, 1 / 480, 1 / 30), 5: (1 / 30720, 1 / 7680, 1 / 1920, 1 / 480, 1 / 30)}
 

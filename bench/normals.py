@@ -3,7 +3,7 @@
     .venv/bin/python bench/normals.py [--repeats 10]
 
 Fake subject (512², clean and with Kinect-like noise): mean angle to the analytic normals
-over the subject's interior (:func:`station.accuracy.subject_interior`), and the median
+over the subject's interior (:func:`station.report.accuracy.subject_interior`), and the median
 time of one call: the numpy stage (the float64 reference), the OpenCL stage (the errors
 are its), and the OpenCL kernel call alone (upload, kernel, download; the stage adds the
 host's masking and points). OpenCV's RgbdNormals (window 5) runs on float32 points.
@@ -16,20 +16,20 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-from drivers.fake_subject import FakeSubject
-from kernels.normals import NormalsKernel
-from station.accuracy import angle_deg, subject_interior
-from station.benchmarking import median_ms
-from station.frames import Intrinsics, SubjectFrame
-from station.imageio import read_image
-from station.stages.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NORMAL_METHODS, NormalsStage
+from station.core.checkout import SHARED_DATA
+from station.core.frames import Intrinsics, SubjectFrame
+from station.core.imageio import read_image
+from station.core.timing import median_ms
+from station.drivers.fake_subject import FakeSubject
+from station.kernels.normals import NormalsKernel
+from station.report.accuracy import angle_deg, subject_interior
+from station.subject.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NORMAL_METHODS, NormalsStage
 
-PERSON = Path(__file__).resolve().parents[2] / "shared" / "data" / "person"
+PERSON = SHARED_DATA / "person"
 OPENCV = {
     "cv2 CROSS_PRODUCT": cv2.RgbdNormals_RGBD_NORMALS_METHOD_CROSS_PRODUCT,
     "cv2 FALS": cv2.RgbdNormals_RGBD_NORMALS_METHOD_FALS,

@@ -25,22 +25,22 @@ import sys
 
 import numpy as np
 
-from drivers.environments import load_environment
-from drivers.fake_subject import FakeSubject
-from kernels.device import ENV_VAR, list_devices, measure_fma_gflops
-from kernels.normals import KERNEL_METHODS, NormalsKernel
-from kernels.relight import RelightKernel
-from kernels.runtime import runtime
-from station.accuracy import nrmse
-from station.benchmarking import median_ms
-from station.envmap import latlong_solid_angles
-from station.lightset import LightSet
-from station.material import Material
-from station.sampling import median_cut
-from station.sh9 import sh9_coefficients
-from station.specular import PhongPrefilter
-from station.stages.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NormalsStage
-from station.stages.relight import ORTHOGRAPHIC_VIEW, phong
+from station.core.envmap import latlong_solid_angles
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.core.timing import median_ms
+from station.drivers.environments import load_environment
+from station.drivers.fake_subject import FakeSubject
+from station.kernels.device import ENV_VAR, list_devices, measure_fma_gflops
+from station.kernels.normals import KERNEL_METHODS, NormalsKernel
+from station.kernels.relight import RelightKernel
+from station.kernels.runtime import runtime
+from station.lighting.sampling import median_cut
+from station.lighting.sh9 import sh9_coefficients
+from station.lighting.specular import PhongPrefilter
+from station.report.accuracy import nrmse
+from station.subject.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NormalsStage
+from station.subject.relight import ORTHOGRAPHIC_VIEW, phong
 
 COUNTS = (16, 64, 144, 512)
 PATHS = {

@@ -17,27 +17,27 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.files import FilesCamera
-from station.calibration import NoiseModel
-from station.frames import Bracket
-from station.response import (
+from station.core.calibration import NoiseModel
+from station.core.checkout import SHARED_DATA
+from station.core.frames import Bracket
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.files import FilesCamera
+from station.hdr.merge import merge_reference
+from station.hdr.response import (
     OPENCV_CALIBRATORS,
     RESPONSE_METHODS,
     cross_exposure_consistency,
     opencv_response,
     recover_response,
 )
-from station.stages.merge import merge_reference
 
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
 GREY = (0, 388, 12, 12)  # balance on the card's lower-left view ...
 CHECK = (388, 388, 12, 12)  # ... and judge on its lower-right one, pixels the balance never saw
-MEMORIAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "memorial"
+MEMORIAL = SHARED_DATA / "memorial"
 
 
 def _stops_error(table: np.ndarray, truth: np.ndarray, spans) -> np.ndarray:

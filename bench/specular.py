@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/specular.py [--repeats 5]
 
-Maps: :func:`station.accuracy.evaluation_maps` at 360×180. Error: nRMSE of the lobe
+Maps: :func:`station.report.accuracy.evaluation_maps` at 360×180. Error: nRMSE of the lobe
 integral ∫ L max(0, r·ω)^n dΩ at 2000 random reflection vectors against the exact
 all-pixel float64 sum, median over maps; for the lights, Σ P max(0, r·L)^n with 128
 variance-minimisation lights. Time: median over repeats of one prefilter call (numpy,
@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from station.accuracy import evaluation_maps, exact_lobe, nrmse, unit_vectors
-from station.envmap import latlong_solid_angles
-from station.sampling import variance_min
-from station.specular import PhongPrefilter
+from station.core.envmap import latlong_solid_angles
+from station.lighting.sampling import variance_min
+from station.lighting.specular import PhongPrefilter
+from station.report.accuracy import evaluation_maps, exact_lobe, nrmse, unit_vectors
 
 EXPONENTS = (1, 10, 50, 200, 1000)
 

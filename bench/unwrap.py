@@ -18,12 +18,12 @@ import time
 
 import numpy as np
 
-from drivers.environments import SUN_DIRECTION
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import exact_irradiance, nrmse, sun_error_deg, unit_vectors
-from station.envmap import latlong_directions, sample_latlong
-from station.stages.merge import HdrImage
-from station.stages.unwrap import UnwrapStage
+from station.core.envmap import latlong_directions, sample_latlong
+from station.drivers.environments import SUN_DIRECTION
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import HdrImage
+from station.probe.unwrap import UnwrapStage
+from station.report.accuracy import exact_irradiance, nrmse, sun_error_deg, unit_vectors
 
 DISTANCES = (3, 8, 20, 100)
 SUPERSAMPLING = (1, 2, 3, 4)

@@ -13,9 +13,9 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from fractions import Fraction
 
-from station.calibration import Calibration
-from station.errors import CameraDisconnected, StaleFrameError, StationError
-from station.frames import Bracket, Frame, Intrinsics, SubjectFrame, check_exposures
+from station.core.calibration import Calibration
+from station.core.errors import CameraDisconnected, StaleFrameError, StationError
+from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame, check_exposures
 
 __all__ = ["Camera", "DepthSource", "DeviceCamera", "parse_seconds"]
 
@@ -54,7 +54,7 @@ class Camera(ABC):
         """Release the device."""
 
     def reopen(self) -> None:  # noqa: B027 - sources without a device have nothing to reconnect
-        """Connect again after :class:`~station.errors.CameraDisconnected`; raises it again
+        """Connect again after :class:`~station.core.errors.CameraDisconnected`; raises it again
         while the device is still gone (the live loop retries with backoff)."""
 
     def factory_calibration(self) -> Calibration | None:
@@ -134,4 +134,4 @@ class DepthSource(ABC):
 
     @abstractmethod
     def read(self) -> SubjectFrame:
-        """The next subject frame; raises :class:`station.errors.EndOfStream` when a finite source ends."""
+        """The next subject frame; raises :class:`station.core.errors.EndOfStream` when a finite source ends."""

@@ -1,7 +1,7 @@
 """HDR environments for the fake mirror-ball camera: procedural scenes and lat-long files.
 
 Every map is a float32 lat-long array (H, 2H, 3) in the convention of
-:mod:`station.envmap`, in relative radiance units (sky ≈ 1).
+:mod:`station.core.envmap`, in relative radiance units (sky ≈ 1).
 
 - ``sky``: a blue-to-white sky over brown ground (darkening to the nadir) with a small sun
   (angular radius 0.27°) ``sun`` times brighter than the zenith sky (default 1e4), the
@@ -19,9 +19,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.errors import StationError
-from station.imageio import read_image
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.errors import StationError
+from station.core.imageio import read_image
 
 __all__ = [
     "ENVIRONMENTS",

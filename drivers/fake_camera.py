@@ -14,7 +14,7 @@ pixel is saturated exactly when gain · x ≥ 1. Exposure changes reach the fram
 sensor model, which is what lets the fake drive the live loop.
 
 ``dropout_at_s`` ≥ 0 simulates an unplugged camera: that many seconds after the first
-grab, grabs raise :class:`~station.errors.CameraDisconnected` for ``dropout_s`` seconds,
+grab, grabs raise :class:`~station.core.errors.CameraDisconnected` for ``dropout_s`` seconds,
 and :meth:`reopen` succeeds only once they have passed.
 """
 
@@ -26,13 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.camera import Camera
-from drivers.environments import load_environment
-from station.calibration import Calibration, InverseResponse, NoiseModel
-from station.envmap import sample_latlong
-from station.errors import CameraDisconnected, StationError
-from station.frames import Frame, Intrinsics
-from station.mirrorball import BallGeometry, reflect_view_rays
+from station.core.calibration import Calibration, InverseResponse, NoiseModel
+from station.core.envmap import sample_latlong
+from station.core.errors import CameraDisconnected, StationError
+from station.core.frames import Frame, Intrinsics
+from station.core.mirrorball import BallGeometry, reflect_view_rays
+from station.drivers.camera import Camera
+from station.drivers.environments import load_environment
 
 __all__ = ["FakeMirrorBallCamera", "FilmicResponse", "MirrorBallTruth"]
 

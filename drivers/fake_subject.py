@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.camera import DepthSource
-from station.errors import StationError
-from station.frames import Intrinsics, SubjectFrame
+from station.core.errors import StationError
+from station.core.frames import Intrinsics, SubjectFrame
+from station.drivers.camera import DepthSource
 
 __all__ = ["BODY", "Ellipsoid", "FakeSubject", "SubjectTruth"]
 

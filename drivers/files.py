@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from drivers.camera import Camera, parse_seconds
-from station.errors import EndOfStream, StationError
-from station.frames import Bracket, Frame
-from station.imageio import read_image
+from station.core.errors import EndOfStream, StationError
+from station.core.frames import Bracket, Frame
+from station.core.imageio import read_image
+from station.drivers.camera import Camera, parse_seconds
 
 __all__ = ["FilesCamera", "read_raw", "read_times_file"]
 

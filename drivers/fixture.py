@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from station.calibration import Calibration
-from station.errors import FixtureError, StationError
-from station.frames import Bracket, Frame, Intrinsics, SubjectFrame
-from station.imageio import read_image, write_image
+from station.core.calibration import Calibration
+from station.core.errors import FixtureError, StationError
+from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
+from station.core.imageio import read_image, write_image
 
 __all__ = ["CALIBRATION_FILE", "FORMAT", "VERSION", "Fixture", "FixtureWriter"]
 

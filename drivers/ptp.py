@@ -2,7 +2,7 @@
 
 One frame is one shot: set the exposure-time property, initiate a capture, wait for the
 camera's ObjectAdded event, fetch the new object, delete it from the card, and decode it
-with rawpy into linear 16-bit RGB (:func:`drivers.files.read_raw`). A bracket is a sequence
+with rawpy into linear 16-bit RGB (:func:`station.drivers.files.read_raw`). A bracket is a sequence
 of those; the camera applies each setting to the next shot, so there is no latency to
 drop, and the exposure is read back from the camera (it rounds to its own steps).
 
@@ -23,11 +23,11 @@ import numpy as np
 import usb.core
 import usb.util
 
-from drivers.camera import DeviceCamera
-from drivers.files import read_raw
-from drivers.usb_devices import STILL_IMAGE, describe_usb_error, find_usb_device
-from station.errors import CameraDisconnected, StationError
-from station.frames import Frame
+from station.core.errors import CameraDisconnected, StationError
+from station.core.frames import Frame
+from station.drivers.camera import DeviceCamera
+from station.drivers.files import read_raw
+from station.drivers.usb_devices import STILL_IMAGE, describe_usb_error, find_usb_device
 
 __all__ = ["PtpCamera"]
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 import time
 
-from drivers.camera import Camera, DepthSource
-from drivers.fixture import CALIBRATION_FILE, Fixture
-from station.calibration import Calibration
-from station.errors import EndOfStream, StationError
-from station.frames import Bracket, Frame, Intrinsics, SubjectFrame
+from station.core.calibration import Calibration
+from station.core.errors import EndOfStream, StationError
+from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
+from station.drivers.camera import Camera, DepthSource
+from station.drivers.fixture import CALIBRATION_FILE, Fixture
 
 __all__ = ["ReplayCamera", "ReplaySubject"]
 

@@ -1,12 +1,12 @@
 """Open any camera or subject source by its URI.
 
 =========================  ==========================================================
-``fake://mirrorball?…``    :class:`drivers.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
-``fake://subject?…``       :class:`drivers.fake_subject.FakeSubject`
-``replay://DIR?…``         :class:`drivers.replay.ReplayCamera` / :class:`drivers.replay.ReplaySubject`
-``files://DIR``            :class:`drivers.files.FilesCamera` (cameras only)
-``v4l2:///dev/videoN?…``   :class:`drivers.v4l2.V4L2Camera` (width, height, fps, format, latency)
-``usb://VID:PID?…``        :class:`drivers.ptp.PtpCamera`, or a UVC webcam (:mod:`drivers.uvc`; ``index``)
+``fake://mirrorball?…``    :class:`station.drivers.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
+``fake://subject?…``       :class:`station.drivers.fake_subject.FakeSubject`
+``replay://DIR?…``         :class:`station.drivers.replay.ReplayCamera` / :class:`station.drivers.replay.ReplaySubject`
+``files://DIR``            :class:`station.drivers.files.FilesCamera` (cameras only)
+``v4l2:///dev/videoN?…``   :class:`station.drivers.v4l2.V4L2Camera` (width, height, fps, format, latency)
+``usb://VID:PID?…``        :class:`station.drivers.ptp.PtpCamera`, or a UVC webcam (:mod:`station.drivers.uvc`; ``index``)
 =========================  ==========================================================
 """
 
@@ -14,15 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from drivers.camera import Camera, DepthSource
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from drivers.files import FilesCamera
-from drivers.fixture import Fixture
-from drivers.replay import ReplayCamera, ReplaySubject
-from drivers.uri import SourceUri, keyword_arguments, parse_uri
-from drivers.v4l2 import V4L2Camera, open_capture
-from station.errors import StationError
+from station.core.errors import StationError
+from station.drivers.camera import Camera, DepthSource
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.drivers.files import FilesCamera
+from station.drivers.fixture import Fixture
+from station.drivers.replay import ReplayCamera, ReplaySubject
+from station.drivers.uri import SourceUri, keyword_arguments, parse_uri
+from station.drivers.v4l2 import V4L2Camera, open_capture
 
 __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
 
@@ -57,9 +57,9 @@ def _v4l2(uri: SourceUri) -> V4L2Camera:
 def _usb(uri: SourceUri) -> Camera:
     """A PTP still camera, or a UVC webcam no kernel driver owns (exposure over USB, frames
     through OpenCV's capture number ``index``)."""
-    from drivers.ptp import PtpCamera
-    from drivers.usb_devices import STILL_IMAGE, VIDEO, camera_class, find_usb_device, parse_vid_pid
-    from drivers.uvc import UvcCapture, UvcExposureControl
+    from station.drivers.ptp import PtpCamera
+    from station.drivers.usb_devices import STILL_IMAGE, VIDEO, camera_class, find_usb_device, parse_vid_pid
+    from station.drivers.uvc import UvcCapture, UvcExposureControl
 
     vid, pid = parse_vid_pid(uri.target)
     device = find_usb_device(vid, pid)

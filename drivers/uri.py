@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
-from station.errors import StationError
+from station.core.errors import StationError
 
 __all__ = ["SourceUri", "keyword_arguments", "parse_uri"]
 

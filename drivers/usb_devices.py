@@ -2,8 +2,8 @@
 one-sentence errors for a device that is missing, busy or not permitted.
 
 Two USB classes are cameras to the station: video (UVC, class 0x0E; exposure through class
-control requests, :mod:`drivers.uvc`) and still image (PTP, class 0x06; DSLRs and
-mirrorless cameras, :mod:`drivers.ptp`). Every function takes an optional pyusb
+control requests, :mod:`station.drivers.uvc`) and still image (PTP, class 0x06; DSLRs and
+mirrorless cameras, :mod:`station.drivers.ptp`). Every function takes an optional pyusb
 ``backend``: the tests pass a fake one (``usb.backend.IBackend``) that plays the device
 side, so the real pyusb calls run.
 """
@@ -15,7 +15,7 @@ import errno
 import usb.core
 import usb.util
 
-from station.errors import StationError
+from station.core.errors import StationError
 
 __all__ = [
     "STILL_IMAGE",

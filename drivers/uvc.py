@@ -6,7 +6,7 @@ terminal's id, read from the interface's class-specific descriptors: auto-exposu
 selector 0x02 (one byte: 1 manual, 2 auto, 4 shutter priority, 8 aperture priority) and
 the exposure time selector 0x04 (four bytes, little-endian, 100 µs units). Frames come
 from OpenCV's capture of the same camera; :class:`UvcCapture` joins the two behind
-OpenCV's ``VideoCapture`` interface so :class:`drivers.v4l2.V4L2Camera`'s bracket logic
+OpenCV's ``VideoCapture`` interface so :class:`station.drivers.v4l2.V4L2Camera`'s bracket logic
 (manual first, read back, latency, brightness check) serves both.
 
 On Linux, where uvcvideo owns the interface, the control requests would fight the kernel:
@@ -20,8 +20,8 @@ import struct
 import cv2
 import usb.core
 
-from drivers.usb_devices import VIDEO, describe_usb_error
-from station.errors import CameraDisconnected, StationError
+from station.core.errors import CameraDisconnected, StationError
+from station.drivers.usb_devices import VIDEO, describe_usb_error
 
 __all__ = ["UvcCapture", "UvcExposureControl"]
 

@@ -12,10 +12,10 @@
   step test measures it) are dropped; then a frame must have moved in brightness, on the
   frame's middle, by at least half the exposure step (in codes, against the last frame of
   the old exposure) before it counts; up to ``max_stale_frames`` more are dropped waiting.
-- **Controls OpenCV does not expose** go through :mod:`drivers.v4l2_controls` (ioctls on
+- **Controls OpenCV does not expose** go through :mod:`station.drivers.v4l2_controls` (ioctls on
   the node): the exposure's real range, used to clamp before writing, and a fixed frame
   rate (``exposure_dynamic_framerate`` off).
-- **Faults**: a read that fails raises :class:`~station.errors.CameraDisconnected`, which
+- **Faults**: a read that fails raises :class:`~station.core.errors.CameraDisconnected`, which
   the live loop answers by :meth:`V4L2Camera.reopen` with backoff. A device that cannot be
   opened is named in one sentence with the fix (the ``video`` group, the process holding it).
 
@@ -37,10 +37,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivers.camera import DeviceCamera
-from drivers.v4l2_controls import EXPOSURE_ABSOLUTE, EXPOSURE_AUTO_PRIORITY, V4L2Controls
-from station.errors import CameraDisconnected, StaleFrameError, StationError
-from station.frames import Frame
+from station.core.errors import CameraDisconnected, StaleFrameError, StationError
+from station.core.frames import Frame
+from station.drivers.camera import DeviceCamera
+from station.drivers.v4l2_controls import EXPOSURE_ABSOLUTE, EXPOSURE_AUTO_PRIORITY, V4L2Controls
 
 __all__ = ["V4L2Camera", "list_v4l2_devices", "open_capture", "open_error"]
 

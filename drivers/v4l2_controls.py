@@ -21,7 +21,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from station.errors import StationError
+from station.core.errors import StationError
 
 __all__ = [
     "EXPOSURE_ABSOLUTE",

@@ -1,6 +1,6 @@
 """Pick the OpenCL device: a GPU first, then the fastest CPU platform, unless told otherwise.
 
-``STATION_CL_DEVICE`` (or the config key ``kernels.device``) overrides the choice with
+``STATION_CL_DEVICE`` (or the config key ``station.kernels.device``) overrides the choice with
 a case-insensitive piece of the platform or device name, optionally followed by
 ``:N`` for the N-th matching device, e.g. ``PoCL 3.1`` or ``NVIDIA:0``. CPU platforms
 are ranked by a measured FMA throughput (``fma_probe.cl``), which is cached per
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from station.errors import StationError
+from station.core.errors import StationError
 
 __all__ = ["ENV_VAR", "DeviceInfo", "choose_device", "list_devices", "measure_fma_gflops", "select_device"]
 
@@ -100,7 +100,7 @@ def measure_fma_gflops(
 
     context = cl.Context([info.open()])
     queue = cl.CommandQueue(context)
-    source = resources.files("kernels").joinpath("fma_probe.cl").read_text()
+    source = resources.files("station.kernels").joinpath("fma_probe.cl").read_text()
     options = [f"-DLANES={info.float_lanes}", f"-DBUILTIN={int(builtin)}", "-cl-mad-enable"]
     program = cl.Program(context, source).build(options=options)
     kernel = cl.Kernel(program, "fma_probe")

@@ -1,6 +1,6 @@
 """The Python side of ``merge.cl``: buffers, build options and the call.
 
-Its float64 numpy twin is :func:`station.stages.merge.merge_reference`. A program is
+Its float64 numpy twin is :func:`station.hdr.merge.merge_reference`. A program is
 built per (code type, frame count, code count, saturation code) and cached by the
 runtime; buffers are kept between calls of the same shape.
 """
@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import pyopencl as cl
 
-from kernels.runtime import runtime
+from station.kernels.runtime import runtime
 
 __all__ = ["MergeKernel"]
 

@@ -1,6 +1,6 @@
 """The Python side of ``normals.cl``: padded depth, planes out, build options and the call.
 
-Its float64 numpy twins are the stencils of :mod:`station.stages.normals`. A program is
+Its float64 numpy twins are the stencils of :mod:`station.subject.normals`. A program is
 built per (method, edge threshold, curvature, image width) and cached by the runtime;
 buffers are kept between calls of the same size.
 """
@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pyopencl as cl
 
-from kernels.runtime import runtime
-from station.frames import Intrinsics
+from station.core.frames import Intrinsics
+from station.kernels.runtime import runtime
 
 __all__ = ["KERNEL_METHODS", "NormalsKernel"]
 

@@ -1,6 +1,6 @@
 """The Python side of ``relight.cl``: packing the subject's pixels and the lights, and the call.
 
-Its float64 numpy twin is :func:`station.stages.relight.phong`. A program is built per
+Its float64 numpy twin is :func:`station.subject.relight.phong`. A program is built per
 scene (paths, exponent, texture, map height) and cached by the runtime, so what a scene
 does not use is compiled out; the build time is in the runtime's ``build_ms``.
 """
@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pyopencl as cl
 
-from kernels.runtime import runtime
-from station.lightset import LightSet
-from station.material import Material
-from station.sh9 import COSINE_LOBE
-from station.specular import SpecularMap
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.kernels.runtime import runtime
+from station.lighting.sh9 import COSINE_LOBE
+from station.lighting.specular import SpecularMap
 
 __all__ = ["RelightKernel"]
 

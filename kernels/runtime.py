@@ -1,4 +1,4 @@
-"""One OpenCL context per process, on the device :mod:`kernels.device` picks, a queue per
+"""One OpenCL context per process, on the device :mod:`station.kernels.device` picks, a queue per
 thread, and a program cache.
 
 The live loop lights and shades in separate threads; each thread's kernels go to its own
@@ -16,7 +16,7 @@ from importlib import resources
 
 import pyopencl as cl
 
-from kernels.device import DeviceInfo, select_device
+from station.kernels.device import DeviceInfo, select_device
 
 __all__ = ["Runtime", "runtime"]
 
@@ -47,7 +47,7 @@ class Runtime:
         key = (source, tuple(options))
         with self._lock:
             if key not in self._programs:
-                text = resources.files("kernels").joinpath(source).read_text()
+                text = resources.files("station.kernels").joinpath(source).read_text()
                 start = time.perf_counter()
                 self._programs[key] = cl.Program(self.context, text).build(options=list(options))
                 self.build_ms[key] = (time.perf_counter() - start) * 1e3

@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import crop_boxes
-from station.ballfit import find_ball
-from station.errors import StationError
-from station.frames import Intrinsics
-from station.imageio import read_image, write_image
-from station.mirrorball import BallGeometry
+from station.core.errors import StationError
+from station.core.frames import Intrinsics
+from station.core.imageio import read_image, write_image
+from station.core.mirrorball import BallGeometry
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.probe.ballfit import find_ball
+from station.report.accuracy import crop_boxes
 from tests.conftest import run_station
 
 CHROME = 0.6

@@ -6,11 +6,11 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.calibrate import estimate_noise, measure_latency
-from station.calibration import Calibration
 from station.cli import main
-from station.imageio import read_image
+from station.core.calibration import Calibration
+from station.core.imageio import read_image
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.loop.calibrate import estimate_noise, measure_latency
 
 from .conftest import run_station
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from station.cli import main
-from station.imageio import read_image
+from station.core.imageio import read_image
 
 from .conftest import DEMO_FIXTURE, ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_station
 
@@ -116,7 +116,7 @@ def test_devices_lists_what_there_is(capsys):
 
 
 def test_devices_lists_usb_cameras_through_pyusb(capsys, monkeypatch):
-    from drivers import usb_devices
+    from station.drivers import usb_devices
 
     from .fake_usb import FakeBackend, FakePtpCamera
 
@@ -181,9 +181,9 @@ def test_a_corrupt_fixture_is_named_and_nothing_half_written(tmp_path):
 
 
 def test_lights_command_writes_a_light_set(tmp_path, capsys):
-    from drivers.environments import load_environment
-    from station.imageio import write_image
-    from station.lightset import LightSet
+    from station.core.imageio import write_image
+    from station.core.lightset import LightSet
+    from station.drivers.environments import load_environment
 
     write_image(tmp_path / "env.exr", load_environment("sky", 64))
     out = tmp_path / "lights.json"
@@ -218,8 +218,8 @@ def test_lights_command_writes_a_light_set(tmp_path, capsys):
 def test_lights_command_refuses_bad_input(tmp_path, extra, message):
     env = tmp_path / "env.exr" if extra else tmp_path / "missing.exr"
     if extra:
-        from drivers.environments import load_environment
-        from station.imageio import write_image
+        from station.core.imageio import write_image
+        from station.drivers.environments import load_environment
 
         write_image(env, load_environment("panels", 16))
     done = run_station(["lights", "--env", str(env), "--out", str(tmp_path / "l.json"), *extra])
@@ -230,8 +230,8 @@ def test_lights_command_refuses_bad_input(tmp_path, extra, message):
 def test_unwrap_command_from_calib_or_from_the_outline(tmp_path):
     import numpy as np
 
-    from drivers.fake_camera import FakeMirrorBallCamera
-    from station.imageio import write_image
+    from station.core.imageio import write_image
+    from station.drivers.fake_camera import FakeMirrorBallCamera
 
     camera = FakeMirrorBallCamera(width=120, height=120, env_height=64, supersample=1)
     t = camera.truth
@@ -279,8 +279,8 @@ def test_unwrap_command_from_calib_or_from_the_outline(tmp_path):
 def test_from_image_circle_recovers_d_over_r():
     import numpy as np
 
-    from drivers.fake_camera import FakeMirrorBallCamera
-    from station.mirrorball import BallGeometry
+    from station.core.mirrorball import BallGeometry
+    from station.drivers.fake_camera import FakeMirrorBallCamera
 
     for d_over_r in (3, 8, 100):
         t = FakeMirrorBallCamera(
@@ -304,7 +304,7 @@ def test_from_image_circle_recovers_d_over_r():
 def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
     import numpy as np
 
-    from station.imageio import write_image
+    from station.core.imageio import write_image
 
     write_image(tmp_path / "p.exr", np.ones((10, 10, 3), np.float32))
     done = run_station(["unwrap", str(tmp_path / "p.exr"), "--out", str(tmp_path / "e.exr"), *extra])

@@ -2,8 +2,8 @@
 
 import pytest
 
-from station.config import load_config, pipeline_settings
-from station.errors import StationError
+from station.core.errors import StationError
+from station.loop.config import load_config, pipeline_settings
 
 
 def test_a_good_config_fills_the_settings(tmp_path):

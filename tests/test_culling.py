@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from station.accuracy import exact_irradiance, nrmse, unit_vectors
-from station.culling import cull_lights
-from station.envmap import latlong_solid_angles
-from station.errors import StationError
-from station.lightset import LightSet, irradiance
-from station.material import Material
-from station.sampling import latlong_grid
+from station.core.envmap import latlong_solid_angles
+from station.core.errors import StationError
+from station.core.lightset import LightSet, irradiance
+from station.core.material import Material
+from station.drivers.environments import load_environment
+from station.lighting.culling import cull_lights
+from station.lighting.sampling import latlong_grid
+from station.report.accuracy import exact_irradiance, nrmse, unit_vectors
 
 SOLID = latlong_solid_angles(360, 180)
 NORMALS = unit_vectors(2000)

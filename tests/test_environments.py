@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from drivers.environments import PANELS, SUN_DIRECTION, SUN_RADIUS_RAD, load_environment
-from station.envmap import directions_to_latlong, latlong_solid_angles
-from station.errors import StationError
-from station.imageio import write_image
+from station.core.envmap import directions_to_latlong, latlong_solid_angles
+from station.core.errors import StationError
+from station.core.imageio import write_image
+from station.drivers.environments import PANELS, SUN_DIRECTION, SUN_RADIUS_RAD, load_environment
 
 
 @pytest.mark.parametrize("height", [32, 180, 512])

@@ -1,9 +1,14 @@
-"""The lat-long convention of station.envmap, checked against its written definition."""
+"""The lat-long convention of station.core.envmap, checked against its written definition."""
 
 import numpy as np
 import pytest
 
-from station.envmap import directions_to_latlong, latlong_directions, latlong_solid_angles, sample_latlong
+from station.core.envmap import (
+    directions_to_latlong,
+    latlong_directions,
+    latlong_solid_angles,
+    sample_latlong,
+)
 
 
 def test_solid_angles_cover_the_sphere():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera, FilmicResponse
-from station.envmap import sample_latlong
-from station.errors import StaleFrameError, StationError
+from station.core.envmap import sample_latlong
+from station.core.errors import StaleFrameError, StationError
+from station.drivers.fake_camera import FakeMirrorBallCamera, FilmicResponse
 
 SMALL = {"width": 96, "height": 96, "env_height": 64, "supersample": 1}
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drivers.fake_subject import BODY, BODY_CENTRE_M, HEAD_PIVOT, FakeSubject
-from station.accuracy import angle_deg
-from station.errors import StationError
+from station.core.errors import StationError
+from station.drivers.fake_subject import BODY, BODY_CENTRE_M, HEAD_PIVOT, FakeSubject
+from station.report.accuracy import angle_deg
 
 
 def test_depth_points_lie_on_their_ellipsoids():

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from drivers.files import FilesCamera, read_times_file
-from drivers.sources import open_camera
-from station.errors import EndOfStream, StationError
-from station.imageio import write_image
+from station.core.errors import EndOfStream, StationError
+from station.core.imageio import write_image
+from station.drivers.files import FilesCamera, read_times_file
+from station.drivers.sources import open_camera
 
 
 def _folder(tmp_path, times_text=None, count=3, dtype=np.uint8):

@@ -6,12 +6,12 @@ import time
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from drivers.fixture import Fixture, FixtureWriter
-from drivers.replay import ReplayCamera, ReplaySubject
-from station.errors import EndOfStream, FixtureError, StationError
-from station.recording import record, verify_fixture
+from station.core.errors import EndOfStream, FixtureError, StationError
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.drivers.fixture import Fixture, FixtureWriter
+from station.drivers.replay import ReplayCamera, ReplaySubject
+from station.loop.recording import record, verify_fixture
 
 from .conftest import SMALL_CAMERA, SMALL_SUBJECT
 

@@ -2,9 +2,9 @@
 
 import pytest
 
-import kernels.device as device
-from kernels.device import DeviceInfo, choose_device, list_devices, measure_fma_gflops
-from station.errors import StationError
+import station.kernels.device as device
+from station.core.errors import StationError
+from station.kernels.device import DeviceInfo, choose_device, list_devices, measure_fma_gflops
 
 
 def _dev(platform, kind, version="OpenCL 3.0 X", name="dev", units=2, index=0):

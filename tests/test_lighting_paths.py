@@ -3,18 +3,18 @@
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import exact_irradiance, exact_lobe, nrmse, unit_vectors
-from station.envmap import latlong_solid_angles
-from station.errors import StationError
-from station.lightset import LightSet
-from station.material import Material
-from station.pipeline import Pipeline, PipelineSettings
-from station.sampling import variance_min
-from station.sh9 import sh9_coefficients
-from station.specular import PhongPrefilter
-from station.stages.relight import phong
+from station.core.envmap import latlong_solid_angles
+from station.core.errors import StationError
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.drivers.environments import load_environment
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.lighting.sampling import variance_min
+from station.lighting.sh9 import sh9_coefficients
+from station.lighting.specular import PhongPrefilter
+from station.loop.pipeline import Pipeline, PipelineSettings
+from station.report.accuracy import exact_irradiance, exact_lobe, nrmse, unit_vectors
+from station.subject.relight import phong
 
 SOLID = latlong_solid_angles(360, 180)
 ENV = load_environment("sky", 180)

@@ -10,13 +10,13 @@ import time
 import numpy as np
 import pytest
 
-from drivers.camera import Camera, DepthSource
-from drivers.sources import open_camera, open_subject
-from station.frames import Bracket
-from station.live import LiveLoop, LoopSettings
-from station.pipeline import Pipeline, PipelineSettings
-from station.queues import Closed, DropOldestQueue
-from station.telemetry import Telemetry
+from station.core.frames import Bracket
+from station.drivers.camera import Camera, DepthSource
+from station.drivers.sources import open_camera, open_subject
+from station.loop.live import LiveLoop, LoopSettings
+from station.loop.pipeline import Pipeline, PipelineSettings
+from station.loop.queues import Closed, DropOldestQueue
+from station.loop.telemetry import Telemetry
 from station.walls import Wall, WallFrame
 
 from .conftest import SMALL_CAMERA, SMALL_SUBJECT
@@ -224,7 +224,7 @@ def test_the_loop_says_so_when_the_camera_never_gives_a_usable_bracket():
             self.count = 1  # every bracket saturated
             return super().capture_bracket(exposures_s)
 
-    from station.errors import StationError
+    from station.core.errors import StationError
 
     with open_camera(SMALL_CAMERA) as inner, open_subject(SMALL_SUBJECT) as subject:
         loop = _loop(Dead(inner), subject, [RecordingWall()], first_lighting_timeout_s=0.5)

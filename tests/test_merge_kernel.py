@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from kernels.device import list_devices
-from station.stages.merge import MergeStage, merge_reference
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import MergeStage, merge_reference
+from station.kernels.device import list_devices
 
 pytestmark = pytest.mark.skipif(not list_devices(), reason="no OpenCL platform installed")
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from station.errors import StationError
-from station.frames import Intrinsics
-from station.mirrorball import BallGeometry, ball_points_for_directions, reflect_view_rays
+from station.core.errors import StationError
+from station.core.frames import Intrinsics
+from station.core.mirrorball import BallGeometry, ball_points_for_directions, reflect_view_rays
 
 
 def _setup(d_over_r: float):

@@ -9,11 +9,11 @@ Kinect noise four 42°, eight 29°, smoothed 2.9°.
 import numpy as np
 import pytest
 
-from drivers.fake_subject import FakeSubject
-from station.accuracy import angle_deg, subject_interior
-from station.frames import Intrinsics, SubjectFrame
-from station.imageio import read_image, write_image
-from station.stages.normals import (
+from station.core.frames import Intrinsics, SubjectFrame
+from station.core.imageio import read_image, write_image
+from station.drivers.fake_subject import FakeSubject
+from station.report.accuracy import angle_deg, subject_interior
+from station.subject.normals import (
     NORMAL_METHODS,
     NormalsStage,
     bilateral_depth,

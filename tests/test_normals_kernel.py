@@ -9,9 +9,9 @@ float64), where it must then agree with that stencil.
 import numpy as np
 import pytest
 
-from drivers.fake_subject import FakeSubject
-from station.frames import Intrinsics, SubjectFrame
-from station.stages.normals import NormalsStage
+from station.core.frames import Intrinsics, SubjectFrame
+from station.drivers.fake_subject import FakeSubject
+from station.subject.normals import NormalsStage
 
 TOLERANCE = 5e-5
 

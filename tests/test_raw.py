@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from drivers.files import FilesCamera
-from station.calibration import InverseResponse, NoiseModel
-from station.errors import StationError
-from station.stages.merge import merge_reference
+from station.core.calibration import InverseResponse, NoiseModel
+from station.core.errors import StationError
+from station.drivers.files import FilesCamera
+from station.hdr.merge import merge_reference
 
 from .dng import BLACK, WHITE, write_dng
 

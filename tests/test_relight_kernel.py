@@ -9,18 +9,18 @@ held to 1e-3 there.
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from drivers.fake_subject import FakeSubject
-from station.accuracy import nrmse
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.imageio import read_image, write_image
-from station.lightset import LightSet
-from station.material import Material
-from station.sampling import median_cut
-from station.sh9 import sh9_coefficients
-from station.specular import PhongPrefilter
-from station.stages.normals import NormalsStage
-from station.stages.relight import ORTHOGRAPHIC_VIEW, RelightStage
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.imageio import read_image, write_image
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.drivers.environments import load_environment
+from station.drivers.fake_subject import FakeSubject
+from station.lighting.sampling import median_cut
+from station.lighting.sh9 import sh9_coefficients
+from station.lighting.specular import PhongPrefilter
+from station.report.accuracy import nrmse
+from station.subject.normals import NormalsStage
+from station.subject.relight import ORTHOGRAPHIC_VIEW, RelightStage
 
 from .conftest import run_station
 
@@ -166,7 +166,7 @@ def test_float32_sums_over_every_texel_stay_within_1e_4():
 
 
 def test_a_map_of_another_height_than_the_kernel_was_built_for_is_refused():
-    from kernels.relight import RelightKernel
+    from station.kernels.relight import RelightKernel
 
     specular_map = PhongPrefilter(20.0)(ENV)
     rows = specular_map.radiance.shape[0]

@@ -10,19 +10,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.files import FilesCamera
-from station.calibration import NoiseModel
-from station.errors import StationError
-from station.frames import Bracket
-from station.response import (
+from station.core.calibration import NoiseModel
+from station.core.errors import StationError
+from station.core.frames import Bracket
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.files import FilesCamera
+from station.hdr.merge import merge_reference
+from station.hdr.response import (
     RESPONSE_METHODS,
     black_level,
     cross_exposure_consistency,
     opencv_response,
     recover_response,
 )
-from station.stages.merge import merge_reference
 
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)
 GREY = (0, 388, 12, 12)  # the sky scene's grey card, seen past the ball in the lower-left corner

@@ -10,12 +10,12 @@ import functools
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from station.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.lightset import LightSet, irradiance
-from station.sampling import latlong_grid, median_cut, rings, variance_min
-from station.stages.lights import SAMPLERS
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.lightset import LightSet, irradiance
+from station.drivers.environments import load_environment
+from station.lighting.lights import SAMPLERS
+from station.lighting.sampling import latlong_grid, median_cut, rings, variance_min
+from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 
 from .conftest import SHARED_DATA
 

@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from drivers.environments import load_environment
-from station.accuracy import exact_irradiance, nrmse, unit_vectors
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.sh9 import sh9_coefficients, sh9_irradiance
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.drivers.environments import load_environment
+from station.lighting.sh9 import sh9_coefficients, sh9_irradiance
+from station.report.accuracy import exact_irradiance, nrmse, unit_vectors
 
 SOLID = latlong_solid_angles(360, 180)
 NORMALS = unit_vectors(500, seed=1)

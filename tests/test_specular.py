@@ -1,17 +1,17 @@
 """Prefiltered Phong specular maps against the exact all-pixel lobe integral.
 
 The issue asks for ≤ 2.5% nRMSE at n = 50 and ≤ 0.5% at n = 10 (median over the maps of
-:func:`station.accuracy.evaluation_maps`); bench/specular.py measured 0.20% and 0.21%.
+:func:`station.report.accuracy.evaluation_maps`); bench/specular.py measured 0.20% and 0.21%.
 """
 
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from station.accuracy import evaluation_maps, exact_lobe, nrmse, unit_vectors
-from station.envmap import latlong_directions, sample_latlong
-from station.errors import StationError
-from station.specular import PhongPrefilter
+from station.core.envmap import latlong_directions, sample_latlong
+from station.core.errors import StationError
+from station.drivers.environments import load_environment
+from station.lighting.specular import PhongPrefilter
+from station.report.accuracy import evaluation_maps, exact_lobe, nrmse, unit_vectors
 
 from .conftest import SHARED_DATA
 

@@ -3,20 +3,20 @@
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from station.accuracy import angle_deg
-from station.envmap import latlong_directions, latlong_solid_angles, sample_latlong
-from station.errors import StationError
-from station.frames import Intrinsics, SubjectFrame
-from station.lightset import LightSet, irradiance
-from station.material import Material
-from station.stages.lights import LightsStage
-from station.stages.merge import HdrImage, MergeStage
-from station.stages.normals import NormalsStage
-from station.stages.relight import RelightStage
-from station.stages.unwrap import EnvironmentMap, UnwrapStage
-from station.tonemap import MID_GREY, auto_exposure, srgb8_exact, tonemap_srgb8
+from station.core.envmap import latlong_directions, latlong_solid_angles, sample_latlong
+from station.core.errors import StationError
+from station.core.frames import Intrinsics, SubjectFrame
+from station.core.lightset import LightSet, irradiance
+from station.core.material import Material
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.hdr.merge import HdrImage, MergeStage
+from station.lighting.lights import LightsStage
+from station.probe.unwrap import EnvironmentMap, UnwrapStage
+from station.report.accuracy import angle_deg
+from station.subject.normals import NormalsStage
+from station.subject.relight import RelightStage
+from station.subject.tonemap import MID_GREY, auto_exposure, srgb8_exact, tonemap_srgb8
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 BRACKET = (1 / 120000, 1 / 7500, 1 / 480, 1 / 30)

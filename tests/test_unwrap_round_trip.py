@@ -7,12 +7,12 @@ Irradiance is compared over the directions the ball shows (outside the blind con
 import numpy as np
 import pytest
 
-from drivers.environments import SUN_DIRECTION
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.accuracy import sun_error_deg
-from station.envmap import latlong_directions, latlong_solid_angles, sample_latlong
-from station.stages.merge import HdrImage
-from station.stages.unwrap import UnwrapStage
+from station.core.envmap import latlong_directions, latlong_solid_angles, sample_latlong
+from station.drivers.environments import SUN_DIRECTION
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import HdrImage
+from station.probe.unwrap import UnwrapStage
+from station.report.accuracy import sun_error_deg
 
 NORMALS = np.random.default_rng(0).normal(size=(2000, 3))
 NORMALS /= np.linalg.norm(NORMALS, axis=1, keepdims=True)

@@ -2,11 +2,11 @@
 
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from drivers.sources import open_camera, open_source, open_subject
-from drivers.uri import parse_uri
-from station.errors import StationError
+from station.core.errors import StationError
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.drivers.sources import open_camera, open_source, open_subject
+from station.drivers.uri import parse_uri
 
 from .conftest import SMALL_CAMERA, SMALL_SUBJECT
 

@@ -10,13 +10,13 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers import usb_devices
-from drivers.ptp import PtpCamera
-from drivers.sources import open_camera
-from drivers.usb_devices import list_usb_cameras
-from drivers.uvc import UvcCapture, UvcExposureControl
-from drivers.v4l2 import V4L2Camera
-from station.errors import CameraDisconnected, StationError
+from station.core.errors import CameraDisconnected, StationError
+from station.drivers import usb_devices
+from station.drivers.ptp import PtpCamera
+from station.drivers.sources import open_camera
+from station.drivers.usb_devices import list_usb_cameras
+from station.drivers.uvc import UvcCapture, UvcExposureControl
+from station.drivers.v4l2 import V4L2Camera
 
 from .fake_usb import FakeBackend, FakePtpCamera, FakeUvcCamera
 

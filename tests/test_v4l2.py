@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers import v4l2, v4l2_controls
-from drivers.sources import open_camera
-from drivers.v4l2 import V4L2Camera, list_v4l2_devices, open_error
-from drivers.v4l2_controls import V4L2Controls
-from station.errors import CameraDisconnected, StaleFrameError, StationError
+from station.core.errors import CameraDisconnected, StaleFrameError, StationError
+from station.drivers import v4l2, v4l2_controls
+from station.drivers.sources import open_camera
+from station.drivers.v4l2 import V4L2Camera, list_v4l2_devices, open_error
+from station.drivers.v4l2_controls import V4L2Controls
 
 
 class FakeCapture:
@@ -202,7 +202,7 @@ def test_a_real_v4l2_camera_brackets():
 
 class FakeControls:
     """A device's V4L2 controls answering the three ioctls (the patch point
-    ``drivers.v4l2_controls.IOCTL``): id → (minimum, maximum, step, default, value)."""
+    ``station.drivers.v4l2_controls.IOCTL``): id → (minimum, maximum, step, default, value)."""
 
     def __init__(self) -> None:
         self.controls = {

@@ -19,15 +19,15 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers.environments import load_environment
-from drivers.sources import open_camera, open_subject
-from station.errors import StationError
-from station.imageio import read_image
-from station.live import LiveLoop, LoopSettings
-from station.pipeline import Pipeline, PipelineSettings
-from station.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
-from station.telemetry import Telemetry
+from station.core.errors import StationError
+from station.core.imageio import read_image
+from station.drivers.environments import load_environment
+from station.drivers.sources import open_camera, open_subject
+from station.loop.live import LiveLoop, LoopSettings
+from station.loop.pipeline import Pipeline, PipelineSettings
+from station.loop.telemetry import Telemetry
 from station.walls import WallFrame, open_wall
+from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
 
 from .conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT
 

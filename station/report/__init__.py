@@ -17,16 +17,16 @@ import platform
 import time
 from pathlib import Path
 
-from kernels.runtime import runtime
-from station.errors import StationError
-from station.progress import Progress
+from station.core.checkout import TESTS
+from station.core.errors import StationError
+from station.core.progress import Progress
+from station.kernels.runtime import runtime
 from station.report.output import markdown_table, write_csv, write_plot
 from station.report.scene import Scene
 from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, Table, timing_for
 
 __all__ = ["build_report"]
 
-TESTS = Path(__file__).resolve().parents[2] / "tests"
 
 
 def build_report(out: str | Path, *, quick: bool = False) -> Path:

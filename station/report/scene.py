@@ -3,7 +3,7 @@
 Errors are taken at a reduced subject resolution (where the high-accuracy reference is
 affordable), times at the loop's real size (512²). The reference relit image is an
 all-pixel float64 render: every texel of the environment map a light of its own power,
-through the same eq. 4 (:func:`station.stages.relight.phong`), with the subject's analytic
+through the same eq. 4 (:func:`station.subject.relight.phong`), with the subject's analytic
 normals.
 """
 
@@ -14,14 +14,14 @@ from functools import cached_property
 
 import numpy as np
 
-from drivers.environments import load_environment
-from drivers.fake_subject import FakeSubject
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.frames import SubjectFrame
-from station.lightset import LightSet
-from station.material import Material
-from station.stages.relight import phong
-from station.stages.unwrap import EnvironmentMap
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.frames import SubjectFrame
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.drivers.environments import load_environment
+from station.drivers.fake_subject import FakeSubject
+from station.probe.unwrap import EnvironmentMap
+from station.subject.relight import phong
 
 __all__ = ["TERMS", "Pixels", "Scene"]
 

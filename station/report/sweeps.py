@@ -1,7 +1,7 @@
 """The report's sweeps: for every approximation knob, its error against a high-accuracy
 reference and its run time (the median of repeats, on the OpenCL device the run selected).
 
-Each sweep returns a :class:`Table`. Errors are nRMSE (:func:`station.accuracy.nrmse`) on
+Each sweep returns a :class:`Table`. Errors are nRMSE (:func:`station.report.accuracy.nrmse`) on
 the relit image against the all-texel float64 render of :class:`~station.report.scene.Scene`,
 unless a table says otherwise; times are measured at the loop's size (512², 360×180 maps
 for the loop's own stages).
@@ -13,42 +13,46 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-from drivers.environments import load_environment
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from drivers.files import FilesCamera
-from drivers.fixture import Fixture
-from drivers.replay import ReplayCamera, ReplaySubject
-from drivers.sources import open_camera
-from kernels.relight import RelightKernel
-from station.accuracy import PROBES, angle_deg, nrmse, subject_interior
-from station.benchmarking import median_ms
-from station.calibration import NoiseModel
-from station.culling import cull_lights
-from station.frames import Bracket
-from station.imageio import read_image
-from station.lightset import LightSet
-from station.material import Material
-from station.pipeline import Lighting, Pipeline, PipelineSettings
+from station.core.calibration import NoiseModel
+from station.core.checkout import DEMO_FIXTURE, SHARED_DATA
+from station.core.frames import Bracket
+from station.core.imageio import read_image
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.core.timing import median_ms
+from station.drivers.environments import load_environment
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.drivers.files import FilesCamera
+from station.drivers.fixture import Fixture
+from station.drivers.replay import ReplayCamera, ReplaySubject
+from station.drivers.sources import open_camera
+from station.hdr.merge import merge_reference
+from station.hdr.response import (
+    RESPONSE_METHODS,
+    cross_exposure_consistency,
+    opencv_response,
+    recover_response,
+)
+from station.kernels.relight import RelightKernel
+from station.lighting.culling import cull_lights
+from station.lighting.lights import SAMPLERS, LightsStage
+from station.lighting.specular import PhongPrefilter
+from station.loop.pipeline import Lighting, Pipeline, PipelineSettings
+from station.report.accuracy import PROBES, angle_deg, nrmse, subject_interior
 from station.report.scene import TERMS, Pixels, Scene
-from station.response import RESPONSE_METHODS, cross_exposure_consistency, opencv_response, recover_response
-from station.specular import PhongPrefilter
-from station.stages.lights import SAMPLERS, LightsStage
-from station.stages.merge import merge_reference
-from station.stages.normals import NORMAL_METHODS, NormalsStage
-from station.stages.relight import phong
-from station.tonemap import auto_exposure, tonemap_srgb8
+from station.subject.normals import NORMAL_METHODS, NormalsStage
+from station.subject.relight import phong
+from station.subject.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["SWEEPS", "Table"]
 
-ROOT = Path(__file__).resolve().parents[2]
-FIXTURE = ROOT / "fixtures" / "demo"
-MEMORIAL = ROOT.parent / "shared" / "data" / "memorial"
+FIXTURE = DEMO_FIXTURE
+MEMORIAL = SHARED_DATA / "memorial"
 PLASTIC = Material(ks=0.05, shininess=20.0)
 """The loop's default material: the sweeps' material unless one says otherwise."""
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from urllib.parse import parse_qsl
 
-from station.errors import StationError
+from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
 from station.walls.faces import FacesWall
 from station.walls.files import FilesWall

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from station.pipeline import Lighting
+    from station.loop.pipeline import Lighting
 
 __all__ = ["Wall", "WallFrame"]
 

@@ -1,7 +1,7 @@
 """``faces:DIR?walls=…&size=512``: the Site A environment as tone-mapped faces for Site B's
 surround projectors, one PNG per wall (``DIR/NAME.png``), rewritten whenever the lighting
 changes; the six cube faces unless ``walls`` names a site's own (``name:yaw,pitch[,fov]``
-in degrees, ``;`` between walls; see :mod:`station.probe_view`).
+in degrees, ``;`` between walls; see :mod:`station.walls.probe_view`).
 
 The faces are rendered in this wall's thread when the next frame arrives after a new
 lighting, so the lighting thread only hands over a reference.
@@ -12,13 +12,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from station.errors import StationError
-from station.imageio import write_image
-from station.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
+from station.core.errors import StationError
+from station.core.imageio import write_image
 from station.walls.base import Wall, WallFrame
+from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
 
 if TYPE_CHECKING:
-    from station.pipeline import Lighting
+    from station.loop.pipeline import Lighting
 
 __all__ = ["FacesWall"]
 

@@ -14,8 +14,8 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
-from station.errors import StationError
-from station.imageio import write_image
+from station.core.errors import StationError
+from station.core.imageio import write_image
 from station.walls.base import Wall, WallFrame
 
 __all__ = ["FilesWall"]

@@ -22,12 +22,17 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from station.errors import StationError
-from station.probe_view import CUBE_FACES, environment_faces, environment_with_lights, parse_wall_directions
+from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
+from station.walls.probe_view import (
+    CUBE_FACES,
+    environment_faces,
+    environment_with_lights,
+    parse_wall_directions,
+)
 
 if TYPE_CHECKING:
-    from station.pipeline import Lighting
+    from station.loop.pipeline import Lighting
 
 __all__ = ["HttpWall"]
 

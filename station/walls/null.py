@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from station.errors import StationError
+from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
 
 __all__ = ["NullWall"]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import cv2
 
-from station.errors import StationError
+from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
 
 __all__ = ["VideoWall"]

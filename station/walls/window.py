@@ -7,7 +7,7 @@ the window or pressing Escape does not stop the loop; SIGINT does.
 
 from __future__ import annotations
 
-from station.errors import StationError
+from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
 
 __all__ = ["WindowWall"]

@@ -8,19 +8,19 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.environments import load_environment
-from drivers.fake_camera import FakeMirrorBallCamera
-from drivers.fake_subject import FakeSubject
-from station.calibration import InverseResponse, NoiseModel
-from station.envmap import latlong_directions, latlong_solid_angles
-from station.frames import Bracket, Frame
-from station.lightset import LightSet
-from station.material import Material
-from station.stages.lights import SAMPLERS
-from station.stages.merge import HdrImage, merge_reference
-from station.stages.normals import NormalsStage
-from station.stages.relight import RelightStage
-from station.stages.unwrap import UnwrapStage
+from station.core.calibration import InverseResponse, NoiseModel
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.frames import Bracket, Frame
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.drivers.environments import load_environment
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_subject import FakeSubject
+from station.hdr.merge import HdrImage, merge_reference
+from station.lighting.lights import SAMPLERS
+from station.probe.unwrap import UnwrapStage
+from station.subject.normals import NormalsStage
+from station.subject.relight import RelightStage
 
 FEW = settings(max_examples=15, deadline=None)
 SKY = load_environment("sky", 32, sun=0.0).astype(np.float32)

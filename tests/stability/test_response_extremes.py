@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.calibration import InverseResponse, NoiseModel
-from station.errors import StationError
-from station.frames import Bracket, Frame
-from station.response import mitsunaga_nayar_1999, recover_response
-from station.stages.merge import MergeStage, merge_reference
+from station.core.calibration import InverseResponse, NoiseModel
+from station.core.errors import StationError
+from station.core.frames import Bracket, Frame
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import MergeStage, merge_reference
+from station.hdr.response import mitsunaga_nayar_1999, recover_response
 
 SMALL = {"width": 128, "height": 128, "env_height": 64, "supersample": 1}
 

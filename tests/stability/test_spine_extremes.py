@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from drivers.fake_camera import FakeMirrorBallCamera
-from station.errors import StationError
-from station.frames import Bracket, Frame, Intrinsics, SubjectFrame
-from station.lightset import LightSet
-from station.material import Material
-from station.stages.merge import HdrImage, MergeStage
-from station.stages.normals import NormalsStage
-from station.stages.relight import RelightStage
-from station.stages.unwrap import UnwrapStage
+from station.core.errors import StationError
+from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.hdr.merge import HdrImage, MergeStage
+from station.probe.unwrap import UnwrapStage
+from station.subject.normals import NormalsStage
+from station.subject.relight import RelightStage
 
 SMALL = {"width": 64, "height": 64, "env_height": 32, "supersample": 1}
 

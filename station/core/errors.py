@@ -1,0 +1,28 @@
+"""Errors that reach the user as one sentence and exit code 2.
+
+Every module raises :class:`StationError` (or a subclass) for bad input, so the CLI
+can print the message without a traceback. Programming errors stay ordinary
+exceptions and keep their tracebacks.
+"""
+
+__all__ = ["CameraDisconnected", "EndOfStream", "FixtureError", "StaleFrameError", "StationError"]
+
+
+class StationError(Exception):
+    """Bad input or a refused operation, explained in one sentence."""
+
+
+class FixtureError(StationError):
+    """A recorded fixture is missing, truncated or corrupt; the message names the file."""
+
+
+class StaleFrameError(StationError):
+    """A camera kept delivering frames with the old exposure after a change."""
+
+
+class CameraDisconnected(StationError):  # noqa: N818 - a device state, named as the operator says it
+    """A camera went away (unplugged, timed out); :meth:`station.drivers.camera.Camera.reopen` may bring it back."""
+
+
+class EndOfStream(Exception):  # noqa: N818 - an ending, not an error
+    """A finite source (replay, files) has no more frames; not an error."""

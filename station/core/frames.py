@@ -1,0 +1,192 @@
+"""The data that drivers hand to stages: camera frames, brackets and subject frames.
+
+Frames carry their own metadata (exposure, gain, timestamp, sequence number, source),
+so no stage ever has to ask a device what happened. Camera coordinates follow
+DESIGN.md: right-handed, +Y up, the camera looks down −Z; image rows grow downwards.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from station.core.errors import StationError
+
+__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame", "check_exposures"]
+
+
+def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
+    """The exposures as floats, or a clear error for an empty list or a bad time."""
+    if len(exposures_s) == 0:
+        raise StationError("a bracket needs at least one exposure time")
+    out = []
+    for value in exposures_s:
+        seconds = float(value)
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise StationError(f"exposure time {value!r} s must be positive and finite")
+        out.append(seconds)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels, for an image of ``width`` × ``height``."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def view_rays(self) -> np.ndarray:
+        """Unit ray direction per pixel centre, shape (H, W, 3), float64, camera frame."""
+        u = np.arange(self.width) + 0.5
+        v = np.arange(self.height) + 0.5
+        uu, vv = np.meshgrid(u, v)
+        rays = np.stack([(uu - self.cx) / self.fx, -(vv - self.cy) / self.fy, -np.ones_like(uu)], axis=-1)
+        return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+
+    def back_project(self, depth_m: np.ndarray) -> np.ndarray:
+        """Camera-frame points (H, W, 3) for a z-depth map (distance along the optical axis)."""
+        u = np.arange(self.width) + 0.5
+        v = np.arange(self.height) + 0.5
+        uu, vv = np.meshgrid(u, v)
+        return np.stack(
+            [(uu - self.cx) / self.fx * depth_m, -(vv - self.cy) / self.fy * depth_m, -depth_m],
+            axis=-1,
+        )
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (…, 2) of camera-frame points (…, 3) in front of the camera."""
+        z = -points[..., 2]
+        return np.stack(
+            [self.fx * points[..., 0] / z + self.cx, -self.fy * points[..., 1] / z + self.cy],
+            axis=-1,
+        )
+
+    def to_dict(self) -> dict[str, float | int]:
+        return {
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "width": self.width,
+            "height": self.height,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Intrinsics:
+        try:
+            return cls(
+                fx=float(data["fx"]),
+                fy=float(data["fy"]),
+                cx=float(data["cx"]),
+                cy=float(data["cy"]),
+                width=int(data["width"]),
+                height=int(data["height"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StationError(f"intrinsics {data!r} need numeric fx, fy, cx, cy, width, height") from exc
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera image with the settings it was actually taken with.
+
+    ``pixels`` holds integer codes, shape (H, W, 3), uint8 or uint16, with values
+    below ``2**bit_depth``. ``timestamp_s`` is on the monotonic clock.
+    """
+
+    pixels: np.ndarray
+    bit_depth: int
+    exposure_s: float
+    gain: float
+    timestamp_s: float
+    sequence: int
+    source_id: str
+
+    @property
+    def max_code(self) -> int:
+        return (1 << self.bit_depth) - 1
+
+
+@dataclass(frozen=True)
+class Bracket:
+    """Frames of one static view at several exposures, sorted by exposure, shortest first."""
+
+    frames: tuple[Frame, ...]
+
+    def __post_init__(self) -> None:
+        if not self.frames:
+            raise StationError("a bracket needs at least one frame")
+        first = self.frames[0]
+        for frame in self.frames[1:]:
+            if frame.pixels.shape != first.pixels.shape:
+                raise StationError(
+                    f"bracket frames differ in size: {frame.pixels.shape} against {first.pixels.shape}"
+                )
+            if frame.bit_depth != first.bit_depth:
+                raise StationError(
+                    f"bracket frames differ in bit depth: {frame.bit_depth} against {first.bit_depth}"
+                )
+        check_exposures([f.exposure_s for f in self.frames])
+        for frame in self.frames:
+            if not (math.isfinite(frame.gain) and frame.gain > 0):
+                raise StationError(f"frame {frame.sequence} has gain {frame.gain!r}; it must be positive")
+        ordered = tuple(sorted(self.frames, key=lambda f: f.exposure_s * f.gain))
+        for a, b in itertools.pairwise(ordered):
+            if a.exposure_s * a.gain == b.exposure_s * b.gain:
+                raise StationError(
+                    f"the bracket holds exposure {a.exposure_s:.6g} s twice; each frame needs its own"
+                )
+        object.__setattr__(self, "frames", ordered)
+
+    @classmethod
+    def of(cls, frames: Sequence[Frame]) -> Bracket:
+        return cls(tuple(frames))
+
+    @property
+    def exposures_s(self) -> tuple[float, ...]:
+        return tuple(f.exposure_s for f in self.frames)
+
+    @property
+    def bit_depth(self) -> int:
+        return self.frames[0].bit_depth
+
+    @property
+    def sequence(self) -> int:
+        return self.frames[-1].sequence
+
+
+@dataclass(frozen=True)
+class SubjectFrame:
+    """The user at Site B: z-depth in metres (NaN = no subject) and linear RGB texture.
+
+    ``mask`` is True where depth exists; ``texture_rgb`` is float32 (H, W, 3), same size.
+    """
+
+    depth_m: np.ndarray
+    texture_rgb: np.ndarray
+    intrinsics: Intrinsics
+    timestamp_s: float
+    sequence: int
+    source_id: str
+    mask: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.mask is None:
+            object.__setattr__(self, "mask", np.isfinite(self.depth_m))
+        h, w = self.depth_m.shape
+        if self.texture_rgb.shape != (h, w, 3):
+            raise StationError(
+                f"texture of shape {self.texture_rgb.shape} does not match depth of shape {(h, w)}"
+            )
+        if (self.intrinsics.height, self.intrinsics.width) != (h, w):
+            raise StationError(
+                f"intrinsics are for {self.intrinsics.width}×{self.intrinsics.height}, depth is {w}×{h}"
+            )

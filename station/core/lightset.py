@@ -1,0 +1,90 @@
+"""The light-set format: distant point lights plus ambient, the output of light sampling.
+
+A light is a unit direction (world frame), an RGB power ∫ L dΩ over its region and the
+region's solid angle. Irradiance from a light set is E(n) = Σ power · max(0, n·d), plus
+π · ambient. A set is saved as JSON with a ``format`` name and ``version``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from station.core.errors import StationError
+from station.core.imageio import atomic_path
+
+__all__ = ["FORMAT", "VERSION", "LightSet", "irradiance"]
+
+FORMAT = "station-lights"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class LightSet:
+    """Distant point lights plus an ambient radiance, all in the probe's world frame."""
+
+    directions: np.ndarray
+    power_rgb: np.ndarray
+    solid_angle_sr: np.ndarray
+    ambient_rgb: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    sequence: int = 0
+    sampled: int = 0
+    """How many lights the sampler made before culling (0: not culled)."""
+    sh9: np.ndarray | None = None
+    """The map's nine SH coefficients (9, 3) for the SH9 diffuse path, when asked for."""
+
+    @property
+    def count(self) -> int:
+        return len(self.directions)
+
+    @property
+    def sampled_count(self) -> int:
+        """Lights the sampler made, before culling kept :attr:`count` of them."""
+        return self.sampled or self.count
+
+    def save(self, path: str | Path) -> None:
+        data = {
+            "format": FORMAT,
+            "version": VERSION,
+            "directions": self.directions.tolist(),
+            "power_rgb": self.power_rgb.tolist(),
+            "solid_angle_sr": self.solid_angle_sr.tolist(),
+            "ambient_rgb": list(map(float, self.ambient_rgb)),
+            "sampled": self.sampled,
+        }
+        if self.sh9 is not None:
+            data["sh9"] = self.sh9.tolist()
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(data))
+
+    @classmethod
+    def load(cls, path: str | Path) -> LightSet:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+            if data.get("format") != FORMAT or data.get("version") != VERSION:
+                raise StationError(f"{path} is not a version-{VERSION} station light set")
+            sh9 = np.asarray(data["sh9"], float) if "sh9" in data else None
+            if sh9 is not None and sh9.shape != (9, 3):
+                raise ValueError("sh9")
+            return cls(
+                np.asarray(data["directions"], float),
+                np.asarray(data["power_rgb"], float),
+                np.asarray(data["solid_angle_sr"], float),
+                np.asarray(data["ambient_rgb"], float),
+                sampled=int(data.get("sampled", 0)),
+                sh9=sh9,
+            )
+        except FileNotFoundError:
+            raise StationError(f"light set {path} does not exist") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+            raise StationError(f"light set {path} is not valid") from None
+
+
+def irradiance(lights: LightSet, normals: np.ndarray) -> np.ndarray:
+    """Irradiance E(n) (…, 3) at unit normals (…, 3) in the lights' frame."""
+    cosines = np.maximum(normals @ lights.directions.T, 0.0)
+    return cosines @ lights.power_rgb + np.pi * lights.ambient_rgb

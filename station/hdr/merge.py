@@ -1,0 +1,186 @@
+"""Merge an exposure bracket into linear HDR radiance with per-pixel variance.
+
+Each frame's code z gives an estimate L = x(z) / (t·g) of the radiance, where x is the
+calibrated inverse response (exposure per code), t the exposure time and g the gain.
+Estimates are combined per channel with weights from ``WEIGHTINGS``:
+
+- ``noise`` (default): inverse variance w = (t·g)² / σ²(x), with σ²(x) from a
+  shot-plus-read noise model plus quantisation (Granados et al. 2010, "Optimal HDR
+  reconstruction with linear digital cameras"). The output variance is 1/Σw.
+- ``hat``: Debevec & Malik's (1997) triangle over the code range; the output variance
+  is Σ w² σ² / (Σ w)².
+
+Code 0 and codes at or above ``SATURATION_FRACTION`` of full scale are censored and carry
+no weight. A channel saturated in every frame gets the lower bound x(z_sat)/(t_min g); one
+dark in every frame gets the upper bound x(1)/(t_max g); both are flagged and their
+variance is the bound squared, so nothing leaves as a silent 0, inf or NaN.
+
+Every estimate is tabulated per code for each (exposure, gain), so the per-frame work is
+a table lookup and a sum: an OpenCL kernel (``kernels/merge.cl``) by default, or the
+float64 numpy reference :func:`merge_reference`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from station.core.calibration import InverseResponse, NoiseModel, saturation_code
+from station.core.errors import StationError
+from station.core.frames import Bracket
+
+__all__ = ["WEIGHTINGS", "HdrImage", "MergeStage", "merge_reference", "merge_tables"]
+
+
+@dataclass(frozen=True)
+class HdrImage:
+    """Linear radiance and its variance (H, W, 3) float32, and per-channel flags of unmeasured values."""
+
+    radiance: np.ndarray
+    saturated: np.ndarray
+    dark: np.ndarray
+    sequence: int
+    variance: np.ndarray | None = None
+
+
+def _noise_weights(codes: np.ndarray, variance: np.ndarray, max_code: int) -> np.ndarray:
+    return 1.0 / variance
+
+
+def _hat_weights(codes: np.ndarray, variance: np.ndarray, max_code: int) -> np.ndarray:
+    z = codes / max_code
+    return np.repeat(np.minimum(z, 1.0 - z)[:, None], 3, axis=1) + 1e-6
+
+
+WEIGHTINGS: dict[str, Callable[[np.ndarray, np.ndarray, int], np.ndarray]] = {
+    "noise": _noise_weights,
+    "hat": _hat_weights,
+}
+
+
+def merge_tables(
+    response: InverseResponse, noise: NoiseModel, weighting: str, exposure_s: float, gain: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(w·L, w, w²·σ²) for every code and channel of one exposure, float64 (2**bits, 3)."""
+    max_code = (1 << response.bit_depth) - 1
+    codes = np.arange(max_code + 1, dtype=np.float64)
+    scale = exposure_s * gain
+    x = response.table
+    estimate = x / scale
+    variance = noise.exposure_variance(response) / scale**2
+    weights = WEIGHTINGS[weighting](codes, variance, max_code)
+    weights[0] = 0.0
+    weights[saturation_code(response.bit_depth) :] = 0.0
+    return weights * estimate, weights, weights**2 * variance
+
+
+def _bounds(response: InverseResponse, bracket: Bracket) -> np.ndarray:
+    """Per channel: the saturated lower bound, then the dark upper bound."""
+    shortest, longest = bracket.frames[0], bracket.frames[-1]
+    table = response.table
+    high = table[saturation_code(response.bit_depth)] / (shortest.exposure_s * shortest.gain)
+    low = table[1] / (longest.exposure_s * longest.gain)
+    return np.concatenate([high, low])
+
+
+def merge_reference(
+    bracket: Bracket, response: InverseResponse, noise: NoiseModel | None = None, weighting: str = "noise"
+) -> HdrImage:
+    """The float64 numpy merge, the reference the kernel is tested against."""
+    noise = noise or NoiseModel()
+    channel = np.arange(3)
+    num = den = spread = 0.0
+    for frame in bracket.frames:
+        value, weight, spr = merge_tables(response, noise, weighting, frame.exposure_s, frame.gain)
+        num = num + value[frame.pixels, channel]
+        den = den + weight[frame.pixels, channel]
+        spread = spread + spr[frame.pixels, channel]
+    unmeasured = den <= 0
+    safe = np.where(unmeasured, 1.0, den)
+    radiance = np.where(unmeasured, 0.0, num / safe)
+    variance = np.where(unmeasured, 0.0, spread / safe**2)
+    saturated = unmeasured & (bracket.frames[0].pixels >= saturation_code(response.bit_depth))
+    dark = unmeasured & ~saturated
+    bounds = _bounds(response, bracket)
+    radiance = np.where(saturated, bounds[:3], np.where(dark, bounds[3:], radiance))
+    variance = np.where(unmeasured, radiance**2, variance)
+    return HdrImage(radiance, saturated, dark, bracket.sequence, variance)
+
+
+class MergeStage:
+    """Bracket → :class:`HdrImage` for one calibrated response, on OpenCL or numpy."""
+
+    name = "merge"
+
+    def __init__(
+        self,
+        response: InverseResponse,
+        noise: NoiseModel | None = None,
+        weighting: str = "noise",
+        backend: str = "opencl",
+    ) -> None:
+        if weighting not in WEIGHTINGS:
+            raise StationError(
+                f"unknown merge weighting {weighting!r}; choose one of {', '.join(WEIGHTINGS)}"
+            )
+        if backend not in ("opencl", "numpy"):
+            raise StationError(f"unknown merge backend {backend!r}; choose opencl or numpy")
+        self.response = response
+        self.noise = noise or NoiseModel()
+        self.weighting = weighting
+        self.backend = backend
+        self._tables: dict[tuple[float, ...], np.ndarray] = {}
+        self._kernel = None
+
+    def _check(self, bracket: Bracket) -> None:
+        if bracket.bit_depth != self.response.bit_depth:
+            raise StationError(
+                f"the bracket has {bracket.bit_depth}-bit codes but the calibration is for "
+                f"{self.response.bit_depth}-bit codes"
+            )
+        if bracket.frames[0].pixels.ndim != 3 or bracket.frames[0].pixels.shape[2] != 3:
+            raise StationError(f"bracket frames of shape {bracket.frames[0].pixels.shape} are not RGB")
+
+    @staticmethod
+    def _key(bracket: Bracket) -> tuple[float, ...]:
+        return tuple(v for f in bracket.frames for v in (f.exposure_s, f.gain))
+
+    def tables(self, bracket: Bracket) -> np.ndarray:
+        """(frames, codes, 3, 3) float32: (w·L, w, w²σ²) per code and channel, cached per exposure set."""
+        key = self._key(bracket)
+        if key not in self._tables:
+            if len(self._tables) > 16:
+                self._tables.clear()
+            per_frame = [
+                np.stack(
+                    merge_tables(self.response, self.noise, self.weighting, f.exposure_s, f.gain), axis=-1
+                )
+                for f in bracket.frames
+            ]
+            self._tables[key] = np.ascontiguousarray(np.stack(per_frame), dtype=np.float32)
+        return self._tables[key]
+
+    def __call__(self, bracket: Bracket) -> HdrImage:
+        self._check(bracket)
+        if self.backend == "numpy":
+            hdr = merge_reference(bracket, self.response, self.noise, self.weighting)
+            return HdrImage(
+                hdr.radiance.astype(np.float32),
+                hdr.saturated,
+                hdr.dark,
+                hdr.sequence,
+                hdr.variance.astype(np.float32),
+            )
+        if self._kernel is None:
+            from station.kernels.merge import MergeKernel
+
+            self._kernel = MergeKernel(self.response.bit_depth, saturation_code(self.response.bit_depth))
+        radiance, variance, flags = self._kernel(
+            [f.pixels for f in bracket.frames],
+            self.tables(bracket),
+            _bounds(self.response, bracket),
+            self._key(bracket),
+        )
+        return HdrImage(radiance, flags == 1, flags == 2, bracket.sequence, variance)

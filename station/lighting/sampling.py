@@ -1,0 +1,306 @@
+"""Reduce a lat-long environment map to point-light regions: pure functions on arrays.
+
+Every sampler takes the map's radiance (H, 2H, 3), its texel solid angles (H, 2H) and a
+light count N, and returns ``(directions, power_rgb, solid_angle_sr)``: one unit direction,
+one RGB power ∫ L dΩ and one solid angle per region. The regions partition the map, so
+the total power equals the map's integral; sums run in float64, in summed-area tables
+where a sampler needs them (a float32 table loses a sun of 1e5× the sky). A region's
+direction is its luminance-weighted mean direction (its centre when it is black).
+
+- :func:`latlong_grid`: the paper's method (b), a latitude–longitude grid of about N cells
+  (rows = round(√(N/2)), cols = round(N / rows)); even in front, crowded at the poles.
+- :func:`rings`: the paper's method (c), concentric rings on the ball's image around the
+  direction back towards the probe camera (+Z), equal steps in image radius sin(θ/2), each
+  ring cut into sectors in proportion to its circumference; even at the rim, sparse in front.
+- :func:`median_cut`: P. Debevec (2005), "A Median Cut Algorithm for Light Probe Sampling":
+  every region is cut across its longer side (width scaled by cos latitude) into two
+  halves of equal luminous power, round after round, until there are N.
+- :func:`variance_min`: K. Viriyothai and P. Debevec (2009), "Variance Minimization Light
+  Probe Sampling": the region of largest power-weighted angular variance is cut where the
+  two halves' variances sum to the least, on either axis, until there are N.
+"""
+
+from __future__ import annotations
+
+import functools
+import heapq
+
+import cv2
+import numpy as np
+
+from station.core.envmap import latlong_directions
+
+__all__ = ["LUMINANCE", "Workspace", "latlong_grid", "median_cut", "rings", "variance_min"]
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@functools.cache
+def _directions(width: int, height: int) -> np.ndarray:
+    dirs = latlong_directions(width, height).reshape(-1, 3)
+    dirs.flags.writeable = False
+    return dirs
+
+
+@functools.cache
+def _directions32(width: int, height: int) -> np.ndarray:
+    dirs = latlong_directions(width, height).astype(np.float32)
+    dirs.flags.writeable = False
+    return dirs
+
+
+def _collect(radiance: np.ndarray, solid: np.ndarray, labels: np.ndarray, count: int) -> Regions:
+    """Power, solid angle and weighted direction of each labelled region (labels 0..count-1)."""
+    height, width = solid.shape
+    dirs = _directions(width, height)
+    power = radiance.astype(np.float64).reshape(-1, 3) * solid.reshape(-1, 1)
+    lum = power @ LUMINANCE
+    flat = labels.reshape(-1)
+    sums = np.stack([np.bincount(flat, weights=power[:, c], minlength=count) for c in range(3)], axis=1)
+    solid_sums = np.bincount(flat, weights=solid.reshape(-1), minlength=count)
+    weighted = np.stack(
+        [np.bincount(flat, weights=lum * dirs[:, c], minlength=count) for c in range(3)], axis=1
+    )
+    plain = np.stack(
+        [np.bincount(flat, weights=solid.reshape(-1) * dirs[:, c], minlength=count) for c in range(3)], axis=1
+    )
+    use = np.where(np.linalg.norm(weighted, axis=1, keepdims=True) > 1e-300, weighted, plain)
+    directions = use / np.maximum(np.linalg.norm(use, axis=1, keepdims=True), 1e-300)
+    keep = solid_sums > 0
+    return directions[keep], sums[keep], solid_sums[keep]
+
+
+def latlong_grid(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """The paper's method (b): one light per cell of a latitude–longitude grid."""
+    height, width = solid.shape
+    rows = int(min(max(round(np.sqrt(count / 2.0)), 1), height))
+    cols = int(min(max(round(count / rows), 1), width))
+    row_of = np.minimum((np.arange(height) * rows) // height, rows - 1)
+    col_of = np.minimum((np.arange(width) * cols) // width, cols - 1)
+    labels = row_of[:, None] * cols + col_of[None, :]
+    return _collect(radiance, solid, labels, rows * cols)
+
+
+def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
+    """The paper's method (c): rings of equal ball-image radius around +Z, sectors by circumference."""
+    height, width = solid.shape
+    dirs = latlong_directions(width, height)
+    theta = np.arccos(np.clip(dirs[..., 2], -1.0, 1.0))  # angle from +Z, towards the camera
+    radius = np.sin(theta / 2.0)  # the ball-image radius (orthographic), 0 at the centre, 1 at the rim
+    n_rings = max(1, round(np.sqrt(count / np.pi)))
+    sectors = np.maximum(1, np.round((2 * np.arange(n_rings) + 1) * count / n_rings**2).astype(int))
+    ring = np.minimum((radius * n_rings).astype(int), n_rings - 1)
+    azimuth = (np.arctan2(dirs[..., 1], dirs[..., 0]) + np.pi) / (2 * np.pi)  # 0..1 around +Z
+    offsets = np.concatenate([[0], np.cumsum(sectors)])
+    sector = np.minimum((azimuth * sectors[ring]).astype(int), sectors[ring] - 1)
+    labels = offsets[ring] + sector
+    return _collect(radiance, solid, labels, int(offsets[-1]))
+
+
+class Workspace:
+    """Buffers for the cut samplers at one map size, kept between calls by whoever calls
+    them every frame (the lights stage). Fresh buffers cost more than the arithmetic: the
+    tables for 360×180 took 2.1 ms allocated anew and 0.5 ms in kept buffers here.
+    Not for two threads at once."""
+
+    def __init__(self, width: int, height: int) -> None:
+        self.shape = (height, width)
+        self.solid3 = np.empty((height, width, 3), np.float32)
+        self.power = np.empty((height, width, 3), np.float32)
+        self.lum = np.empty((height, width), np.float32)
+        self.lum3 = np.empty((height, width, 3), np.float32)
+        self.weighted = np.empty((height, width, 3), np.float32)
+        self.lum_sat = np.empty((height + 1, width + 1), np.float64)
+        self.power_sat = np.empty((height + 1, width + 1, 3), np.float64)
+        self.weighted_sat = np.empty((height + 1, width + 1, 3), np.float64)
+
+
+class _Tables:
+    """Summed-area tables (float64, OpenCV's integral) of what the cut samplers query:
+    luminous power, RGB power and luminous power times direction; for variance
+    minimisation also the first and second moments of luminous power in latitude v and in
+    longitude u (those weighted by cos² latitude, so u distances are true angles)."""
+
+    def __init__(
+        self, radiance: np.ndarray, solid: np.ndarray, moments: bool, workspace: Workspace | None = None
+    ) -> None:
+        height, width = solid.shape
+        w = (
+            workspace
+            if workspace is not None and workspace.shape == (height, width)
+            else Workspace(width, height)
+        )
+        # Each texel's value is float32 (as the radiance is, to 1e-7); the tables add them up
+        # in float64, so a sun 1e5× the sky keeps its energy.
+        s32 = solid.astype(np.float32)
+        cv2.merge([s32, s32, s32], dst=w.solid3)
+        cv2.multiply(np.asarray(radiance, np.float32), w.solid3, dst=w.power)
+        cv2.transform(w.power, LUMINANCE[None].astype(np.float32), dst=w.lum)
+        cv2.merge([w.lum, w.lum, w.lum], dst=w.lum3)
+        cv2.multiply(w.lum3, _directions32(width, height), dst=w.weighted)
+        self.lum = cv2.integral(w.lum, w.lum_sat, sdepth=cv2.CV_64F)
+        self.power = cv2.integral(w.power, w.power_sat, sdepth=cv2.CV_64F)
+        self.weighted = cv2.integral(w.weighted, w.weighted_sat, sdepth=cv2.CV_64F)
+        self.cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))
+        self.shape = (height, width)
+        if moments:
+            lum = w.lum.astype(np.float64)
+            u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width)
+            v = (np.arange(height) + 0.5)[:, None] * (np.pi / height)
+            lc = lum * (self.cos_lat**2)[:, None]
+            self.sat = cv2.integral(
+                np.dstack([lum, lum * v, lum * v * v, lc, lc * u, lc * u * u]), sdepth=cv2.CV_64F
+            )
+
+    def box(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        s = self.sat
+        return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+    def row_prefix(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """Sums of rows r0..r for every r in (r0, r1): shape (r1 − r0 − 1, layers)."""
+        s = self.sat
+        r = np.arange(r0 + 1, r1)
+        return s[r, c1] - s[r0, c1] - s[r, c0] + s[r0, c0]
+
+    def col_prefix(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        s = self.sat
+        c = np.arange(c0 + 1, c1)
+        return s[r1, c] - s[r0, c] - s[r1, c0] + s[r0, c0]
+
+    def regions(self, boxes: np.ndarray) -> Regions:
+        """Direction, RGB power and solid angle of boxes (M, 4) of rows r0:r1 and columns c0:c1."""
+        r0, r1, c0, c1 = boxes.T
+        height, width = self.shape
+
+        def query(s: np.ndarray) -> np.ndarray:
+            return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+        power, weighted = query(self.power), query(self.weighted)
+        top, bottom = np.pi * (0.5 - r0 / height), np.pi * (0.5 - r1 / height)
+        solid = (np.sin(top) - np.sin(bottom)) * (c1 - c0) * (2 * np.pi / width)
+        # A black box points at its centre.
+        theta = 0.5 * (top + bottom)
+        phi = np.pi * ((c0 + c1) / width - 1.0)
+        centre = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), -np.cos(theta) * np.cos(phi)], axis=1)
+        norm = np.linalg.norm(weighted, axis=1, keepdims=True)
+        directions = np.where(norm > 1e-300, weighted / np.maximum(norm, 1e-300), centre)
+        return directions, power, solid
+
+
+def _variance(m: np.ndarray) -> np.ndarray:
+    """Power-weighted angular variance (rad² × power) of boxes from their moments (…, 6)."""
+    lum, lv, lvv, lc, lcu, lcuu = np.moveaxis(m, -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var_v = np.where(lum > 0, lvv - lv * lv / lum, 0.0)
+        var_u = np.where(lc > 0, lcuu - lcu * lcu / lc, 0.0)
+    return np.maximum(var_v, 0.0) + np.maximum(var_u, 0.0)
+
+
+def median_cut(
+    radiance: np.ndarray, solid: np.ndarray, count: int, workspace: Workspace | None = None
+) -> Regions:
+    """Debevec's median cut: equal-power boxes in the lat-long map.
+
+    Every box is cut in each round, as in the paper, so N = 2^k gives k rounds; for other N
+    the last round cuts only the most powerful boxes. A round is a handful of array
+    operations over all its boxes.
+    """
+    tables = _Tables(radiance, solid, moments=False, workspace=workspace)
+    height, width = tables.shape
+    boxes = np.array([[0, height, 0, width]])
+    while len(boxes) < count:
+        r0, r1, c0, c1 = boxes.T
+        splittable = (r1 - r0 > 1) | (c1 - c0 > 1)
+        if not splittable.any():
+            break
+        s = tables.lum
+        lum = s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+        candidates = np.flatnonzero(splittable)
+        chosen = candidates[np.argsort(-lum[candidates], kind="stable")[: count - len(boxes)]]
+        first, second = _median_split(tables, boxes[chosen])
+        boxes = np.concatenate([np.delete(boxes, chosen, axis=0), first, second])
+    return tables.regions(boxes)
+
+
+def _median_split(tables: _Tables, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut each box (M, 4) across its longer side (width scaled by cos latitude) into halves
+    of equal luminous power; a box one texel across is cut the other way.
+
+    All the boxes' candidate cuts are scored in one pass: the table gives the power before
+    every cut, and a sort by (box, distance from half) puts each box's best cut first.
+    """
+    s = tables.lum
+    height, width = tables.shape
+    r0, r1, c0, c1 = boxes.T
+    mid_row = np.minimum((r0 + r1) // 2, height - 1)
+    tall = (r1 - r0) * np.pi / height >= (c1 - c0) * 2 * np.pi / width * tables.cos_lat[mid_row]
+    tall = (tall & (r1 - r0 > 1)) | (c1 - c0 == 1)
+    half = 0.5 * (s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0])
+    lo = np.where(tall, r0, c0) + 1
+    cuts = np.where(tall, r1, c1) - lo
+    box = np.repeat(np.arange(len(boxes)), cuts)
+    starts = np.concatenate([[0], np.cumsum(cuts)[:-1]])
+    k = lo[box] + np.arange(len(box)) - starts[box]
+    # Power before a cut at k: s[k, c1] − s[k, c0] − (s[r0, c1] − s[r0, c0]) across rows,
+    # s[r1, k] − s[r0, k] − (s[r1, c0] − s[r0, c0]) across columns.
+    t = tall[box]
+    before = (
+        s[np.where(t, k, r1[box]), np.where(t, c1[box], k)]
+        - s[np.where(t, k, r0[box]), np.where(t, c0[box], k)]
+        - np.where(tall, s[r0, c1] - s[r0, c0], s[r1, c0] - s[r0, c0])[box]
+    )
+    best = k[np.lexsort((np.abs(before - half[box]), box))[starts]]
+    first = np.where(tall[:, None], np.stack([r0, best, c0, c1], 1), np.stack([r0, r1, c0, best], 1))
+    second = np.where(tall[:, None], np.stack([best, r1, c0, c1], 1), np.stack([r0, r1, best, c1], 1))
+    return first, second
+
+
+def variance_min(
+    radiance: np.ndarray, solid: np.ndarray, count: int, workspace: Workspace | None = None
+) -> Regions:
+    """Viriyothai and Debevec's variance minimisation: boxes of least power-weighted spread.
+
+    The box of largest variance is cut next, where the two halves' variances sum to the
+    least, on either axis.
+    """
+    tables = _Tables(radiance, solid, moments=True, workspace=workspace)
+    height, width = tables.shape
+    boxes: list[tuple[float, int, tuple[int, int, int, int]]] = []
+    done: list[tuple[int, int, int, int]] = []
+    serial = 0
+
+    def push(box: tuple[int, int, int, int]) -> None:
+        nonlocal serial
+        r0, r1, c0, c1 = box
+        if (r1 - r0) * (c1 - c0) == 1:
+            done.append(box)
+        else:
+            heapq.heappush(boxes, (-float(_variance(tables.box(*box))), serial, box))
+            serial += 1
+
+    push((0, height, 0, width))
+    while boxes and len(boxes) + len(done) < count:
+        _, _, box = heapq.heappop(boxes)
+        first, second = _variance_split(tables, box)
+        push(first)
+        push(second)
+    return tables.regions(np.array([b for _, _, b in boxes] + done))
+
+
+def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
+    r0, r1, c0, c1 = box
+    whole = tables.box(*box)
+    best = (np.inf, None)
+    if r1 - r0 > 1:
+        upper = tables.row_prefix(*box)
+        cost = _variance(upper) + _variance(whole - upper)
+        k = int(np.argmin(cost))
+        best = (cost[k], ((r0, r0 + 1 + k, c0, c1), (r0 + 1 + k, r1, c0, c1)))
+    if c1 - c0 > 1:
+        left = tables.col_prefix(*box)
+        cost = _variance(left) + _variance(whole - left)
+        k = int(np.argmin(cost))
+        if cost[k] < best[0]:
+            best = (cost[k], ((r0, r1, c0, c0 + 1 + k), (r0, r1, c0 + 1 + k, c1)))
+    return best[1]

@@ -1,0 +1,217 @@
+"""``station calibrate``: measure a camera on site and write its ``calib.json``.
+
+Steps: on a live camera, a step test measures the exposure latency (frames that still
+show the old exposure after a change) and two brackets at the same exposures give a
+photon-transfer estimate of the noise (full well and read noise); then a bracket sweep
+is captured (or loaded, for ``files://`` and ``replay://``), the inverse response is
+fitted with the chosen method, the channels are balanced (grey patch or camera), and
+``calib.json`` is written together with a PNG plot of the curves. Where the lens's
+intrinsics are known, the ball's outline is fitted on the merged HDR probe (or given by
+hand) and its geometry stored too, so the loop can unwrap without a measured distance.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from station.core.calibration import Calibration, InverseResponse, NoiseModel
+from station.core.errors import StationError
+from station.core.frames import Bracket, Intrinsics, check_exposures
+from station.core.imageio import write_image
+from station.core.mirrorball import BallGeometry
+from station.core.progress import Progress
+from station.drivers.camera import Camera
+from station.hdr.merge import merge_reference
+from station.hdr.response import ResponseFit, cross_exposure_consistency, recover_response
+from station.probe.ballfit import find_ball
+
+__all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
+
+
+def measure_latency(
+    camera: Camera, *, short_s: float, long_s: float, settle: int = 8, window: int = 8
+) -> int:
+    """Frames after an exposure change that still look like the old exposure (a step test).
+
+    The camera settles at ``short_s``; after switching to ``long_s`` each frame's mean code
+    is compared with the two levels; the first frame nearer the new level ends the count.
+    """
+    camera.set_exposure(short_s)
+    for _ in range(settle):
+        before = camera.grab()
+    camera.set_exposure(long_s)
+    means = [float(camera.grab().pixels.mean()) for _ in range(window + settle)]
+    low, high = float(before.pixels.mean()), means[-1]
+    if high - low < 1.0:
+        raise StationError(
+            f"the step test from {short_s:.4g} s to {long_s:.4g} s changed the image by under one code; "
+            "point the camera at a lit scene"
+        )
+    for k, mean in enumerate(means):
+        if abs(mean - high) < abs(mean - low):
+            return k
+    raise StationError(f"{camera.source_id} never showed the new exposure within {len(means)} frames")
+
+
+def estimate_noise(first: Bracket, second: Bracket, response: InverseResponse) -> NoiseModel:
+    """Full well and read noise from two brackets of a still scene (the photon-transfer curve).
+
+    For each exposure the difference of the two frames in exposure units has variance
+    2 σ²(x) = 2 (a x + b), which a weighted line through binned (x, var) pairs gives;
+    then full well = x_sat / a and read noise = √b / a, in electrons.
+    """
+    channel = np.arange(3)
+    xs, vs = [], []
+    for a, b in zip(first.frames, second.frames, strict=True):
+        xa = response.table[a.pixels.reshape(-1, 3), channel]
+        xb = response.table[b.pixels.reshape(-1, 3), channel]
+        usable = (a.pixels.reshape(-1, 3) > 0) & (a.pixels.reshape(-1, 3) < 0.95 * a.max_code)
+        mean = 0.5 * (xa + xb)[usable]
+        diff = (xa - xb)[usable]
+        bins = np.quantile(mean, np.linspace(0, 1, 21))
+        which = np.clip(np.digitize(mean, bins) - 1, 0, 19)
+        for k in range(20):
+            sel = which == k
+            if sel.sum() > 50:
+                xs.append(mean[sel].mean())
+                vs.append(0.5 * diff[sel].var())
+    if len(xs) < 3:
+        raise StationError("too few well-exposed pixels to estimate the camera's noise")
+    slope, intercept = np.polyfit(np.asarray(xs), np.asarray(vs), 1)
+    if not slope > 0:
+        raise StationError("the noise did not grow with signal; the scene or the camera is not still")
+    x_sat = float(response.table[-1].mean())
+    return NoiseModel(full_well_e=x_sat / slope, read_noise_e=float(np.sqrt(max(intercept, 0.0))) / slope)
+
+
+def plot_curves(path: str | Path, fit: ResponseFit, size: tuple[int, int] = (640, 400)) -> None:
+    """log2 exposure against code per channel; the data-constrained span drawn bold."""
+    width, height = size
+    image = np.full((height, width, 3), 255, np.uint8)
+    table = fit.response.table
+    max_code = len(table) - 1
+    logs = np.log2(np.maximum(table, 1e-12))
+    lo_y = float(np.min(logs[max(1, max_code // 50) :]))
+    margin = 40
+
+    def to_px(code: np.ndarray, value: np.ndarray) -> np.ndarray:
+        x = margin + code / max_code * (width - 2 * margin)
+        y = height - margin - (value - lo_y) / (0.0 - lo_y) * (height - 2 * margin)
+        return np.stack([x, y], axis=-1).round().astype(np.int32)
+
+    cv2.rectangle(image, (margin, margin), (width - margin, height - margin), (0, 0, 0), 1)
+    colours = ((220, 40, 40), (40, 160, 40), (40, 40, 220))
+    codes = np.arange(1, max_code + 1)
+    for c, colour in enumerate(colours):
+        points = to_px(codes, np.clip(logs[1:, c], lo_y, 0.0))
+        cv2.polylines(image, [points], False, colour, 1, cv2.LINE_AA)
+        lo, hi = fit.constrained_codes[c]
+        cv2.polylines(image, [points[max(lo - 1, 0) : hi]], False, colour, 3, cv2.LINE_AA)
+    label = f"{fit.method}: log2 exposure vs code (bold: constrained by data)"
+    cv2.putText(image, label, (margin, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        image,
+        f"0..{max_code}",
+        (width - margin - 60, height - 15),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
+    write_image(path, image)
+
+
+def calibrate(
+    camera: Camera,
+    out: str | Path,
+    *,
+    method: str = "debevec",
+    grey: tuple[int, int, int, int] | None = None,
+    exposures_s: Sequence[float] | None = None,
+    lens: tuple[float, float, float, float] | None = None,
+    ball_circle: tuple[float, float, float] | None = None,
+) -> tuple[Calibration, ResponseFit, tuple[float, float, float]]:
+    """Run the whole on-site calibration and write ``out`` and its plot; returns what was written.
+
+    ``lens`` (fx, fy, cx, cy in pixels) defaults to the camera's nominal intrinsics;
+    ``ball_circle`` (cx, cy, r in pixels) overrides the outline fit.
+    """
+    live = camera.live
+    intrinsics = camera.nominal_intrinsics()
+    with Progress((5 if live else 3) + (lens is not None or intrinsics is not None), "calibrate") as bar:
+        latency = None
+        sweep = tuple(
+            sorted(check_exposures(camera.default_exposures() if exposures_s is None else exposures_s))
+        )
+        if len(set(sweep)) != len(sweep):
+            raise StationError(f"the sweep {list(sweep)} lists an exposure time twice")
+        if len(sweep) < 2:
+            raise StationError(f"calibration needs at least two exposures, not {len(sweep)}")
+        if live:
+            latency = measure_latency(camera, short_s=sweep[0], long_s=sweep[-1])
+            camera.exposure_latency = latency
+            bar.step(f"exposure latency {latency} frames")
+        bracket = camera.capture_bracket(sweep)
+        bar.step(f"captured {len(bracket.frames)} exposures")
+        fit = recover_response(bracket, method, grey=grey)
+        bar.step(f"fitted {method}")
+        noise = NoiseModel()
+        if live:
+            noise = estimate_noise(bracket, camera.capture_bracket(sweep), fit.response)
+            bar.step(f"noise: full well {noise.full_well_e:.0f} e-, read {noise.read_noise_e:.1f} e-")
+        consistency = cross_exposure_consistency(bracket, fit.response)
+        quality = {**fit.quality(), "cross_exposure_rms_stops": [round(v, 5) for v in consistency]}
+        ball = None
+        if lens is not None:
+            height, width = bracket.frames[0].pixels.shape[:2]
+            intrinsics = Intrinsics(*lens, width, height)
+        if intrinsics is not None:
+            ball, quality["ball"] = locate_ball(bracket, fit, noise, intrinsics, ball_circle)
+            bar.step(f"ball at d/R = {quality['ball']['d_over_r']:.4g}")
+        calibration = Calibration(
+            response=fit.response,
+            ball=ball,
+            intrinsics=intrinsics if ball else None,
+            noise=noise,
+            method=method,
+            quality=quality,
+            latency_frames=latency,
+            camera_id=camera.source_id,
+            date=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            source=f"station calibrate --method {method}",
+        )
+        calibration.save(out)
+        plot_curves(Path(out).with_suffix(".png"), fit)
+        bar.step(f"wrote {out}")
+    return calibration, fit, consistency
+
+
+def locate_ball(
+    bracket: Bracket,
+    fit: ResponseFit,
+    noise: NoiseModel,
+    intrinsics: Intrinsics,
+    circle: tuple[float, float, float] | None = None,
+) -> tuple[BallGeometry, dict]:
+    """The ball's geometry from its outline in the merged probe, or from a given circle, and a
+    record of how it was found for ``calib.json``'s quality section."""
+    height, width = bracket.frames[0].pixels.shape[:2]
+    if (intrinsics.width, intrinsics.height) != (width, height):
+        raise StationError(
+            f"the intrinsics are for {intrinsics.width}×{intrinsics.height} "
+            f"but the camera gives {width}×{height}"
+        )
+    if circle is not None:
+        ball = BallGeometry.from_image_circle(*circle, intrinsics)
+        record = {"how": "given", "centre_px": list(circle[:2]), "radius_px": circle[2]}
+    else:
+        outline = find_ball(merge_reference(bracket, fit.response, noise).radiance)
+        ball = outline.geometry(intrinsics)
+        record = {"how": "fitted", **outline.to_dict()}
+    return ball, {**record, "d_over_r": round(ball.distance_m / ball.radius_m, 5)}

@@ -1,0 +1,134 @@
+"""Unwrap a mirror-ball HDR image into a lat-long environment map, exactly.
+
+The remap is computed once per calibration with the finite-distance ray–sphere
+model of :mod:`station.core.mirrorball`; each frame is then a single ``cv2.remap`` onto a
+``supersample``× finer grid and a solid-angle-weighted average back to the map's
+texels. One tap per texel undersamples the ball's centre when the ball's image is
+large against the map (several pixels per texel): a 360-pixel ball unwrapped to 360×180
+with one tap per texel was 1.4–2.3% off in irradiance, as a pixel-wide sun was caught or
+missed; 2×2 taps 0.11–0.29%, 3×3 0.03–0.28%, at 0.3, 1.1–2.0 and 2.7–4.1 ms here
+(bench/unwrap.py). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4.
+Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
+point falls outside the image are invalid; they are filled with the mean radiance
+of the valid texels bordering them, so the map stays finite and energy stays
+close to the visible surround, and the mask says which texels were filled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.errors import StationError
+from station.core.frames import Intrinsics
+from station.core.mirrorball import BallGeometry, ball_points_for_directions
+from station.hdr.merge import HdrImage
+
+__all__ = ["EnvironmentMap", "UnwrapStage"]
+
+
+@dataclass(frozen=True)
+class EnvironmentMap:
+    """Lat-long radiance (H, 2H, 3) float32 in the convention of :mod:`station.core.envmap`."""
+
+    radiance: np.ndarray
+    valid: np.ndarray
+    solid_angle_sr: np.ndarray
+    sequence: int
+
+
+class UnwrapStage:
+    """HdrImage → :class:`EnvironmentMap` for one ball geometry and image size."""
+
+    name = "unwrap"
+
+    def __init__(
+        self,
+        ball: BallGeometry,
+        intrinsics: Intrinsics,
+        width: int = 360,
+        height: int = 180,
+        supersample: int | None = None,
+    ) -> None:
+        if width != 2 * height or height < 4:
+            raise StationError(f"an environment map of {width}×{height} must be 2:1 and at least 8×4")
+        if supersample is None:
+            diameter_px = 2.0 * intrinsics.fx * np.tan(ball.blind_cone_half_angle_rad)
+            supersample = int(np.clip(np.ceil(diameter_px / height), 1, 4))
+        if not 1 <= supersample <= 8:
+            raise StationError(f"unwrap supersampling {supersample} must be between 1 and 8")
+        self.intrinsics = intrinsics
+        self.k = k = supersample
+        # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.
+        points, visible = ball_points_for_directions(latlong_directions(k * width, k * height), ball)
+        pixels = intrinsics.project(points)
+        inside = (
+            (pixels[..., 0] >= 0)
+            & (pixels[..., 0] <= intrinsics.width)
+            & (pixels[..., 1] >= 0)
+            & (pixels[..., 1] <= intrinsics.height)
+        )
+        sub_valid = visible & inside
+        # OpenCV addresses pixel centres at integers; ours sit at +0.5.
+        self.map_x = (pixels[..., 0] - 0.5).astype(np.float32)
+        self.map_y = (pixels[..., 1] - 0.5).astype(np.float32)
+        # Each sub-sample counts by its solid angle; invalid ones not at all.
+        sub_weight = (latlong_solid_angles(k * width, k * height) * sub_valid).astype(np.float32)
+        self.sub_weight = np.ascontiguousarray(np.repeat(sub_weight[..., None], 3, axis=2))
+        mean_weight = _block_mean(sub_weight, width, height)
+        self.valid = _block_mean(sub_valid.astype(np.float32), width, height) >= 0.5
+        inverse = np.where(mean_weight > 0, 1.0 / np.maximum(mean_weight, 1e-30), 0.0).astype(np.float32)
+        self.inverse_weight = np.ascontiguousarray(np.repeat(inverse[..., None], 3, axis=2))
+        self.solid_angle_sr = latlong_solid_angles(width, height)
+        ring = (
+            cv2.dilate(self.valid.astype(np.uint8) ^ 1, np.ones((3, 3), np.uint8)).astype(bool) & self.valid
+        )
+        self.border = np.flatnonzero(ring)
+        fine_shape = (k * height, k * width, 3)
+        self._scratch = (
+            np.empty(fine_shape, np.float32),
+            np.empty(fine_shape, np.float32),
+            np.empty((height, width, 3), np.float32),
+        )
+        self.invalid = np.flatnonzero(~self.valid)
+
+    def __call__(self, hdr: HdrImage) -> EnvironmentMap:
+        if hdr.radiance.shape[:2] != (self.intrinsics.height, self.intrinsics.width):
+            raise StationError(
+                f"the probe image is {hdr.radiance.shape[1]}×{hdr.radiance.shape[0]} but the calibration "
+                f"is for {self.intrinsics.width}×{self.intrinsics.height}"
+            )
+        if self.k == 1:
+            env = cv2.remap(
+                hdr.radiance, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        else:
+            # The k²-times larger intermediates are kept between frames: allocated afresh they
+            # cost more than the arithmetic (page faults; 1.2 against 0.6 ms here at k = 2).
+            w = self._scratch
+            cv2.remap(
+                hdr.radiance,
+                self.map_x,
+                self.map_y,
+                cv2.INTER_LINEAR,
+                dst=w[0],
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            cv2.multiply(w[0], self.sub_weight, dst=w[1])
+            height, width = self.valid.shape
+            cv2.resize(w[1], (width, height), dst=w[2], interpolation=cv2.INTER_AREA)
+            env = cv2.multiply(w[2], self.inverse_weight)
+        if len(self.invalid):
+            flat = env.reshape(-1, 3)
+            flat[self.invalid] = flat[self.border].mean(axis=0) if len(self.border) else 0.0
+        return EnvironmentMap(
+            radiance=env, valid=self.valid, solid_angle_sr=self.solid_angle_sr, sequence=hdr.sequence
+        )
+
+
+def _block_mean(values: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Means over the k×k blocks of a k-times finer image (OpenCV's area resampling)."""
+    return cv2.resize(values, (width, height), interpolation=cv2.INTER_AREA)

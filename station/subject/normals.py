@@ -1,0 +1,248 @@
+"""Normals from a depth map, only where depth exists (the paper's §4).
+
+Depth is back-projected to camera-space points (the subject camera looks down −Z; normals
+are unit vectors in that frame, turned towards the camera). A neighbour across a depth
+jump (|Δz| > ``edge_threshold`` · z) is not used, so silhouette pixels still get a normal
+from the side that remains; a pixel with nothing usable is invalid.
+
+Methods (``NORMAL_METHODS``), each with its float64 numpy reference here:
+
+- ``four``: the 4-neighbour form, the cross product of the central differences (the sum
+  of the four triangles' normals), one-sided where a neighbour is missing;
+- ``eight``: the paper's average over the 8 triangles between the pixel and consecutive
+  pairs of its 8 neighbours (area-weighted), over the triangles whose corners remain;
+- ``adaptive``: the paper's choice by local complexity: ``four`` where the surface is
+  smooth (second differences of depth along both axes under ``ADAPTIVE_CURVATURE`` · z),
+  ``eight`` elsewhere and wherever a neighbour is missing;
+- ``smoothed``: a bilateral filter on depth (edge-aware: its range σ is a fraction of
+  the depth, so it does not blur across a silhouette) before ``eight``, for sensor noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from station.core.errors import StationError
+from station.core.frames import Intrinsics, SubjectFrame
+
+__all__ = [
+    "NORMAL_METHODS",
+    "NormalMap",
+    "NormalsStage",
+    "adaptive_normals",
+    "bilateral_depth",
+    "bilateral_depth_reference",
+    "eight_normals",
+    "four_normals",
+]
+
+DEFAULT_EDGE_THRESHOLD = 0.05
+ADAPTIVE_CURVATURE = 0.002
+"""Second difference of depth, as a fraction of depth, under which ``adaptive`` takes four neighbours."""
+SMOOTHING_RADIUS_PX = 6
+SMOOTHING_SPACE_PX = 4.0
+SMOOTHING_RANGE = 0.02
+"""The bilateral filter's range σ in log depth: 2% of the depth, 2.6 cm at 1.3 m, ten times the
+fake Kinect's noise there, and far under a silhouette's jump."""
+MISSING_LOG_DEPTH = -30.0
+
+# The 8 neighbours in turn around the pixel: (row step, column step), E, NE, N, NW, W, SW, S, SE.
+RING = ((0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1))
+
+
+@dataclass(frozen=True)
+class NormalMap:
+    """Unit normals (H, W, 3) float32 in the subject camera's frame (NaN where invalid), and the mask."""
+
+    normals: np.ndarray
+    valid: np.ndarray
+    points_m: np.ndarray
+    sequence: int
+
+
+def _neighbour(a: np.ndarray, step: int, axis: int) -> np.ndarray:
+    """``a`` moved so each pixel sees its neighbour ``step`` away along ``axis``; NaN past the edge."""
+    out = np.full_like(a, np.nan)
+    src = [slice(None)] * a.ndim
+    dst = [slice(None)] * a.ndim
+    src[axis], dst[axis] = (
+        (slice(step, None), slice(None, -step)) if step > 0 else (slice(None, step), slice(-step, None))
+    )
+    out[tuple(dst)] = a[tuple(src)]
+    return out
+
+
+def _shifted(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Each pixel's neighbour ``rows`` down and ``cols`` right; NaN past the edge."""
+    out = a
+    if rows:
+        out = _neighbour(out, rows, 0)
+    if cols:
+        out = _neighbour(out, cols, 1)
+    return out
+
+
+def _oriented(normals: np.ndarray, points: np.ndarray, good: np.ndarray) -> np.ndarray:
+    """Unit normals turned towards the camera (at the origin); NaN where not ``good``."""
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    good = good & (length[..., 0] > 0)
+    normals = normals / np.where(length > 0, length, 1.0)
+    normals = np.where((np.sum(normals * points, axis=-1) < 0)[..., None], normals, -normals)
+    return np.where(good[..., None], normals, np.nan)
+
+
+def _tangent(
+    points: np.ndarray, z: np.ndarray, axis: int, edge_threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tangent along ``axis`` from whichever neighbours lie on the same surface, and where one does."""
+    ends = []
+    found = np.zeros(z.shape, dtype=bool)
+    for step in (1, -1):
+        near_z = _neighbour(z, step, axis)
+        same_surface = np.abs(near_z - z) <= edge_threshold * z
+        ends.append(np.where(same_surface[..., None], _neighbour(points, step, axis), points))
+        found |= same_surface
+    return ends[0] - ends[1], found
+
+
+def four_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> np.ndarray:
+    """Normals (H, W, 3) float64 from the 4-neighbour stencil; NaN where there is none.
+
+    ``points`` are camera-space points (H, W, 3) and ``z`` their depth (NaN = none), float64.
+    """
+    du, along_u = _tangent(points, z, 1, edge_threshold)
+    dv, along_v = _tangent(points, z, 0, edge_threshold)
+    return _oriented(np.cross(dv, du), points, along_u & along_v)
+
+
+def eight_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> np.ndarray:
+    """Normals (H, W, 3) float64 from the 8 triangles around each pixel; NaN where none remains."""
+    offsets, usable = [], []
+    for rows, cols in RING:
+        near_z = _shifted(z, rows, cols)
+        usable.append(np.abs(near_z - z) <= edge_threshold * z)
+        offsets.append(_shifted(points, rows, cols) - points)
+    total = np.zeros_like(points)
+    any_triangle = np.zeros(z.shape, bool)
+    for k in range(8):
+        both = usable[k] & usable[(k + 1) % 8]
+        total += np.where(both[..., None], np.cross(offsets[(k + 1) % 8], offsets[k]), 0.0)
+        any_triangle |= both
+    return _oriented(total, points, any_triangle)
+
+
+def adaptive_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -> np.ndarray:
+    """``four`` where the depth is locally smooth and complete, ``eight`` elsewhere."""
+    curvature = np.maximum(
+        np.abs(_neighbour(z, 1, 1) + _neighbour(z, -1, 1) - 2 * z),
+        np.abs(_neighbour(z, 1, 0) + _neighbour(z, -1, 0) - 2 * z),
+    )
+    smooth = curvature <= ADAPTIVE_CURVATURE * z  # NaN (a missing neighbour) compares False
+    return np.where(
+        smooth[..., None], four_normals(points, z, edge_threshold), eight_normals(points, z, edge_threshold)
+    )
+
+
+def bilateral_depth(z: np.ndarray) -> np.ndarray:
+    """Depth (NaN = none) through OpenCV's bilateral filter on log depth, so its range σ
+    (``SMOOTHING_RANGE``) is relative to depth; missing depth is a far value with no weight."""
+    log_z, offset = _log_depth(z)
+    filtered = cv2.bilateralFilter(
+        log_z.astype(np.float32), 2 * SMOOTHING_RADIUS_PX + 1, SMOOTHING_RANGE, SMOOTHING_SPACE_PX
+    )
+    return np.where(np.isfinite(z), np.exp(filtered.astype(np.float64) + offset), np.nan)
+
+
+def _log_depth(z: np.ndarray) -> tuple[np.ndarray, float]:
+    """log depth less its median (so float32 holds millimetres as well as metres), the median,
+    and missing depth as a far value."""
+    present = np.isfinite(z)
+    log_z = np.log(np.where(present, z, 1.0))
+    offset = float(np.median(log_z[present])) if present.any() else 0.0
+    return np.where(present, log_z - offset, MISSING_LOG_DEPTH), offset
+
+
+def bilateral_depth_reference(z: np.ndarray) -> np.ndarray:
+    """The float64 twin of :func:`bilateral_depth`: the direct sum over the same round window."""
+    log_z, offset = _log_depth(z)
+    total = np.zeros_like(log_z)
+    weight = np.zeros_like(log_z)
+    r = SMOOTHING_RADIUS_PX
+    height, width = log_z.shape
+    padded = np.pad(log_z, r, mode="reflect")  # OpenCV's default border
+    for rows in range(-r, r + 1):
+        for cols in range(-r, r + 1):
+            if rows * rows + cols * cols > r * r:
+                continue
+            near = padded[r + rows : r + rows + height, r + cols : r + cols + width]
+            w = np.exp(
+                -(rows * rows + cols * cols) / (2 * SMOOTHING_SPACE_PX**2)
+                - (near - log_z) ** 2 / (2 * SMOOTHING_RANGE**2)
+            )
+            total += w * near
+            weight += w
+    return np.where(np.isfinite(z), np.exp(total / weight + offset), np.nan)
+
+
+NORMAL_METHODS: dict[str, Callable[[np.ndarray, np.ndarray, float], np.ndarray]] = {
+    "four": four_normals,
+    "eight": eight_normals,
+    "adaptive": adaptive_normals,
+    "smoothed": eight_normals,
+}
+"""Stencils by name; ``smoothed`` runs :func:`bilateral_depth` first."""
+
+
+class NormalsStage:
+    """SubjectFrame → :class:`NormalMap` with one of :data:`NORMAL_METHODS`, on OpenCL
+    (``kernels/normals.cl``, float32) or in the float64 numpy reference."""
+
+    name = "normals"
+
+    def __init__(
+        self, method: str = "four", edge_threshold: float = DEFAULT_EDGE_THRESHOLD, backend: str = "numpy"
+    ) -> None:
+        if method not in NORMAL_METHODS:
+            raise StationError(f"unknown normal method {method!r}; choose one of {', '.join(NORMAL_METHODS)}")
+        if not 0 < edge_threshold < 1:
+            raise StationError(f"edge threshold {edge_threshold} must lie between 0 and 1")
+        if backend not in ("opencl", "numpy"):
+            raise StationError(f"unknown normals backend {backend!r}; choose opencl or numpy")
+        self.method = NORMAL_METHODS[method]
+        self.stencil = "eight" if method == "smoothed" else method
+        self.smooth = method == "smoothed"
+        self.edge_threshold = edge_threshold
+        self.backend = backend
+        self._kernel = None
+
+    def __call__(self, frame: SubjectFrame) -> NormalMap:
+        present = frame.mask & np.isfinite(frame.depth_m) & (frame.depth_m > 0)
+        if self.backend == "opencl":
+            z32 = np.where(present, frame.depth_m, np.float32(np.nan)).astype(np.float32)
+            if self.smooth:
+                z32 = bilateral_depth(z32).astype(np.float32)
+            if self._kernel is None:
+                from station.kernels.normals import NormalsKernel
+
+                self._kernel = NormalsKernel(self.stencil, self.edge_threshold, ADAPTIVE_CURVATURE)
+            normals, valid = self._kernel(z32, frame.intrinsics)
+            return NormalMap(normals, valid, _points32(z32, frame.intrinsics), frame.sequence)
+        z = np.where(present, frame.depth_m, np.nan).astype(np.float64)
+        if self.smooth:
+            z = bilateral_depth(z)
+        points = frame.intrinsics.back_project(z)
+        normals = self.method(points, z, self.edge_threshold).astype(np.float32)
+        valid = np.all(np.isfinite(normals), axis=-1)
+        return NormalMap(normals, valid, points.astype(np.float32), frame.sequence)
+
+
+def _points32(z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Camera-frame points (H, W, 3) float32 for float32 depth, as :meth:`Intrinsics.back_project`."""
+    height, width = z.shape
+    ax = ((np.arange(width) + 0.5 - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    ay = (-(np.arange(height) + 0.5 - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+    return cv2.merge([z * ax[None, :], z * ay[:, None], -z])
