@@ -9,9 +9,10 @@ the fake subject with and without noise. No OpenCL is involved.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
+
+from common import arguments
 
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
@@ -28,9 +29,7 @@ def _rate(work, count: int, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=5).parse_args().repeats
     cases = {
         "fake camera 400x400 10-bit, grab": (FakeMirrorBallCamera().grab, 30),
         "fake camera 360x360 8-bit (fixture), grab": (

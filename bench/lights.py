@@ -15,20 +15,21 @@ the ambient term.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
 import numpy as np
+from common import arguments
 
 from station.core.envmap import latlong_solid_angles
 from station.core.lightset import LightSet, irradiance
 from station.core.material import Material
+from station.core.products import EnvironmentMap
 from station.core.timing import median_ms
 from station.lighting.culling import cull_lights
-from station.lighting.lights import SAMPLERS, LightsStage
+from station.lighting.lights import LightsSettings, LightsStage
+from station.lighting.sampling import SAMPLERS
 from station.lighting.sh9 import sh9_coefficients, sh9_irradiance
-from station.probe.unwrap import EnvironmentMap
 from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 
 COUNTS = (16, 32, 64, 128, 256)
@@ -41,9 +42,7 @@ MATERIALS = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=5).parse_args().repeats
     maps = evaluation_maps(180)
     solid = latlong_solid_angles(360, 180)
     normals = unit_vectors(2000)
@@ -56,7 +55,7 @@ def main() -> None:
     for sampler_name in SAMPLERS:
         cells = []
         for count in COUNTS:
-            stage = LightsStage(sampler_name, count)
+            stage = LightsStage(LightsSettings(sampler_name, count))
             errors, times = [], []
             for name, env in maps.items():
                 env_map = EnvironmentMap(env, np.ones(solid.shape, bool), solid, 0)
@@ -75,7 +74,7 @@ def main() -> None:
     )
     print(f"  {'':34s}" + "".join(f"{t:>17.1%}" for t in THRESHOLDS))
     for method in ("median-cut", "latlong"):
-        sampled = {name: LightSet(*SAMPLERS[method](env, solid, 128)) for name, env in maps.items()}
+        sampled = {name: LightSet(*SAMPLERS.call(method, env, solid, 128)) for name, env in maps.items()}
         for label, material in MATERIALS.items():
             cells = []
             for threshold in THRESHOLDS:

@@ -20,29 +20,28 @@ memory after the first 1,000 (the warm-up) and at the end.
 
 from __future__ import annotations
 
-import argparse
-import os
 import statistics
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
+from common import arguments, on_every_device
+
 from station.core.checkout import DEMO_FIXTURE
 from station.drivers.sources import open_camera, open_subject
-from station.kernels.device import ENV_VAR, list_devices
 from station.kernels.runtime import runtime
-from station.loop.live import LiveLoop, LoopSettings
-from station.loop.pipeline import Pipeline, PipelineSettings
+from station.lighting.lights import LightsSettings
+from station.loop.live import LiveLoop
+from station.loop.pipeline import Pipeline
+from station.loop.settings import RunSettings, Settings
 from station.loop.telemetry import Telemetry, percentiles_ms
 from station.subject.tonemap import auto_exposure, tonemap_srgb8
 from station.walls import open_wall
 
 FIXTURE = DEMO_FIXTURE
 URI = f"replay://{FIXTURE}?loop=1"
-SETTINGS = PipelineSettings(light_count=144)
+SETTINGS = Settings(lights=LightsSettings(count=144))
 
 
 def _pipeline(camera) -> Pipeline:
@@ -56,7 +55,7 @@ def pipelined(wall_uri: str, frames: int) -> tuple[float, float | None, float | 
             subject,
             [open_wall(wall_uri)],
             _pipeline(camera),
-            LoopSettings(frames=frames),
+            RunSettings(frames=frames),
             Telemetry(),
         )
         result = loop.run()
@@ -95,7 +94,7 @@ def _rss_mb() -> float:
 def soak(frames: int) -> None:
     with open_camera(URI) as camera, open_subject(URI) as subject:
         loop = LiveLoop(
-            camera, subject, [open_wall("null:")], _pipeline(camera), LoopSettings(frames=frames), Telemetry()
+            camera, subject, [open_wall("null:")], _pipeline(camera), RunSettings(frames=frames), Telemetry()
         )
         thread = threading.Thread(target=loop.run)
         thread.start()
@@ -134,27 +133,14 @@ def measure(frames: int, repeats: int, soak_frames: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = arguments(__doc__, repeats=3, per_device=True)
     parser.add_argument("--frames", type=int, default=600)
-    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--soak", type=int, default=0, help="frames of the memory soak (0: none)")
-    parser.add_argument("--here", action="store_true", help="measure only the device this process selects")
     args = parser.parse_args()
     if args.here:
         measure(args.frames, args.repeats, args.soak)
-        return
-    for info in list_devices():
-        env = {**os.environ, ENV_VAR: info.device}
-        command = [
-            sys.executable,
-            __file__,
-            "--here",
-            "--frames",
-            str(args.frames),
-            "--repeats",
-            str(args.repeats),
-        ]
-        subprocess.run([*command, "--soak", str(args.soak)], env=env, check=False)
+    else:
+        on_every_device(__file__, ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)])
 
 
 if __name__ == "__main__":

@@ -11,11 +11,11 @@ error against the fake's true radiance over pixels that every method measured.
 
 from __future__ import annotations
 
-import argparse
 from functools import partial
 
 import cv2
 import numpy as np
+from common import arguments
 
 from station.core.timing import median_ms
 from station.drivers.fake_camera import FakeMirrorBallCamera
@@ -38,9 +38,7 @@ def _opencv(merger, images, times, crf) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=30)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=30).parse_args().repeats
     camera = FakeMirrorBallCamera(width=360, height=360, bits=8)
     calibration = camera.factory_calibration()
     truth = camera.truth.radiance

@@ -13,12 +13,12 @@ each of ours and OpenCV's FALS, over the pixels both give.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
 import cv2
 import numpy as np
+from common import arguments
 
 from station.core.checkout import SHARED_DATA
 from station.core.frames import Intrinsics, SubjectFrame
@@ -26,8 +26,9 @@ from station.core.imageio import read_image
 from station.core.timing import median_ms
 from station.drivers.fake_subject import FakeSubject
 from station.kernels.normals import NormalsKernel
+from station.kernels.runtime import runtime
 from station.report.accuracy import angle_deg, subject_interior
-from station.subject.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NORMAL_METHODS, NormalsStage
+from station.subject.normals import ADAPTIVE_CURVATURE, NORMAL_METHODS, NormalsSettings, NormalsStage
 
 PERSON = SHARED_DATA / "person"
 OPENCV = {
@@ -56,9 +57,7 @@ def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=10)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=10).parse_args().repeats
     print(
         f"{'method':18s} {'clean °':>8s} {'noisy °':>8s} {'numpy ms':>9s} "
         f"{'OpenCL ms':>10s} {'kernel ms':>10s}"
@@ -66,7 +65,8 @@ def main() -> None:
     frames = {noise: FakeSubject(noise=noise, motion=False) for noise in (False, True)}
     read = {noise: (subject.read(), subject.truth) for noise, subject in frames.items()}
     for name in NORMAL_METHODS:
-        stage, kernel = NormalsStage(name), NormalsStage(name, backend="opencl")
+        stage = NormalsStage(NormalsSettings(name, backend="numpy"))
+        kernel = NormalsStage(NormalsSettings(name, backend="opencl"))
         errors = []
         for frame, truth in read.values():
             normals = kernel(frame)
@@ -77,9 +77,10 @@ def main() -> None:
         frame = read[True][0]
         depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
         call = NormalsKernel(
-            "eight" if name == "smoothed" else name, DEFAULT_EDGE_THRESHOLD, ADAPTIVE_CURVATURE
+            runtime(), kernel.stencil, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE
         )
-        call_ms = median_ms(lambda c=call, d=depth, k=frame.intrinsics: c(d, k), 5 * repeats)
+        k = frame.intrinsics
+        call_ms = median_ms(lambda c=call, d=depth, lens=(k.fx, k.fy, k.cx, k.cy): c(d, lens), 5 * repeats)
         print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:9.1f} {stage_ms:10.2f} {call_ms:10.2f}")
     for name, method in OPENCV.items():
         errors, times = [], []
@@ -101,7 +102,7 @@ def main() -> None:
             millimetres = read_image(path)[..., 0].astype(np.float64)
             depth = np.where(millimetres > 0, millimetres / 1000.0, np.nan)
             frame = SubjectFrame(depth, np.ones((480, 640, 3), np.float32), k, 0.0, 0, "person")
-            ours = NormalsStage(name)(frame)
+            ours = NormalsStage(NormalsSettings(name, backend="numpy"))(frame)
             theirs, _ = opencv_normals(frame, OPENCV["cv2 FALS"])
             both = ours.valid & np.all(np.isfinite(theirs), axis=-1)
             medians.append(np.median(angle_deg(ours.normals[both], theirs[both])))

@@ -17,13 +17,10 @@ Normals: the kernel call per stencil. Last, the programs' build times (one per o
 
 from __future__ import annotations
 
-import argparse
-import os
 import statistics
-import subprocess
-import sys
 
 import numpy as np
+from common import arguments, on_every_device
 
 from station.core.envmap import latlong_solid_angles
 from station.core.lightset import LightSet
@@ -31,24 +28,25 @@ from station.core.material import Material
 from station.core.timing import median_ms
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
-from station.kernels.device import ENV_VAR, list_devices, measure_fma_gflops
+from station.kernels.device import measure_fma_gflops
 from station.kernels.normals import KERNEL_METHODS, NormalsKernel
-from station.kernels.relight import RelightKernel
 from station.kernels.runtime import runtime
 from station.lighting.sampling import median_cut
 from station.lighting.sh9 import sh9_coefficients
 from station.lighting.specular import PhongPrefilter
 from station.report.accuracy import nrmse
-from station.subject.normals import ADAPTIVE_CURVATURE, DEFAULT_EDGE_THRESHOLD, NormalsStage
-from station.subject.relight import ORTHOGRAPHIC_VIEW, phong
+from station.subject.normals import ADAPTIVE_CURVATURE, NormalsSettings, NormalsStage
+from station.subject.phong import ORTHOGRAPHIC_VIEW, phong
+from station.subject.phong_opencl import OpenClPhong
 
 COUNTS = (16, 64, 144, 512)
 PATHS = {
-    "points": ("lights", "lights"),
-    "points+map": ("lights", "prefiltered"),
-    "SH9+map": ("sh9", "prefiltered"),
+    "lights": ("lights", "lights"),
+    "lights+map": ("lights", "prefiltered"),
+    "sh9+map": ("sh9", "prefiltered"),
 }
-FLOPS_PER_PAIR = {"points": 29, "points+map": 13, "SH9+map": 0}
+"""Rows by diffuse and specular path: both from the lights; lights and the prefiltered map; SH9 and the map."""
+FLOPS_PER_PAIR = {"lights": 29, "lights+map": 13, "sh9+map": 0}
 """FLOPs per pixel and light in the light loop (an FMA counts 2): N·L, the clamp, × k_d and
 three FMAs into the colour (13); point-light specular adds L·R_v, the clamp, x^20 by square
 and multiply (6), the back-face select and the FMA with k_s (16). The per-pixel work (the map
@@ -62,7 +60,7 @@ def measure(repeats: int) -> None:
     env = load_environment("sky", 180)
     solid = latlong_solid_angles(360, 180)
     frame = FakeSubject(motion=False).read()
-    normals = NormalsStage("four")(frame)
+    normals = NormalsStage(NormalsSettings("four", backend="numpy"))(frame)
     mask = normals.valid
     n = normals.normals[mask]
     points = normals.points_m[mask]
@@ -77,15 +75,13 @@ def measure(repeats: int) -> None:
     )
     print(f"{'path':12s}" + "".join(f"{c:>32d}" for c in COUNTS))
     for name, (diffuse, path) in PATHS.items():
-        kernel = RelightKernel(
-            material, diffuse=diffuse, specular=path, texture=True, map_height=specular.radiance.shape[0]
-        )
+        kernel = OpenClPhong(material, diffuse=diffuse, specular=path, map_height=specular.radiance.shape[0])
         cells = []
         for count in COUNTS:
             lights = LightSet(*median_cut(env, solid, count), sh9=sh9_coefficients(env, solid))
             kernel_ms: list[float] = []
 
-            def call(k: RelightKernel = kernel, s: LightSet = lights, times: list[float] = kernel_ms) -> None:
+            def call(k: OpenClPhong = kernel, s: LightSet = lights, times: list[float] = kernel_ms) -> None:
                 k(n, view, albedo, s, rotation, specular)
                 times.append(k.kernel_ms)
 
@@ -112,11 +108,14 @@ def measure(repeats: int) -> None:
         print(f"{name:12s}" + "".join(f"{c:>32s}" for c in cells))
     _orthographic_view(n, view, albedo, env, solid, material, repeats)
     depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
+    lens = (frame.intrinsics.fx, frame.intrinsics.fy, frame.intrinsics.cx, frame.intrinsics.cy)
     print("normals, 512²: kernel call ms / numpy ms")
     for method in KERNEL_METHODS:
-        call = NormalsKernel(method, DEFAULT_EDGE_THRESHOLD, ADAPTIVE_CURVATURE)
-        ms = median_ms(lambda c=call: c(depth, frame.intrinsics), repeats)
-        numpy_ms = median_ms(lambda m=method: NormalsStage(m)(frame), max(2, repeats // 10))
+        call = NormalsKernel(runtime(), method, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE)
+        ms = median_ms(lambda c=call: c(depth, lens), repeats)
+        numpy_ms = median_ms(
+            lambda m=method: NormalsStage(NormalsSettings(m, backend="numpy"))(frame), max(2, repeats // 10)
+        )
         print(f"  {method:10s} {ms:6.2f} / {numpy_ms:6.0f}")
     builds = runtime().build_ms
     for source in ("relight.cl", "normals.cl"):
@@ -140,27 +139,18 @@ def _orthographic_view(
     ortho_view = np.broadcast_to(ORTHOGRAPHIC_VIEW, view.shape)
     print("view model, points path, 144 lights: call ms / relative RMS against perspective float64")
     for per_pixel, v in ((True, view), (False, ortho_view)):
-        kernel = RelightKernel(
-            material, diffuse="lights", specular="lights", texture=True, per_pixel_view=per_pixel
-        )
+        kernel = OpenClPhong(material, diffuse="lights", specular="lights", per_pixel_view=per_pixel)
         ms = median_ms(lambda k=kernel, vv=v: k(n, vv, albedo, lights, np.eye(3)), repeats)
         error = nrmse(kernel(n, v, albedo, lights, np.eye(3)), truth)
         print(f"  {'perspective' if per_pixel else 'orthographic':12s} {ms:6.2f} / {error:.2e}")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--here", action="store_true", help="measure only the device this process selects")
-    args = parser.parse_args()
+    args = arguments(__doc__, repeats=20, per_device=True).parse_args()
     if args.here:
         measure(args.repeats)
-        return
-    for info in list_devices():
-        env = {**os.environ, ENV_VAR: info.device}
-        subprocess.run(
-            [sys.executable, __file__, "--here", "--repeats", str(args.repeats)], env=env, check=False
-        )
+    else:
+        on_every_device(__file__, ["--repeats", str(args.repeats)])
 
 
 if __name__ == "__main__":

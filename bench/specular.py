@@ -12,11 +12,11 @@ exact sum for the same 2000 vectors.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
 import numpy as np
+from common import arguments
 
 from station.core.envmap import latlong_solid_angles
 from station.lighting.sampling import variance_min
@@ -27,9 +27,7 @@ EXPONENTS = (1, 10, 50, 200, 1000)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=5).parse_args().repeats
     maps = evaluation_maps(180)
     solid = latlong_solid_angles(360, 180)
     reflections = unit_vectors(2000, seed=1)

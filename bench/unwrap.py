@@ -12,17 +12,17 @@ the angle between the true sun and the unwrapped one at that k.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
 import numpy as np
+from common import arguments
 
 from station.core.envmap import latlong_directions, sample_latlong
+from station.core.products import HdrImage
 from station.drivers.environments import SUN_DIRECTION
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import HdrImage
-from station.probe.unwrap import UnwrapStage
+from station.probe.unwrap import EnvmapSettings, UnwrapStage
 from station.report.accuracy import exact_irradiance, nrmse, sun_error_deg, unit_vectors
 
 DISTANCES = (3, 8, 20, 100)
@@ -30,9 +30,7 @@ SUPERSAMPLING = (1, 2, 3, 4)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=30)
-    repeats = parser.parse_args().repeats
+    repeats = arguments(__doc__, repeats=30).parse_args().repeats
     normals = unit_vectors(2000)
     sunless = FakeMirrorBallCamera(width=8, height=8, env_height=256, sun=0.0).truth.environment
     sky = sample_latlong(sunless, latlong_directions(360, 180))
@@ -51,7 +49,7 @@ def main() -> None:
         reference = exact_irradiance(true_env, normals)
         cells = []
         for k in SUPERSAMPLING:
-            stage = UnwrapStage(truth.ball, truth.intrinsics, 360, 180, supersample=k)
+            stage = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180, supersample=k))
             times = []
             for _ in range(repeats):
                 start = time.perf_counter()
@@ -60,7 +58,7 @@ def main() -> None:
             seen = np.where(env.valid[..., None], env.radiance, 0.0)
             error = nrmse(exact_irradiance(seen, normals), reference)
             cells.append(f"{100 * error:7.2f}% {statistics.median(times):6.2f}ms")
-        auto = UnwrapStage(truth.ball, truth.intrinsics, 360, 180)
+        auto = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180))
         sun = sun_error_deg(auto(hdr).radiance, sky, SUN_DIRECTION)
         print(f"{d_over_r:5d}" + "".join(f"{c:>18s}" for c in cells) + f"{f'k={auto.k}':>10s} {sun:7.3f}°")
 

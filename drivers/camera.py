@@ -11,27 +11,15 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from fractions import Fraction
 
 from station.core.calibration import Calibration
 from station.core.errors import CameraDisconnected, StaleFrameError, StationError
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame, check_exposures
 
-__all__ = ["Camera", "DepthSource", "DeviceCamera", "parse_seconds"]
+__all__ = ["Camera", "DepthSource", "DeviceCamera"]
 
 EXPOSURE_MATCH_REL = 1e-3
 """How close a frame's exposure must be to the applied one to count as taken with it."""
-
-
-def parse_seconds(text: str) -> float:
-    """An exposure time written as seconds (``0.004``) or a fraction (``1/250``)."""
-    try:
-        seconds = float(Fraction(text.strip()))
-    except (ValueError, ZeroDivisionError):
-        raise StationError(f"{text!r} is not an exposure time in seconds (like 0.004 or 1/250)") from None
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise StationError(f"exposure time {text!r} must be positive")
-    return seconds
 
 
 class Camera(ABC):

@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.envmap import direction_angles, latlong_directions, latlong_solid_angles, uv_directions
 from station.core.errors import StationError
 from station.core.imageio import read_image
 
@@ -48,8 +48,7 @@ ball in the lower corners of its image, as a card placed for white balance would
 
 
 def _in_grey_card(dirs: np.ndarray) -> np.ndarray:
-    azimuth = np.degrees(np.arctan2(dirs[..., 0], -dirs[..., 2]))
-    elevation = np.degrees(np.arcsin(np.clip(dirs[..., 1], -1.0, 1.0)))
+    azimuth, elevation = (np.degrees(angle) for angle in direction_angles(dirs))
     a0, a1, e0, e1 = GREY_CARD_DEG
     return (azimuth >= a0) & (azimuth <= a1) & (elevation >= e0) & (elevation <= e1)
 
@@ -69,7 +68,7 @@ def sky(height: int, sun: float = 1e4) -> np.ndarray:
     ground = np.array([0.18, 0.12, 0.08])
     # Ground darkens towards the nadir (shadow) and carries a gentle pattern: real
     # surroundings span many brightness levels, which calibration needs.
-    azimuth = np.arctan2(dirs[..., 0:1], -dirs[..., 2:3])
+    azimuth = direction_angles(dirs)[0][..., None]
     shade = np.exp(4.0 * np.clip(up, -1.0, 0.0)) * (1.0 + 0.3 * np.sin(5.0 * azimuth))
     env = np.where(up >= 0, haze + (zenith - haze) * np.sqrt(np.clip(up, 0.0, 1.0)), ground * shade)
     env = np.where(_in_grey_card(dirs)[..., None], GREY_CARD_RADIANCE, env)
@@ -90,8 +89,7 @@ def _disk_coverage(
     offsets = (np.arange(8) + 0.5) / 8.0 - 0.5
     for j, i in zip(*np.nonzero(near), strict=True):
         uu, vv = np.meshgrid((i + 0.5 + offsets) / width, (j + 0.5 + offsets) / height)
-        phi, theta = 2.0 * np.pi * (uu - 0.5), np.pi * (0.5 - vv)
-        sub = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), -np.cos(theta) * np.cos(phi)], -1)
+        sub = uv_directions(uu, vv)
         cover[j, i] = np.mean(sub @ centre >= np.cos(radius))
     return cover
 

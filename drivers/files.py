@@ -25,9 +25,9 @@ import numpy as np
 import OpenImageIO as oiio
 
 from station.core.errors import EndOfStream, StationError
-from station.core.frames import Bracket, Frame
+from station.core.frames import Bracket, Frame, parse_seconds
 from station.core.imageio import read_image
-from station.drivers.camera import Camera, parse_seconds
+from station.drivers.camera import Camera
 
 __all__ = ["FilesCamera", "read_raw", "read_times_file"]
 

@@ -19,7 +19,6 @@ failed recording leaves nothing behind.
 from __future__ import annotations
 
 import hashlib
-import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 
 from station.core.calibration import Calibration
 from station.core.errors import FixtureError, StationError
+from station.core.formats import load_versioned, save_versioned
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
 from station.core.imageio import read_image, write_image
 
@@ -85,8 +85,7 @@ class FixtureWriter:
         if exc_type is not None:
             shutil.rmtree(self.work, ignore_errors=True)
             return
-        manifest = {"format": FORMAT, "version": VERSION, "streams": self.streams, "files": self.files}
-        (self.work / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        save_versioned(self.work / MANIFEST, FORMAT, VERSION, {"streams": self.streams, "files": self.files}, indent=1)
         if self.path.exists() and self.overwrite:
             shutil.rmtree(self.path)
         self.work.rename(self.path)
@@ -159,16 +158,7 @@ class Fixture:
             raise FixtureError(f"fixture folder {self.path} does not exist")
         if not manifest_path.is_file():
             raise FixtureError(f"fixture {self.path} has no {MANIFEST}")
-        try:
-            manifest = json.loads(manifest_path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise FixtureError(f"fixture manifest {manifest_path} is truncated or not valid JSON") from None
-        if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-            raise FixtureError(f"{manifest_path} is not a station fixture manifest")
-        if manifest.get("version") != VERSION:
-            raise FixtureError(
-                f"{manifest_path} has version {manifest.get('version')!r}; this station reads {VERSION}"
-            )
+        manifest = load_versioned(manifest_path, FORMAT, VERSION, "fixture manifest", FixtureError)
         try:
             self.streams: dict[str, dict[str, Any]] = dict(manifest["streams"])
             self.files: dict[str, dict[str, Any]] = dict(manifest["files"])

@@ -13,15 +13,16 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 from station.core.errors import StationError
+from station.core.uri import Uri, keyword_arguments, parse_uri
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 from station.drivers.files import FilesCamera
 from station.drivers.fixture import Fixture
 from station.drivers.replay import ReplayCamera, ReplaySubject
-from station.drivers.uri import SourceUri, keyword_arguments, parse_uri
 from station.drivers.v4l2 import V4L2Camera, open_capture
 
 __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
@@ -29,8 +30,8 @@ __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "o
 _HIDDEN = ("response", "source_id")
 
 
-def _fake(expected: str, factory: Callable) -> Callable[[SourceUri], object]:
-    def open_fake(uri: SourceUri) -> object:
+def _fake(expected: str, factory: Callable) -> Callable[[Uri], object]:
+    def open_fake(uri: Uri) -> object:
         if uri.target != expected:
             raise StationError(f"{uri.text!r}: the fake here is fake://{expected}, not fake://{uri.target}")
         return factory(**keyword_arguments(uri, factory, hidden=_HIDDEN))
@@ -38,8 +39,8 @@ def _fake(expected: str, factory: Callable) -> Callable[[SourceUri], object]:
     return open_fake
 
 
-def _with_folder(factory: Callable) -> Callable[[SourceUri], object]:
-    def open_folder(uri: SourceUri) -> object:
+def _with_folder(factory: Callable) -> Callable[[Uri], object]:
+    def open_folder(uri: Uri) -> object:
         if not uri.target:
             raise StationError(f"{uri.text!r} names no folder")
         return factory(uri.target, **keyword_arguments(uri, factory))
@@ -47,14 +48,14 @@ def _with_folder(factory: Callable) -> Callable[[SourceUri], object]:
     return open_folder
 
 
-def _v4l2(uri: SourceUri) -> V4L2Camera:
+def _v4l2(uri: Uri) -> V4L2Camera:
     if not uri.target.startswith("/dev/"):
         raise StationError(f"{uri.text!r} names no device; use v4l2:///dev/videoN")
     hidden = ("capture_factory", "controls_factory")
     return V4L2Camera(uri.target, **keyword_arguments(uri, V4L2Camera, hidden=hidden))
 
 
-def _usb(uri: SourceUri) -> Camera:
+def _usb(uri: Uri) -> Camera:
     """A PTP still camera, or a UVC webcam no kernel driver owns (exposure over USB, frames
     through OpenCV's capture number ``index``)."""
     from station.drivers.ptp import PtpCamera
@@ -70,7 +71,7 @@ def _usb(uri: SourceUri) -> Camera:
         options = dict(uri.params)
         index = int(options.pop("index", "0"))
         control = UvcExposureControl(device)
-        rest = SourceUri(uri.text, uri.scheme, uri.target, options)
+        rest = replace(uri, params=options)
         return V4L2Camera(
             f"usb:{uri.target}",
             capture_factory=lambda _: UvcCapture(open_capture(index), control),
@@ -79,14 +80,14 @@ def _usb(uri: SourceUri) -> Camera:
     raise StationError(f"USB device {uri.target} is neither a UVC webcam nor a PTP still camera")
 
 
-CAMERA_SCHEMES: dict[str, Callable[[SourceUri], Camera]] = {
+CAMERA_SCHEMES: dict[str, Callable[[Uri], Camera]] = {
     "fake": _fake("mirrorball", FakeMirrorBallCamera),
     "replay": _with_folder(ReplayCamera),
     "files": _with_folder(FilesCamera),
     "v4l2": _v4l2,
     "usb": _usb,
 }
-SUBJECT_SCHEMES: dict[str, Callable[[SourceUri], DepthSource]] = {
+SUBJECT_SCHEMES: dict[str, Callable[[Uri], DepthSource]] = {
     "fake": _fake("subject", FakeSubject),
     "replay": _with_folder(ReplaySubject),
 }

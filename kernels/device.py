@@ -171,14 +171,19 @@ def choose_device(
     return best, f"fastest CPU platform, {gflops:.0f} GFLOP/s FMA"
 
 
-_selected: DeviceInfo | None = None
+_selected: dict[str | None, DeviceInfo] = {}
 
 
 def select_device(preference: str | None = None) -> DeviceInfo:
-    """The process-wide device, chosen on first call and announced once on stderr."""
-    global _selected
-    if _selected is None:
-        chosen, reason = choose_device(list_devices(), preference or os.environ.get(ENV_VAR))
+    """The device for ``preference`` (a piece of a platform or device name, ``:N`` for the N-th
+    match; None picks automatically), chosen once per process and announced on stderr.
+
+    ``STATION_CL_DEVICE``, when set, wins over ``preference``: it is the operator's override
+    of whatever a config file asks for.
+    """
+    wanted = os.environ.get(ENV_VAR) or preference or None
+    if wanted not in _selected:
+        chosen, reason = choose_device(list_devices(), wanted)
         print(f"OpenCL: {chosen.describe()} ({reason})", file=sys.stderr)
-        _selected = chosen
-    return _selected
+        _selected[wanted] = chosen
+    return _selected[wanted]

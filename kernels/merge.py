@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import pyopencl as cl
 
-from station.kernels.runtime import runtime
+from station.kernels.runtime import Runtime
 
 __all__ = ["MergeKernel"]
 
@@ -22,8 +22,8 @@ WORK_GROUP = 128
 class MergeKernel:
     """Table-lookup HDR merge for one code depth and saturation code."""
 
-    def __init__(self, bit_depth: int, saturation_code: int) -> None:
-        self.rt = runtime()
+    def __init__(self, rt: Runtime, bit_depth: int, saturation_code: int) -> None:
+        self.rt = rt
         self.bit_depth = bit_depth
         self.saturation_code = saturation_code
         self.code_dtype = np.uint8 if bit_depth <= 8 else np.uint16

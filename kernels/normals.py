@@ -11,8 +11,7 @@ import cv2
 import numpy as np
 import pyopencl as cl
 
-from station.core.frames import Intrinsics
-from station.kernels.runtime import runtime
+from station.kernels.runtime import Runtime
 
 __all__ = ["KERNEL_METHODS", "NormalsKernel"]
 
@@ -24,8 +23,8 @@ ROWS_PER_GROUP = 4
 class NormalsKernel:
     """Normals of depth (metres, NaN = none) by one stencil, on the selected OpenCL device."""
 
-    def __init__(self, method: str, edge_threshold: float, curvature: float) -> None:
-        self.rt = runtime()
+    def __init__(self, rt: Runtime, method: str, edge_threshold: float, curvature: float) -> None:
+        self.rt = rt
         self.method, self.edge_threshold, self.curvature = method, edge_threshold, curvature
         self._shape: tuple[int, int] | None = None
 
@@ -55,24 +54,27 @@ class NormalsKernel:
         self.global_size = (row // LANES, -(-height // ROWS_PER_GROUP) * ROWS_PER_GROUP)
         self._shape = shape
 
-    def __call__(self, depth_m: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-        """Unit normals (H, W, 3) float32, NaN where none, and the validity mask."""
+    def __call__(
+        self, depth_m: np.ndarray, lens: tuple[float, float, float, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Unit normals (H, W, 3) float32, NaN where none, and the validity mask, for z-depth seen
+        through a pinhole ``lens`` (fx, fy, cx, cy in pixels)."""
         if self._shape != depth_m.shape:
             self._allocate(depth_m.shape)
         height, width = depth_m.shape
         self.interior[...] = depth_m
         q = self.rt.queue
         cl.enqueue_copy(q, self.depth_buf, self.padded)
-        k = intrinsics
+        fx, fy, cx, cy = lens
         self.kernel(
             q,
             self.global_size,
             None,
             self.depth_buf,
-            np.float32(k.fx),
-            np.float32(k.fy),
-            np.float32(k.cx),
-            np.float32(k.cy),
+            np.float32(fx),
+            np.float32(fy),
+            np.float32(cx),
+            np.float32(cy),
             np.int32(width),
             np.int32(height),
             self.planes_buf,

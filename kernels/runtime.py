@@ -1,5 +1,5 @@
-"""One OpenCL context per process, on the device :mod:`station.kernels.device` picks, a queue per
-thread, and a program cache.
+"""One OpenCL context per device, on the device :mod:`station.kernels.device` picks for a
+preference, a queue per thread, and a program cache.
 
 The live loop lights and shades in separate threads; each thread's kernels go to its own
 in-order queue, so one thread's ``finish`` never waits for the other's work.
@@ -54,14 +54,15 @@ class Runtime:
             return self._programs[key]
 
 
-_runtime: Runtime | None = None
-_runtime_lock = threading.Lock()
+_runtimes: dict[DeviceInfo, Runtime] = {}
+_runtimes_lock = threading.Lock()
 
 
-def runtime() -> Runtime:
-    """The process-wide runtime on the selected device (announced once on stderr)."""
-    global _runtime
-    with _runtime_lock:
-        if _runtime is None:
-            _runtime = Runtime(select_device())
-        return _runtime
+def runtime(device: str | None = None) -> Runtime:
+    """The process-wide runtime on the device that ``device`` names (see
+    :func:`station.kernels.device.select_device`; None: the automatic choice)."""
+    with _runtimes_lock:
+        info = select_device(device)
+        if info not in _runtimes:
+            _runtimes[info] = Runtime(info)
+        return _runtimes[info]

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-SHARED_DATA = ROOT.parent / "shared" / "data"
-DEMO_FIXTURE = ROOT / "fixtures" / "demo"
+from station.core.checkout import CHECKOUT, SHARED_DATA
+
+ROOT = CHECKOUT
 
 SMALL_CAMERA = "fake://mirrorball?width=96&height=96&env_height=64&supersample=1"
 SMALL_SUBJECT = "fake://subject?width=96&height=96"

@@ -16,7 +16,6 @@ produced ``code``, per channel; radiance follows by dividing by exposure time an
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -24,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from station.core.errors import StationError
+from station.core.formats import load_versioned, save_versioned
 from station.core.frames import Intrinsics
-from station.core.imageio import atomic_path
 from station.core.mirrorball import BallGeometry
 
 __all__ = [
@@ -128,8 +127,6 @@ class Calibration:
 
     def save(self, path: str | Path) -> None:
         data = {
-            "format": FORMAT,
-            "version": VERSION,
             "source": self.source,
             "method": self.method,
             "camera_id": self.camera_id,
@@ -141,22 +138,11 @@ class Calibration:
             "ball": None if self.ball is None else self.ball.to_dict(),
             "intrinsics": None if self.intrinsics is None else self.intrinsics.to_dict(),
         }
-        with atomic_path(path) as tmp:
-            tmp.write_text(json.dumps(data))
+        save_versioned(path, FORMAT, VERSION, data)
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
-        path = Path(path)
-        if not path.is_file():
-            raise StationError(f"calibration file {path} does not exist")
-        try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise StationError(f"calibration file {path} is not valid JSON") from None
-        if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise StationError(f"{path} is not a station calibration file")
-        if data.get("version") != VERSION:
-            raise StationError(f"{path} has version {data.get('version')!r}; this station reads {VERSION}")
+        data = load_versioned(path, FORMAT, VERSION, "calibration file")
         try:
             response = InverseResponse(
                 int(data["response"]["bit_depth"]), np.asarray(data["response"]["inverse"], dtype=np.float64)

@@ -18,24 +18,44 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "direction",
+    "direction_angles",
     "directions_to_latlong",
     "latlong_directions",
+    "latlong_elevations",
     "latlong_solid_angles",
     "sample_latlong",
+    "uv_directions",
 ]
+
+
+def direction(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Unit directions (…, 3) of azimuths φ and elevations θ (radians, broadcast together)."""
+    ct = np.cos(theta)
+    return np.stack(np.broadcast_arrays(ct * np.sin(phi), np.sin(theta), -ct * np.cos(phi)), axis=-1)
+
+
+def direction_angles(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth φ in (−π, π] and elevation θ in [−π/2, π/2] of unit directions (…, 3)."""
+    d = np.asarray(directions, dtype=np.float64)
+    return np.arctan2(d[..., 0], -d[..., 2]), np.arcsin(np.clip(d[..., 1], -1.0, 1.0))
+
+
+def uv_directions(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unit directions (…, 3) at map coordinates u, v in [0, 1] (texel centre i at (i + 0.5) / width)."""
+    return direction(2.0 * np.pi * (u - 0.5), np.pi * (0.5 - v))
+
+
+def latlong_elevations(height: int) -> np.ndarray:
+    """Elevation θ of each texel row's centre, (height,), float64, +π/2 at the top."""
+    return np.pi * (0.5 - (np.arange(height) + 0.5) / height)
 
 
 def latlong_directions(width: int, height: int) -> np.ndarray:
     """Unit world directions of every texel centre, shape (height, width, 3), float64."""
     u = (np.arange(width) + 0.5) / width
     v = (np.arange(height) + 0.5) / height
-    phi = 2.0 * np.pi * (u - 0.5)
-    theta = np.pi * (0.5 - v)
-    ct = np.cos(theta)[:, None]
-    return np.stack(
-        np.broadcast_arrays(ct * np.sin(phi)[None, :], np.sin(theta)[:, None], -ct * np.cos(phi)[None, :]),
-        axis=-1,
-    )
+    return uv_directions(u[None, :], v[:, None])
 
 
 def directions_to_latlong(directions: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -43,9 +63,7 @@ def directions_to_latlong(directions: np.ndarray, width: int, height: int) -> np
 
     Texel centre (i, j) comes out as (i, j); x wraps in [−0.5, width − 0.5).
     """
-    d = np.asarray(directions, dtype=np.float64)
-    phi = np.arctan2(d[..., 0], -d[..., 2])
-    theta = np.arcsin(np.clip(d[..., 1], -1.0, 1.0))
+    phi, theta = direction_angles(directions)
     x = (phi / (2.0 * np.pi) + 0.5) * width - 0.5
     y = (0.5 - theta / np.pi) * height - 0.5
     return np.stack([x, y], axis=-1)

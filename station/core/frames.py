@@ -11,12 +11,13 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
 from station.core.errors import StationError
 
-__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame", "check_exposures"]
+__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame", "check_exposures", "parse_seconds"]
 
 
 def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
@@ -30,6 +31,17 @@ def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
             raise StationError(f"exposure time {value!r} s must be positive and finite")
         out.append(seconds)
     return tuple(out)
+
+
+def parse_seconds(text: str) -> float:
+    """An exposure time written as seconds (``0.004``) or a fraction (``1/250``)."""
+    try:
+        seconds = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise StationError(f"{text!r} is not an exposure time in seconds (like 0.004 or 1/250)") from None
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise StationError(f"exposure time {text!r} must be positive")
+    return seconds
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,13 @@ region's solid angle. Irradiance from a light set is E(n) = Σ power · max(0, n
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from station.core.errors import StationError
-from station.core.imageio import atomic_path
+from station.core.formats import load_versioned, save_versioned
 
 __all__ = ["FORMAT", "VERSION", "LightSet", "irradiance"]
 
@@ -47,8 +46,6 @@ class LightSet:
 
     def save(self, path: str | Path) -> None:
         data = {
-            "format": FORMAT,
-            "version": VERSION,
             "directions": self.directions.tolist(),
             "power_rgb": self.power_rgb.tolist(),
             "solid_angle_sr": self.solid_angle_sr.tolist(),
@@ -57,16 +54,12 @@ class LightSet:
         }
         if self.sh9 is not None:
             data["sh9"] = self.sh9.tolist()
-        with atomic_path(path) as tmp:
-            tmp.write_text(json.dumps(data))
+        save_versioned(path, FORMAT, VERSION, data)
 
     @classmethod
     def load(cls, path: str | Path) -> LightSet:
-        path = Path(path)
+        data = load_versioned(path, FORMAT, VERSION, "light set")
         try:
-            data = json.loads(path.read_text())
-            if data.get("format") != FORMAT or data.get("version") != VERSION:
-                raise StationError(f"{path} is not a version-{VERSION} station light set")
             sh9 = np.asarray(data["sh9"], float) if "sh9" in data else None
             if sh9 is not None and sh9.shape != (9, 3):
                 raise ValueError("sh9")
@@ -78,9 +71,7 @@ class LightSet:
                 sampled=int(data.get("sampled", 0)),
                 sh9=sh9,
             )
-        except FileNotFoundError:
-            raise StationError(f"light set {path} does not exist") from None
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+        except (KeyError, TypeError, ValueError, AttributeError):
             raise StationError(f"light set {path} is not valid") from None
 
 

@@ -30,19 +30,12 @@ import numpy as np
 from station.core.calibration import InverseResponse, NoiseModel, saturation_code
 from station.core.errors import StationError
 from station.core.frames import Bracket
+from station.core.products import HdrImage
+from station.core.registry import BACKENDS, Method, Registry, check_choice
+from station.kernels.merge import MergeKernel
+from station.kernels.runtime import runtime
 
-__all__ = ["WEIGHTINGS", "HdrImage", "MergeStage", "merge_reference", "merge_tables"]
-
-
-@dataclass(frozen=True)
-class HdrImage:
-    """Linear radiance and its variance (H, W, 3) float32, and per-channel flags of unmeasured values."""
-
-    radiance: np.ndarray
-    saturated: np.ndarray
-    dark: np.ndarray
-    sequence: int
-    variance: np.ndarray | None = None
+__all__ = ["WEIGHTINGS", "MergeSettings", "MergeStage", "merge_reference", "merge_tables"]
 
 
 def _noise_weights(codes: np.ndarray, variance: np.ndarray, max_code: int) -> np.ndarray:
@@ -54,10 +47,33 @@ def _hat_weights(codes: np.ndarray, variance: np.ndarray, max_code: int) -> np.n
     return np.repeat(np.minimum(z, 1.0 - z)[:, None], 3, axis=1) + 1e-6
 
 
-WEIGHTINGS: dict[str, Callable[[np.ndarray, np.ndarray, int], np.ndarray]] = {
-    "noise": _noise_weights,
-    "hat": _hat_weights,
-}
+WEIGHTINGS: Registry[Callable[[np.ndarray, np.ndarray, int], np.ndarray]] = Registry(
+    "merge weighting",
+    Method(
+        "noise",
+        _noise_weights,
+        "inverse variance: M. Granados et al. (2010), Optimal HDR reconstruction with linear digital cameras",
+    ),
+    Method(
+        "hat",
+        _hat_weights,
+        "P. Debevec and J. Malik (1997), Recovering High Dynamic Range Radiance Maps from Photographs",
+    ),
+)
+
+
+@dataclass(frozen=True)
+class MergeSettings:
+    """``[merge]``: how a bracket becomes radiance."""
+
+    weighting: str = "noise"
+    """One of :data:`WEIGHTINGS`."""
+    backend: str = "opencl"
+    """One of :data:`~station.core.registry.BACKENDS`."""
+
+    def __post_init__(self) -> None:
+        WEIGHTINGS.check(self.weighting)
+        check_choice("merge backend", self.backend, BACKENDS)
 
 
 def merge_tables(
@@ -70,7 +86,7 @@ def merge_tables(
     x = response.table
     estimate = x / scale
     variance = noise.exposure_variance(response) / scale**2
-    weights = WEIGHTINGS[weighting](codes, variance, max_code)
+    weights = WEIGHTINGS.call(weighting, codes, variance, max_code)
     weights[0] = 0.0
     weights[saturation_code(response.bit_depth) :] = 0.0
     return weights * estimate, weights, weights**2 * variance
@@ -118,21 +134,16 @@ class MergeStage:
         self,
         response: InverseResponse,
         noise: NoiseModel | None = None,
-        weighting: str = "noise",
-        backend: str = "opencl",
+        settings: MergeSettings | None = None,
+        *,
+        device: str | None = None,
     ) -> None:
-        if weighting not in WEIGHTINGS:
-            raise StationError(
-                f"unknown merge weighting {weighting!r}; choose one of {', '.join(WEIGHTINGS)}"
-            )
-        if backend not in ("opencl", "numpy"):
-            raise StationError(f"unknown merge backend {backend!r}; choose opencl or numpy")
         self.response = response
         self.noise = noise or NoiseModel()
-        self.weighting = weighting
-        self.backend = backend
+        self.settings = settings or MergeSettings()
+        self.device = device
         self._tables: dict[tuple[float, ...], np.ndarray] = {}
-        self._kernel = None
+        self._kernel: MergeKernel | None = None
 
     def _check(self, bracket: Bracket) -> None:
         if bracket.bit_depth != self.response.bit_depth:
@@ -155,7 +166,7 @@ class MergeStage:
                 self._tables.clear()
             per_frame = [
                 np.stack(
-                    merge_tables(self.response, self.noise, self.weighting, f.exposure_s, f.gain), axis=-1
+                    merge_tables(self.response, self.noise, self.settings.weighting, f.exposure_s, f.gain), axis=-1
                 )
                 for f in bracket.frames
             ]
@@ -164,8 +175,9 @@ class MergeStage:
 
     def __call__(self, bracket: Bracket) -> HdrImage:
         self._check(bracket)
-        if self.backend == "numpy":
-            hdr = merge_reference(bracket, self.response, self.noise, self.weighting)
+        if self.settings.backend == "numpy":
+            hdr = merge_reference(bracket, self.response, self.noise, self.settings.weighting)
+            assert hdr.variance is not None  # the reference always gives it
             return HdrImage(
                 hdr.radiance.astype(np.float32),
                 hdr.saturated,
@@ -174,9 +186,9 @@ class MergeStage:
                 hdr.variance.astype(np.float32),
             )
         if self._kernel is None:
-            from station.kernels.merge import MergeKernel
-
-            self._kernel = MergeKernel(self.response.bit_depth, saturation_code(self.response.bit_depth))
+            self._kernel = MergeKernel(
+                runtime(self.device), self.response.bit_depth, saturation_code(self.response.bit_depth)
+            )
         radiance, variance, flags = self._kernel(
             [f.pixels for f in bracket.frames],
             self.tables(bracket),

@@ -21,25 +21,30 @@ from dataclasses import replace
 
 import numpy as np
 
+from station.core.colour import LUMINANCE
 from station.core.errors import StationError
 from station.core.lightset import LightSet
 from station.core.material import Material
-from station.lighting.sampling import LUMINANCE
 
-__all__ = ["CULL_THRESHOLD", "cull_lights"]
+__all__ = ["CULL_THRESHOLD", "check_cull_threshold", "cull_lights"]
 
 CULL_THRESHOLD = 0.003
 """On the sky with a sun 1e5× (128 lat-long lights, matte) this kept 77 lights at 0.39%
 irradiance nRMSE (0.22% with all 128); 1% kept 48 at 2.5% (bench/lights.py)."""
 
 
+def check_cull_threshold(threshold: float) -> float:
+    """``threshold`` when it lies in [0, 1), else the one-sentence error."""
+    if not (np.isfinite(threshold) and 0 <= threshold < 1):
+        raise StationError(f"cull threshold {threshold} must lie in [0, 1)")
+    return threshold
+
+
 def cull_lights(
     lights: LightSet, material: Material, threshold: float = CULL_THRESHOLD, *, point_specular: bool = False
 ) -> LightSet:
     """The lights whose largest possible contribution reaches ``threshold`` of the mean total."""
-    if not (np.isfinite(threshold) and 0 <= threshold < 1):
-        raise StationError(f"cull threshold {threshold} must lie in [0, 1)")
-    if threshold == 0 or lights.count == 0:
+    if check_cull_threshold(threshold) == 0 or lights.count == 0:
         return lights
     luminous = lights.power_rgb @ LUMINANCE
     specular = material.ks if point_specular else 0.0

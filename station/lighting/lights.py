@@ -3,62 +3,71 @@
 Every sampler conserves energy: the lights' total power (:class:`station.core.lightset.LightSet`)
 equals the map's integral, summed in float64.
 
-Samplers (``SAMPLERS``, implemented in :mod:`station.lighting.sampling`): ``latlong`` (the
-paper's method b), ``rings`` (its method c), ``median-cut`` and ``variance-min``.
+Samplers (:data:`station.lighting.sampling.SAMPLERS`): ``latlong`` (the paper's method b),
+``rings`` (its method c), ``median-cut`` and ``variance-min``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from station.core.errors import StationError
 from station.core.lightset import LightSet
 from station.core.material import Material
-from station.lighting.culling import CULL_THRESHOLD, cull_lights
-from station.lighting.sampling import Workspace, latlong_grid, median_cut, rings, variance_min
+from station.core.products import EnvironmentMap
+from station.lighting.culling import CULL_THRESHOLD, check_cull_threshold, cull_lights
+from station.lighting.sampling import SAMPLERS, Workspace
 from station.lighting.sh9 import sh9_coefficients
-from station.probe.unwrap import EnvironmentMap
 
-__all__ = ["SAMPLERS", "LightsStage"]
+__all__ = ["LightsSettings", "LightsStage"]
 
-SAMPLERS: dict[str, Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
-    "latlong": latlong_grid,
-    "rings": rings,
-    "median-cut": median_cut,
-    "variance-min": variance_min,
-}
-"""Light samplers by name (see :mod:`station.lighting.sampling`); the CLI, report and tests read these keys."""
+MAX_LIGHTS = 100_000
+
+
+@dataclass(frozen=True)
+class LightsSettings:
+    """``[lights]``: how the map becomes lights, and when a new probe keeps the old ones."""
+
+    method: str = "median-cut"
+    """One of :data:`~station.lighting.sampling.SAMPLERS`: 128 median-cut lights gave 0.35%
+    irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (bench/lights.py)."""
+    count: int = 128
+    cull_threshold: float = CULL_THRESHOLD
+    """A light whose largest contribution is under this share of the mean total folds into the ambient term."""
+    reuse_threshold: float = 0.03
+    """A probe that changed less than this (:func:`station.loop.pipeline.probe_change`) keeps its lights."""
+
+    def __post_init__(self) -> None:
+        SAMPLERS.check(self.method)
+        if not 1 <= self.count <= MAX_LIGHTS:
+            raise StationError(f"light count {self.count} must be between 1 and {MAX_LIGHTS}")
+        check_cull_threshold(self.cull_threshold)
+        if not (np.isfinite(self.reuse_threshold) and self.reuse_threshold >= 0):
+            raise StationError(f"reuse threshold {self.reuse_threshold} must be finite and not negative")
 
 
 class LightsStage:
-    """EnvironmentMap → :class:`LightSet` with one of :data:`SAMPLERS`, optionally with the
-    map's SH9 coefficients and culled for a material (:func:`station.lighting.culling.cull_lights`)."""
+    """EnvironmentMap → :class:`LightSet` by the settings' sampler, optionally with the map's
+    SH9 coefficients (``sh9``) and culled for a material (:func:`station.lighting.culling.cull_lights`;
+    ``point_specular`` when the lights also carry the specular term)."""
 
     name = "lights"
 
     def __init__(
         self,
-        method: str = "latlong",
-        count: int = 144,
+        settings: LightsSettings | None = None,
+        material: Material | None = None,
         *,
         sh9: bool = False,
-        material: Material | None = None,
-        cull_threshold: float = CULL_THRESHOLD,
         point_specular: bool = False,
     ) -> None:
-        if method not in SAMPLERS:
-            raise StationError(f"unknown light sampler {method!r}; choose one of {', '.join(SAMPLERS)}")
-        if not 1 <= count <= 100_000:
-            raise StationError(f"light count {count} must be between 1 and 100000")
-        self.sampler = SAMPLERS[method]
-        self.workspace: Workspace | None = None
-        self.count = count
-        self.sh9 = sh9
+        self.settings = settings or LightsSettings()
         self.material = material
-        self.cull_threshold = cull_threshold
+        self.sh9 = sh9
         self.point_specular = point_specular
+        self.workspace: Workspace | None = None
 
     def __call__(self, env: EnvironmentMap) -> LightSet:
         if not np.all(np.isfinite(env.radiance)):
@@ -66,14 +75,12 @@ class LightsStage:
         height, width = env.solid_angle_sr.shape
         if self.workspace is None or self.workspace.shape != (height, width):
             self.workspace = Workspace(width, height)
-        if self.sampler in (median_cut, variance_min):
-            directions, power, solid = self.sampler(
-                env.radiance, env.solid_angle_sr, self.count, self.workspace
-            )
-        else:
-            directions, power, solid = self.sampler(env.radiance, env.solid_angle_sr, self.count)
+        s = self.settings
+        directions, power, solid = SAMPLERS.call(
+            s.method, env.radiance, env.solid_angle_sr, s.count, workspace=self.workspace
+        )
         sh9 = sh9_coefficients(env.radiance, env.solid_angle_sr) if self.sh9 else None
         lights = LightSet(directions, power, solid, sequence=env.sequence, sh9=sh9)
         if self.material is None:
             return lights
-        return cull_lights(lights, self.material, self.cull_threshold, point_specular=self.point_specular)
+        return cull_lights(lights, self.material, s.cull_threshold, point_specular=self.point_specular)

@@ -24,15 +24,17 @@ from __future__ import annotations
 
 import functools
 import heapq
+from collections.abc import Callable
 
 import cv2
 import numpy as np
 
-from station.core.envmap import latlong_directions
+from station.core.colour import LUMINANCE
+from station.core.envmap import direction, latlong_directions, latlong_elevations
+from station.core.registry import Method, Registry
 
-__all__ = ["LUMINANCE", "Workspace", "latlong_grid", "median_cut", "rings", "variance_min"]
+__all__ = ["SAMPLERS", "Workspace", "latlong_grid", "median_cut", "rings", "variance_min"]
 
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
@@ -142,7 +144,7 @@ class _Tables:
         self.lum = cv2.integral(w.lum, w.lum_sat, sdepth=cv2.CV_64F)
         self.power = cv2.integral(w.power, w.power_sat, sdepth=cv2.CV_64F)
         self.weighted = cv2.integral(w.weighted, w.weighted_sat, sdepth=cv2.CV_64F)
-        self.cos_lat = np.cos(np.pi * (0.5 - (np.arange(height) + 0.5) / height))
+        self.cos_lat = np.cos(latlong_elevations(height))
         self.shape = (height, width)
         if moments:
             lum = w.lum.astype(np.float64)
@@ -182,7 +184,7 @@ class _Tables:
         # A black box points at its centre.
         theta = 0.5 * (top + bottom)
         phi = np.pi * ((c0 + c1) / width - 1.0)
-        centre = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), -np.cos(theta) * np.cos(phi)], axis=1)
+        centre = direction(phi, theta)
         norm = np.linalg.norm(weighted, axis=1, keepdims=True)
         directions = np.where(norm > 1e-300, weighted / np.maximum(norm, 1e-300), centre)
         return directions, power, solid
@@ -304,3 +306,22 @@ def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
         if cost[k] < best[0]:
             best = (cost[k], ((r0, r1, c0, c0 + 1 + k), (r0, r1, c0 + 1 + k, c1)))
     return best[1]
+
+
+SAMPLERS: Registry[Callable[..., Regions]] = Registry(
+    "light sampler",
+    Method("latlong", latlong_grid, "the paper's method (b): a latitude–longitude grid"),
+    Method("rings", rings, "the paper's method (c): concentric rings on the ball's image"),
+    Method(
+        "median-cut",
+        median_cut,
+        "P. Debevec (2005), A Median Cut Algorithm for Light Probe Sampling",
+    ),
+    Method(
+        "variance-min",
+        variance_min,
+        "K. Viriyothai and P. Debevec (2009), Variance Minimization Light Probe Sampling",
+    ),
+)
+"""Light samplers by name; the CLI, the settings, the report and the tests read these keys.
+Each takes (radiance, solid angles, count) and, the cut samplers, a :class:`Workspace`."""

@@ -24,31 +24,17 @@ a texel of the map, S_n is the mirror reflection L(r).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from station.core.envmap import latlong_solid_angles, sample_latlong
+from station.core.envmap import latlong_elevations, latlong_solid_angles
 from station.core.errors import StationError
+from station.core.products import SpecularMap
 
-__all__ = ["PhongPrefilter", "SpecularMap"]
+__all__ = ["PhongPrefilter"]
 
 TEXELS_PER_LOBE = 8.0
 """Output texels across one lobe width √(2/n): bilinear lookup stays well under 1% there."""
 MIN_HEIGHT = 32
-
-
-@dataclass(frozen=True)
-class SpecularMap:
-    """S_n as a lat-long radiance map (h, 2h, 3), float32, for one exponent."""
-
-    radiance: np.ndarray
-    shininess: float
-    sequence: int = 0
-
-    def lobe_integral(self, reflections: np.ndarray) -> np.ndarray:
-        """∫ L(ω) max(0, ω·r)^n dΩ at unit reflection vectors (…, 3): eq. 4's specular sum."""
-        return sample_latlong(self.radiance, reflections) * (2.0 * np.pi / (self.shininess + 1.0))
 
 
 class PhongPrefilter:
@@ -103,7 +89,7 @@ def _lobe_spectrum(shininess: float, out_height: int, in_height: int) -> np.ndar
     in_width = 2 * in_height
 
     def elevations(height: int) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.pi * (0.5 - (np.arange(height) + 0.5) / height)
+        theta = latlong_elevations(height)
         return np.cos(theta), np.sin(theta)
 
     (cos_o, sin_o), (cos_i, sin_i) = elevations(out_height), elevations(in_height)

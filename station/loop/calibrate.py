@@ -27,7 +27,7 @@ from station.core.mirrorball import BallGeometry
 from station.core.progress import Progress
 from station.drivers.camera import Camera
 from station.hdr.merge import merge_reference
-from station.hdr.response import ResponseFit, cross_exposure_consistency, recover_response
+from station.hdr.response import DEFAULT_METHOD, ResponseFit, cross_exposure_consistency, recover_response
 from station.probe.ballfit import find_ball
 
 __all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
@@ -131,7 +131,7 @@ def calibrate(
     camera: Camera,
     out: str | Path,
     *,
-    method: str = "debevec",
+    method: str = DEFAULT_METHOD,
     grey: tuple[int, int, int, int] | None = None,
     exposures_s: Sequence[float] | None = None,
     lens: tuple[float, float, float, float] | None = None,

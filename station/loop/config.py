@@ -1,63 +1,30 @@
-"""Options from a TOML file (``--config``), checked against one schema before anything runs.
+"""Options from a TOML file (``--config``), checked against the settings before anything runs.
 
-Sections and keys (every key optional)::
-
-    [run]      camera, subject (URIs), wall (list of wall URIs), frames, calib (path),
-               exposures_s (list of seconds), lighting_interval_s
-    [envmap]   width, height, supersample (taps per texel side; 1 is fastest)
-    [lights]   method, count, cull_threshold, diffuse (lights|sh9),
-               specular (prefiltered|lights), reuse_threshold
-    [normals]  method (four|eight|adaptive|smoothed), edge_threshold, backend (opencl|numpy)
-    [material] ka, kd, ks, shininess, attenuation_k
-    [relight]  backend (opencl|numpy), view (perspective|orthographic)
-    [kernels]  device (as STATION_CL_DEVICE, which wins when both are set)
-
-Command-line options override the file.
+Each ``[section]`` is one field of :class:`~station.loop.settings.Settings` and each key one
+field of that section's dataclass, typed by its annotation, so the file's schema is the
+settings' own and cannot drift from it. Every key is optional; command-line options
+override the file. :func:`describe` lists the sections and keys with their defaults.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
+import types
+import typing
 from pathlib import Path
 from typing import Any
 
 from station.core.errors import StationError
-from station.core.material import Material
-from station.loop.pipeline import PipelineSettings
+from station.loop.settings import Settings
 
-__all__ = ["SCHEMA", "load_config", "pipeline_settings"]
-
-SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
-    "run": {
-        "camera": str,
-        "subject": str,
-        "wall": list,
-        "frames": int,
-        "calib": str,
-        "exposures_s": list,
-        "lighting_interval_s": (int, float),
-    },
-    "envmap": {"width": int, "height": int, "supersample": int},
-    "lights": {
-        "method": str,
-        "count": int,
-        "cull_threshold": (int, float),
-        "diffuse": str,
-        "specular": str,
-        "reuse_threshold": (int, float),
-    },
-    "normals": {"method": str, "edge_threshold": (int, float), "backend": str},
-    "material": {name: (int, float) for name in ("ka", "kd", "ks", "shininess", "attenuation_k")},
-    "relight": {"backend": str, "view": str},
-    "kernels": {"device": str},
-}
+__all__ = ["describe", "load_config", "settings_from"]
 
 
-def load_config(path: str | Path | None) -> dict[str, dict[str, Any]]:
-    """The validated config as ``{section: {key: value}}``; empty sections when ``path`` is None."""
-    config: dict[str, dict[str, Any]] = {section: {} for section in SCHEMA}
+def load_config(path: str | Path | None) -> Settings:
+    """The settings of a config file; every default when ``path`` is None."""
     if path is None:
-        return config
+        return Settings()
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -65,42 +32,63 @@ def load_config(path: str | Path | None) -> dict[str, dict[str, Any]]:
         raise StationError(f"config file {path} does not exist") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise StationError(f"config file {path} is not valid TOML ({exc})") from None
-    for section, values in data.items():
-        if section not in SCHEMA:
-            raise StationError(f"config file {path}: unknown section [{section}]; known: {', '.join(SCHEMA)}")
-        if not isinstance(values, dict):
-            raise StationError(f"config file {path}: {section} must be a [section] table")
-        for key, value in values.items():
-            expected = SCHEMA[section].get(key)
-            if expected is None:
-                known = ", ".join(SCHEMA[section])
-                raise StationError(f"config file {path}: [{section}] has no key {key!r}; known: {known}")
-            if isinstance(value, bool) or not isinstance(value, expected):
-                kinds = expected if isinstance(expected, tuple) else (expected,)
-                wanted = " or ".join(k.__name__ for k in kinds)
-                raise StationError(f"config file {path}: [{section}] {key} = {value!r} should be {wanted}")
-            config[section][key] = value
-    return config
+    try:
+        return settings_from(data)
+    except StationError as error:
+        raise StationError(f"config file {path}: {error}") from None
 
 
-def pipeline_settings(config: dict[str, dict[str, Any]]) -> PipelineSettings:
-    """Stage settings from a loaded config, defaults where it is silent."""
-    defaults = PipelineSettings()
-    env, lights, normals = config["envmap"], config["lights"], config["normals"]
-    return PipelineSettings(
-        env_width=env.get("width", defaults.env_width),
-        env_height=env.get("height", defaults.env_height),
-        env_supersample=env.get("supersample", defaults.env_supersample),
-        light_method=lights.get("method", defaults.light_method),
-        light_count=lights.get("count", defaults.light_count),
-        cull_threshold=float(lights.get("cull_threshold", defaults.cull_threshold)),
-        diffuse=lights.get("diffuse", defaults.diffuse),
-        specular=lights.get("specular", defaults.specular),
-        reuse_threshold=float(lights.get("reuse_threshold", defaults.reuse_threshold)),
-        normal_method=normals.get("method", defaults.normal_method),
-        edge_threshold=float(normals.get("edge_threshold", defaults.edge_threshold)),
-        normal_backend=normals.get("backend", defaults.normal_backend),
-        relight_backend=config["relight"].get("backend", defaults.relight_backend),
-        view=config["relight"].get("view", defaults.view),
-        material=Material(**{k: float(v) for k, v in config["material"].items()}),
-    )
+def settings_from(data: dict[str, Any]) -> Settings:
+    """Settings from ``{section: {key: value}}``, each value checked against its field's type."""
+    sections = _hints(Settings)
+    values = {}
+    for section, table in data.items():
+        if section not in sections:
+            raise StationError(f"unknown section [{section}]; known: {', '.join(sections)}")
+        if not isinstance(table, dict):
+            raise StationError(f"{section} must be a [section] table")
+        values[section] = _bind(section, sections[section], table)
+    return Settings(**values)
+
+
+def describe() -> str:
+    """Every section and key with its default, for ``--help``."""
+    lines = []
+    for section, kind in _hints(Settings).items():
+        defaults = kind()
+        keys = ", ".join(f"{f.name} = {getattr(defaults, f.name)!r}" for f in dataclasses.fields(kind))
+        lines.append(f"[{section}] {keys}")
+    return "\n".join(lines)
+
+
+def _bind(section: str, kind: type, table: dict[str, Any]) -> Any:
+    fields = _hints(kind)
+    values = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise StationError(f"[{section}] has no key {key!r}; known: {', '.join(fields)}")
+        values[key] = _convert(f"[{section}] {key} = {value!r}", value, fields[key])
+    return kind(**values)
+
+
+def _convert(where: str, value: Any, annotation: Any) -> Any:
+    """``value`` as the annotated type (int is taken for float, a list for a tuple), or an error."""
+    options = [a for a in typing.get_args(annotation) if a is not type(None)]
+    if isinstance(annotation, types.UnionType) and len(options) == 1:
+        annotation = options[0]
+    origin = typing.get_origin(annotation)
+    if origin is tuple:
+        item = typing.get_args(annotation)[0]
+        if not isinstance(value, list):
+            raise StationError(f"{where} should be a list")
+        return tuple(_convert(where, v, item) for v in value)
+    wanted = (int, float) if annotation is float else (annotation,)
+    if isinstance(value, bool) != (annotation is bool) or not isinstance(value, wanted):
+        raise StationError(f"{where} should be {' or '.join(k.__name__ for k in wanted)}")
+    return float(value) if annotation is float else value
+
+
+def _hints(kind: type) -> dict[str, Any]:
+    """Field name → resolved type annotation of a settings dataclass."""
+    hints = typing.get_type_hints(kind)
+    return {f.name: hints[f.name] for f in dataclasses.fields(kind)}

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from station.core.colour import LUMINANCE
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry
-from station.lighting.sampling import LUMINANCE
 
 __all__ = ["BallOutline", "find_ball"]
 

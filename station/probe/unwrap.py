@@ -25,19 +25,27 @@ from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry, ball_points_for_directions
-from station.hdr.merge import HdrImage
+from station.core.products import EnvironmentMap, HdrImage
 
-__all__ = ["EnvironmentMap", "UnwrapStage"]
+__all__ = ["EnvmapSettings", "UnwrapStage"]
 
 
 @dataclass(frozen=True)
-class EnvironmentMap:
-    """Lat-long radiance (H, 2H, 3) float32 in the convention of :mod:`station.core.envmap`."""
+class EnvmapSettings:
+    """``[envmap]``: the environment map's size and the unwrap's supersampling."""
 
-    radiance: np.ndarray
-    valid: np.ndarray
-    solid_angle_sr: np.ndarray
-    sequence: int
+    width: int = 360
+    height: int = 180
+    supersample: int | None = None
+    """Taps per texel side; None picks ⌈ball diameter / map height⌉ (1 is fastest)."""
+
+    def __post_init__(self) -> None:
+        if self.width != 2 * self.height or self.height < 4:
+            raise StationError(
+                f"an environment map of {self.width}×{self.height} must be 2:1 and at least 8×4"
+            )
+        if self.supersample is not None and not 1 <= self.supersample <= 8:
+            raise StationError(f"unwrap supersampling {self.supersample} must be between 1 and 8")
 
 
 class UnwrapStage:
@@ -46,20 +54,13 @@ class UnwrapStage:
     name = "unwrap"
 
     def __init__(
-        self,
-        ball: BallGeometry,
-        intrinsics: Intrinsics,
-        width: int = 360,
-        height: int = 180,
-        supersample: int | None = None,
+        self, ball: BallGeometry, intrinsics: Intrinsics, settings: EnvmapSettings | None = None
     ) -> None:
-        if width != 2 * height or height < 4:
-            raise StationError(f"an environment map of {width}×{height} must be 2:1 and at least 8×4")
+        settings = settings or EnvmapSettings()
+        width, height, supersample = settings.width, settings.height, settings.supersample
         if supersample is None:
             diameter_px = 2.0 * intrinsics.fx * np.tan(ball.blind_cone_half_angle_rad)
             supersample = int(np.clip(np.ceil(diameter_px / height), 1, 4))
-        if not 1 <= supersample <= 8:
-            raise StationError(f"unwrap supersampling {supersample} must be between 1 and 8")
         self.intrinsics = intrinsics
         self.k = k = supersample
         # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.

@@ -23,7 +23,7 @@ from station.core.progress import Progress
 from station.kernels.runtime import runtime
 from station.report.output import markdown_table, write_csv, write_plot
 from station.report.scene import Scene
-from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, Table, timing_for
+from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, RelightTiming, Table
 
 __all__ = ["build_report"]
 
@@ -41,7 +41,7 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     with Progress(len(SWEEPS) + 1, "report") as bar:
         bar.step("scene and references")
         scene = Scene.sky(64 if quick else 128, 64 if quick else 128)
-        timing = timing_for(budget)
+        timing = RelightTiming(budget)
         for name, sweep in SWEEPS.items():
             tables.append(sweep(scene, timing, budget))
             bar.step(name)
@@ -96,8 +96,8 @@ def _default_preset(presets: Table) -> str:
     chosen, reference, fast = rows[DEFAULT_PRESET], rows["reference"], rows["fast"]
     settings = PRESETS[DEFAULT_PRESET]
     return (
-        f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.light_count} "
-        f"{settings.light_method} lights, {settings.specular} specular, {settings.normal_method}-neighbour "
+        f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.lights.count} "
+        f"{settings.lights.method} lights, {settings.relight.specular} specular, {settings.normals.method}-neighbour "
         f"normals). On the whole-frame plot it costs {chosen['frame_ms']:.1f} ms a frame and "
         f"{chosen['lighting_ms']:.0f} ms a bracket for {chosen['error_interior']:.2%} error off the "
         f"silhouettes; the reference costs {reference['frame_ms']:.1f} ms a frame but "

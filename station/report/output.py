@@ -9,7 +9,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from station.report.sweeps import Table
+from station.report.sweeps.common import Table
 
 __all__ = ["markdown_table", "write_csv", "write_plot"]
 

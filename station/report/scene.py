@@ -18,10 +18,10 @@ from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.frames import SubjectFrame
 from station.core.lightset import LightSet
 from station.core.material import Material
+from station.core.products import EnvironmentMap
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
-from station.probe.unwrap import EnvironmentMap
-from station.subject.relight import phong
+from station.subject.phong import phong
 
 __all__ = ["TERMS", "Pixels", "Scene"]
 

@@ -28,10 +28,14 @@ import numpy as np
 
 from station.core.errors import StationError
 from station.core.frames import Intrinsics, SubjectFrame
+from station.core.products import NormalMap
+from station.core.registry import BACKENDS, Method, Registry, check_choice
+from station.kernels.normals import NormalsKernel
+from station.kernels.runtime import runtime
 
 __all__ = [
     "NORMAL_METHODS",
-    "NormalMap",
+    "NormalsSettings",
     "NormalsStage",
     "adaptive_normals",
     "bilateral_depth",
@@ -40,7 +44,6 @@ __all__ = [
     "four_normals",
 ]
 
-DEFAULT_EDGE_THRESHOLD = 0.05
 ADAPTIVE_CURVATURE = 0.002
 """Second difference of depth, as a fraction of depth, under which ``adaptive`` takes four neighbours."""
 SMOOTHING_RADIUS_PX = 6
@@ -52,16 +55,6 @@ MISSING_LOG_DEPTH = -30.0
 
 # The 8 neighbours in turn around the pixel: (row step, column step), E, NE, N, NW, W, SW, S, SE.
 RING = ((0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1))
-
-
-@dataclass(frozen=True)
-class NormalMap:
-    """Unit normals (H, W, 3) float32 in the subject camera's frame (NaN where invalid), and the mask."""
-
-    normals: np.ndarray
-    valid: np.ndarray
-    points_m: np.ndarray
-    sequence: int
 
 
 def _neighbour(a: np.ndarray, step: int, axis: int) -> np.ndarray:
@@ -188,54 +181,65 @@ def bilateral_depth_reference(z: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(z), np.exp(total / weight + offset), np.nan)
 
 
-NORMAL_METHODS: dict[str, Callable[[np.ndarray, np.ndarray, float], np.ndarray]] = {
-    "four": four_normals,
-    "eight": eight_normals,
-    "adaptive": adaptive_normals,
-    "smoothed": eight_normals,
-}
-"""Stencils by name; ``smoothed`` runs :func:`bilateral_depth` first."""
+NORMAL_METHODS: Registry[Callable[[np.ndarray, np.ndarray, float], np.ndarray]] = Registry(
+    "normal method",
+    Method("four", four_normals, "the 4-neighbour form: the cross product of central differences"),
+    Method("eight", eight_normals, "the paper's average of the 8 triangles around the pixel"),
+    Method("adaptive", adaptive_normals, "the paper's choice of 4 or 8 neighbours by local complexity"),
+    Method("smoothed", eight_normals, "a bilateral filter on log depth (OpenCV), then the 8 triangles"),
+)
+"""Stencils by name, each the float64 reference of its kernel; ``smoothed`` runs
+:func:`bilateral_depth` on the depth first."""
+SMOOTHED = "smoothed"
+
+
+@dataclass(frozen=True)
+class NormalsSettings:
+    """``[normals]``: the stencil, where a depth jump cuts it, and where it runs."""
+
+    method: str = "four"
+    """One of :data:`NORMAL_METHODS`."""
+    edge_threshold: float = 0.05
+    """A neighbour whose depth differs by more than this fraction of the pixel's is not used."""
+    backend: str = "opencl"
+
+    def __post_init__(self) -> None:
+        NORMAL_METHODS.check(self.method)
+        if not 0 < self.edge_threshold < 1:
+            raise StationError(f"edge threshold {self.edge_threshold} must lie between 0 and 1")
+        check_choice("normals backend", self.backend, BACKENDS)
 
 
 class NormalsStage:
-    """SubjectFrame → :class:`NormalMap` with one of :data:`NORMAL_METHODS`, on OpenCL
+    """SubjectFrame → :class:`NormalMap` by the settings' method, on OpenCL
     (``kernels/normals.cl``, float32) or in the float64 numpy reference."""
 
     name = "normals"
 
-    def __init__(
-        self, method: str = "four", edge_threshold: float = DEFAULT_EDGE_THRESHOLD, backend: str = "numpy"
-    ) -> None:
-        if method not in NORMAL_METHODS:
-            raise StationError(f"unknown normal method {method!r}; choose one of {', '.join(NORMAL_METHODS)}")
-        if not 0 < edge_threshold < 1:
-            raise StationError(f"edge threshold {edge_threshold} must lie between 0 and 1")
-        if backend not in ("opencl", "numpy"):
-            raise StationError(f"unknown normals backend {backend!r}; choose opencl or numpy")
-        self.method = NORMAL_METHODS[method]
-        self.stencil = "eight" if method == "smoothed" else method
-        self.smooth = method == "smoothed"
-        self.edge_threshold = edge_threshold
-        self.backend = backend
-        self._kernel = None
+    def __init__(self, settings: NormalsSettings | None = None, *, device: str | None = None) -> None:
+        self.settings = s = settings or NormalsSettings()
+        self.stencil = "eight" if s.method == SMOOTHED else s.method
+        self.smooth = s.method == SMOOTHED
+        self.device = device
+        self._kernel: NormalsKernel | None = None
 
     def __call__(self, frame: SubjectFrame) -> NormalMap:
         present = frame.mask & np.isfinite(frame.depth_m) & (frame.depth_m > 0)
-        if self.backend == "opencl":
+        threshold = self.settings.edge_threshold
+        if self.settings.backend == "opencl":
             z32 = np.where(present, frame.depth_m, np.float32(np.nan)).astype(np.float32)
             if self.smooth:
                 z32 = bilateral_depth(z32).astype(np.float32)
             if self._kernel is None:
-                from station.kernels.normals import NormalsKernel
-
-                self._kernel = NormalsKernel(self.stencil, self.edge_threshold, ADAPTIVE_CURVATURE)
-            normals, valid = self._kernel(z32, frame.intrinsics)
+                self._kernel = NormalsKernel(runtime(self.device), self.stencil, threshold, ADAPTIVE_CURVATURE)
+            k = frame.intrinsics
+            normals, valid = self._kernel(z32, (k.fx, k.fy, k.cx, k.cy))
             return NormalMap(normals, valid, _points32(z32, frame.intrinsics), frame.sequence)
         z = np.where(present, frame.depth_m, np.nan).astype(np.float64)
         if self.smooth:
             z = bilateral_depth(z)
         points = frame.intrinsics.back_project(z)
-        normals = self.method(points, z, self.edge_threshold).astype(np.float32)
+        normals = NORMAL_METHODS.call(self.settings.method, points, z, threshold).astype(np.float32)
         valid = np.all(np.isfinite(normals), axis=-1)
         return NormalMap(normals, valid, points.astype(np.float32), frame.sequence)
 

@@ -15,17 +15,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from station.core.colour import LUMINANCE
+
 __all__ = ["auto_exposure", "srgb8_exact", "tonemap_srgb8"]
 
 MID_GREY = 0.18
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+LUMINANCE32 = LUMINANCE.astype(np.float32)
 _DROPPED_BITS = 13
 
 
 def auto_exposure(linear_rgb: np.ndarray, mask: np.ndarray | None = None) -> float:
     """The scale that maps the median luminance of ``linear_rgb[mask]`` to mid-grey."""
     pixels = linear_rgb[mask] if mask is not None else linear_rgb.reshape(-1, 3)
-    luminance = pixels @ LUMINANCE
+    luminance = pixels @ LUMINANCE32
     luminance = luminance[np.isfinite(luminance) & (luminance > 0)]
     if luminance.size == 0:
         return 1.0

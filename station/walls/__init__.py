@@ -10,10 +10,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from urllib.parse import parse_qsl
-
-from station.core.errors import StationError
+from station.core.uri import keyword_arguments, parse_wall_uri
 from station.walls.base import Wall, WallFrame
 from station.walls.faces import FacesWall
 from station.walls.files import FilesWall
@@ -25,7 +22,7 @@ from station.walls.window import WindowWall
 __all__ = ["WALLS", "Wall", "WallFrame", "open_wall"]
 
 
-WALLS: dict[str, Callable[[str, dict[str, str]], Wall]] = {
+WALLS: dict[str, type[Wall]] = {
     "files": FilesWall,
     "null": NullWall,
     "video": VideoWall,
@@ -36,14 +33,8 @@ WALLS: dict[str, Callable[[str, dict[str, str]], Wall]] = {
 
 
 def open_wall(text: str) -> Wall:
-    """The wall for a URI such as ``files:out/frames``, ``null:`` or ``http://127.0.0.1:8080``."""
-    scheme, sep, rest = text.partition(":")
-    if not sep or scheme not in WALLS:
-        known = ", ".join(f"{name}:" for name in WALLS)
-        raise StationError(f"wall {text!r} is not one of {known}")
-    target, _, query = rest.partition("?")
-    try:
-        options = dict(parse_qsl(query, strict_parsing=bool(query)))
-    except ValueError:
-        raise StationError(f"wall {text!r} has a malformed query {query!r}") from None
-    return WALLS[scheme](target.removeprefix("//"), options)
+    """The wall for a URI such as ``files:out/frames``, ``null:`` or ``http://127.0.0.1:8080``;
+    its options are the keyword-only parameters of the wall's constructor."""
+    uri = parse_wall_uri(text, WALLS)
+    kind = WALLS[uri.scheme]
+    return kind(uri.target, **keyword_arguments(uri, kind))

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from station.loop.pipeline import Lighting
+    from station.core.products import Lighting
 
 __all__ = ["Wall", "WallFrame"]
 

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from station.core.imageio import write_image
-from station.loop.live import LastFrame
+from station.core.products import Lighting, NormalMap
 from station.subject.tonemap import auto_exposure, tonemap_srgb8
 from station.walls.probe_view import environment_with_lights
 
@@ -25,21 +25,23 @@ def _tile(image: np.ndarray, label: str) -> np.ndarray:
     return np.vstack([banner, tile])
 
 
-def contact_sheet(last: LastFrame) -> np.ndarray:
-    """The four tiles side by side, 8-bit sRGB."""
-    hdr = last.lighting.hdr.radiance
+def contact_sheet(lighting: Lighting, normals: NormalMap, relit_srgb8: np.ndarray) -> np.ndarray:
+    """The four tiles side by side, 8-bit sRGB: a lighting, and a frame's normals and relit picture."""
+    hdr = lighting.hdr.radiance
     probe = tonemap_srgb8(hdr, auto_exposure(hdr))
-    env8 = environment_with_lights(last.lighting.env.radiance, last.lighting.lights)
-    normals = np.where(last.normals.valid[..., None], last.normals.normals * 0.5 + 0.5, 0.0)
-    normals8 = np.rint(np.clip(normals, 0, 1) * 255).astype(np.uint8)
+    env8 = environment_with_lights(lighting.env.radiance, lighting.lights)
+    shown = np.where(normals.valid[..., None], normals.normals * 0.5 + 0.5, 0.0)
+    normals8 = np.rint(np.clip(shown, 0, 1) * 255).astype(np.uint8)
     tiles = [
         _tile(probe, "probe (HDR)"),
-        _tile(env8, f"environment, {last.lighting.lights.count} lights"),
+        _tile(env8, f"environment, {lighting.lights.count} lights"),
         _tile(normals8, "normals"),
-        _tile(last.srgb8, "relit"),
+        _tile(relit_srgb8, "relit"),
     ]
     return np.hstack(tiles)
 
 
-def write_contact_sheet(path: str | Path, last: LastFrame) -> None:
-    write_image(path, contact_sheet(last))
+def write_contact_sheet(
+    path: str | Path, lighting: Lighting, normals: NormalMap, relit_srgb8: np.ndarray
+) -> None:
+    write_image(path, contact_sheet(lighting, normals, relit_srgb8))

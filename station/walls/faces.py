@@ -18,23 +18,19 @@ from station.walls.base import Wall, WallFrame
 from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
 
 if TYPE_CHECKING:
-    from station.loop.pipeline import Lighting
+    from station.core.products import Lighting
 
 __all__ = ["FacesWall"]
 
 
 class FacesWall(Wall):
-    def __init__(self, target: str, options: dict[str, str]) -> None:
+    def __init__(self, target: str, *, walls: str | None = None, size: int = 512) -> None:
         if not target:
             raise StationError("the faces: wall needs a folder, as in faces:out/faces")
-        unknown = set(options) - {"walls", "size"}
-        if unknown:
-            raise StationError(f"the faces: wall has no option {sorted(unknown)[0]!r}; it takes walls, size")
-        size = options.get("size", "512")
-        if not size.isdigit() or not 8 <= int(size) <= 8192:
-            raise StationError(f"faces size {size!r} must be a whole number of pixels from 8 to 8192")
-        self.size = int(size)
-        self.walls = parse_wall_directions(options["walls"]) if "walls" in options else CUBE_FACES
+        if not 8 <= size <= 8192:
+            raise StationError(f"faces size {size} must be a whole number of pixels from 8 to 8192")
+        self.size = size
+        self.walls = parse_wall_directions(walls) if walls is not None else CUBE_FACES
         self.folder = Path(target)
         if self.folder.exists() and not self.folder.is_dir():
             raise StationError(f"faces folder {self.folder} exists and is not a folder")

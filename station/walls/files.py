@@ -27,18 +27,15 @@ IN_FLIGHT = 3
 class FilesWall(Wall):
     records_every_frame = True
 
-    def __init__(self, target: str, options: dict[str, str]) -> None:
+    def __init__(self, target: str, *, exr: bool = True) -> None:
         if not target:
             raise StationError("the files: wall needs a folder, as in files:out/frames")
-        unknown = set(options) - {"exr"}
-        if unknown:
-            raise StationError(f"the files: wall has no option {sorted(unknown)[0]!r}; it takes exr")
         self.folder = Path(target)
         if self.folder.exists() and not self.folder.is_dir():
             raise StationError(f"wall folder {self.folder} exists and is not a folder")
         self.folder.mkdir(parents=True, exist_ok=True)
         self.name = f"files:{self.folder}"
-        self.exr = options.get("exr", "1") not in ("0", "false", "no")
+        self.exr = exr
         self._pool = ThreadPoolExecutor(2 * IN_FLIGHT, thread_name_prefix="files-wall")
         self._writing: deque[Future] = deque()
         self.written = 0

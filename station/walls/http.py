@@ -32,7 +32,7 @@ from station.walls.probe_view import (
 )
 
 if TYPE_CHECKING:
-    from station.loop.pipeline import Lighting
+    from station.core.products import Lighting
 
 __all__ = ["HttpWall"]
 
@@ -70,14 +70,11 @@ class _Picture:
 
 
 class HttpWall(Wall):
-    def __init__(self, target: str, options: dict[str, str]) -> None:
+    def __init__(self, target: str, *, walls: str | None = None) -> None:
         host, sep, port_text = target.rstrip("/").rpartition(":")
         if not sep or not port_text.isdigit():
             raise StationError(f"the http wall needs host:port, as in http://127.0.0.1:8080, not {target!r}")
-        unknown = set(options) - {"walls"}
-        if unknown:
-            raise StationError(f"the http wall has no option {sorted(unknown)[0]!r}; it takes walls")
-        self.walls = parse_wall_directions(options["walls"]) if "walls" in options else CUBE_FACES
+        self.walls = parse_wall_directions(walls) if walls is not None else CUBE_FACES
         self.frame = _Picture()
         self.probe = _Picture()
         self.faces: dict[str, _Picture] = {w.name: _Picture() for w in self.walls}

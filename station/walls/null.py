@@ -11,8 +11,8 @@ __all__ = ["NullWall"]
 class NullWall(Wall):
     name = "null:"
 
-    def __init__(self, target: str, options: dict[str, str]) -> None:
-        if target or options:
+    def __init__(self, target: str) -> None:
+        if target:
             raise StationError("the null: wall takes no folder or options")
         self.frames = 0
 

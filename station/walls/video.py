@@ -24,19 +24,13 @@ class VideoWall(Wall):
     queue_size = 4
     records_every_frame = True
 
-    def __init__(self, target: str, options: dict[str, str]) -> None:
+    def __init__(self, target: str, *, fps: float = 30.0) -> None:
         path = Path(target)
         if path.suffix.lower() not in CODECS:
             raise StationError(f"the video: wall writes {', '.join(CODECS)} files, not {target!r}")
-        unknown = set(options) - {"fps"}
-        if unknown:
-            raise StationError(f"the video: wall has no option {sorted(unknown)[0]!r}; it takes fps")
-        try:
-            self.fps = float(options.get("fps", "30"))
-        except ValueError:
-            raise StationError(f"video fps {options['fps']!r} is not a number") from None
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise StationError(f"video fps {self.fps} must be positive")
+        if not (math.isfinite(fps) and fps > 0):
+            raise StationError(f"video fps {fps} must be positive")
+        self.fps = fps
         if not path.parent.is_dir():
             raise StationError(f"the folder of video file {path} does not exist")
         self.path = path

@@ -14,21 +14,20 @@ __all__ = ["WindowWall"]
 
 
 class WindowWall(Wall):
-    def __init__(self, target: str, options: dict[str, str]) -> None:
+    def __init__(self, target: str, *, display: int = 0, fullscreen: bool = True) -> None:
         try:
             import pygame
         except ImportError:
             raise StationError(
                 "the window: wall needs pygame; install it with pip install 'station[window]'"
             ) from None
-        unknown = set(options) - {"display", "fullscreen"}
-        if target or unknown:
+        if target:
             raise StationError("the window: wall takes only ?display=N&fullscreen=0|1")
+        if display < 0:
+            raise StationError(f"window display {display} must not be negative")
         self.pygame = pygame
-        self.display = int(options.get("display", "0")) if options.get("display", "0").isdigit() else -1
-        if self.display < 0:
-            raise StationError(f"window display {options.get('display')!r} is not a number")
-        self.fullscreen = options.get("fullscreen", "1") not in ("0", "false", "no")
+        self.display = display
+        self.fullscreen = fullscreen
         self.name = f"window:{self.display}"
         self._screen = None
         self.frames = 0

@@ -13,21 +13,22 @@ from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.frames import Bracket, Frame
 from station.core.lightset import LightSet
 from station.core.material import Material
+from station.core.products import HdrImage
 from station.drivers.environments import load_environment
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
-from station.hdr.merge import HdrImage, merge_reference
-from station.lighting.lights import SAMPLERS
-from station.probe.unwrap import UnwrapStage
-from station.subject.normals import NormalsStage
-from station.subject.relight import RelightStage
+from station.hdr.merge import merge_reference
+from station.lighting.sampling import SAMPLERS
+from station.probe.unwrap import EnvmapSettings, UnwrapStage
+from station.subject.normals import NormalsSettings, NormalsStage
+from station.subject.relight import RelightSettings, RelightStage
 
 FEW = settings(max_examples=15, deadline=None)
 SKY = load_environment("sky", 32, sun=0.0).astype(np.float32)
 SOLID = latlong_solid_angles(64, 32)
 CAMERA = FakeMirrorBallCamera(width=48, height=48, env_height=32, supersample=1, noise=False)
 SUBJECT = FakeSubject(width=32, height=32, motion=False).read()
-NORMALS = NormalsStage("four")(SUBJECT)
+NORMALS = NormalsStage(NormalsSettings("four", backend="numpy"))(SUBJECT)
 
 
 def _sky_with_sun(row: int, column: int, ratio: float) -> np.ndarray:
@@ -69,7 +70,7 @@ def test_merge_is_finite_nonnegative_and_scales_with_radiance(scale_stops, seed)
 @given(scale=st.floats(1e-6, 1e6))
 def test_unwrap_is_finite_bounded_by_its_input_and_linear(scale):
     calibration = CAMERA.factory_calibration()
-    stage = UnwrapStage(calibration.ball, calibration.intrinsics, 64, 32)
+    stage = UnwrapStage(calibration.ball, calibration.intrinsics, EnvmapSettings(64, 32))
     radiance = (CAMERA.truth.radiance * scale).astype(np.float32)
     flags = np.zeros(radiance.shape, bool)
     env = stage(HdrImage(radiance, flags, flags, 0)).radiance
@@ -92,7 +93,7 @@ def test_sampling_conserves_power_and_keeps_the_first_moment(sampler, count, row
     power-weighted sum of directions keeps the map's first moment ∫ L ω dΩ (to the length
     that normalising each region's centroid removes)."""
     env = _sky_with_sun(row, column, ratio)
-    directions, power, _ = SAMPLERS[sampler](env, SOLID, count)
+    directions, power, _ = SAMPLERS.call(sampler, env, SOLID, count)
     texel_power = env.astype(np.float64) * SOLID[..., None]
     np.testing.assert_allclose(power.sum(axis=0), texel_power.sum(axis=(0, 1)), rtol=1e-5)
     assert np.all(np.isfinite(directions)) and np.all(power >= 0)
@@ -112,8 +113,8 @@ def test_rotating_the_environment_about_the_vertical_rotates_the_lights(sampler,
     env = _sky_with_sun(10, 5, 1e4)
     angle = 2 * np.pi * turns / 8
     rolled = np.roll(env, 8 * turns, axis=1)
-    a_dirs, a_power, _ = SAMPLERS[sampler](env, SOLID, 32)
-    b_dirs, b_power, _ = SAMPLERS[sampler](rolled, SOLID, 32)
+    a_dirs, a_power, _ = SAMPLERS.call(sampler, env, SOLID, 32)
+    b_dirs, b_power, _ = SAMPLERS.call(sampler, rolled, SOLID, 32)
     # Texel x grows with azimuth φ, d = (cos θ sin φ, sin θ, −cos θ cos φ): φ + α turns d so.
     c, s = np.cos(angle), np.sin(angle)
     expected = a_dirs @ np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]]).T
@@ -139,7 +140,7 @@ def test_relight_kernel_is_finite_nonnegative_and_linear_in_the_lights(count, se
     power = rng.lognormal(0.0, 2.0, (count, 3))
     lights = LightSet(directions, power, np.full(count, 4 * np.pi / max(count, 1)))
     brighter = LightSet(directions, power * scale, lights.solid_angle_sr)
-    stage = RelightStage(Material(ks=0.3, shininess=shininess), backend="opencl")
+    stage = RelightStage(Material(ks=0.3, shininess=shininess), RelightSettings(backend="opencl"))
     base = stage(SUBJECT, NORMALS, lights).linear_rgb
     scaled = stage(SUBJECT, NORMALS, brighter).linear_rgb
     assert np.all(np.isfinite(base)) and base.min() >= 0

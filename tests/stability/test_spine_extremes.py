@@ -7,11 +7,12 @@ from station.core.errors import StationError
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
 from station.core.lightset import LightSet
 from station.core.material import Material
+from station.core.products import HdrImage
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import HdrImage, MergeStage
-from station.probe.unwrap import UnwrapStage
-from station.subject.normals import NormalsStage
-from station.subject.relight import RelightStage
+from station.hdr.merge import MergeStage
+from station.probe.unwrap import EnvmapSettings, UnwrapStage
+from station.subject.normals import NormalsSettings, NormalsStage
+from station.subject.relight import RelightSettings, RelightStage
 
 SMALL = {"width": 64, "height": 64, "env_height": 32, "supersample": 1}
 
@@ -52,7 +53,7 @@ def test_single_exposure_merges_to_the_inverse_response(merge):
 def test_unwrap_stays_finite_from_a_close_ball_to_a_distant_one(d_over_r):
     camera = FakeMirrorBallCamera(**SMALL, radius_m=0.05, distance_m=0.05 * d_over_r)
     t = camera.truth
-    env = UnwrapStage(t.ball, t.intrinsics, 72, 36)(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
+    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
     assert np.all(np.isfinite(env.radiance))
     assert env.valid.mean() > 0.8
 
@@ -60,9 +61,9 @@ def test_unwrap_stays_finite_from_a_close_ball_to_a_distant_one(d_over_r):
 def test_a_ball_touching_the_frame_edge_marks_the_lost_directions_invalid():
     camera = FakeMirrorBallCamera(**SMALL, offset_x_px=20.0)  # the ball's right edge leaves the image
     t = camera.truth
-    env = UnwrapStage(t.ball, t.intrinsics, 72, 36)(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
+    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
     centred = FakeMirrorBallCamera(**SMALL).truth
-    reference = UnwrapStage(centred.ball, centred.intrinsics, 72, 36)
+    reference = UnwrapStage(centred.ball, centred.intrinsics, EnvmapSettings(72, 36))
     assert env.valid.sum() < reference.valid.sum()
     assert np.all(np.isfinite(env.radiance))
 
@@ -77,7 +78,7 @@ def _plane(depth):
 def test_inf_negative_and_zero_depth_are_treated_as_no_depth():
     depth = np.full((16, 16), 1.0, np.float32)
     depth[3, 3], depth[5, 5], depth[7, 7], depth[9, 9] = np.inf, -1.0, 0.0, np.nan
-    normals = NormalsStage()(_plane(depth))
+    normals = NormalsStage(NormalsSettings(backend="numpy"))(_plane(depth))
     for r, c in [(3, 3), (5, 5), (7, 7), (9, 9)]:
         assert not normals.valid[r, c]
     assert np.all(np.isfinite(normals.normals[normals.valid]))
@@ -87,24 +88,24 @@ def test_millimetre_depth_gives_the_same_normals_as_metres():
     """Normals are scale-free: a depth map in millimetres must not change them."""
     yy, xx = np.mgrid[0:32, 0:32]
     metres = (1.0 + 0.01 * xx + 0.005 * yy).astype(np.float32)
-    a = NormalsStage()(_plane(metres)).normals
-    b = NormalsStage()(_plane(metres * 1000)).normals
+    a = NormalsStage(NormalsSettings(backend="numpy"))(_plane(metres)).normals
+    b = NormalsStage(NormalsSettings(backend="numpy"))(_plane(metres * 1000)).normals
     np.testing.assert_allclose(a, b, atol=1e-5)
 
 
 @pytest.mark.parametrize("shininess", [0.0, 1.0, 1e4])
 def test_extreme_phong_exponents_stay_finite(shininess):
     frame = _plane(np.full((8, 8), 1.0, np.float32))
-    normals = NormalsStage()(frame)
+    normals = NormalsStage(NormalsSettings(backend="numpy"))(frame)
     lights = LightSet(np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]]), np.ones((2, 3)), np.ones(2))
-    relit = RelightStage(Material(ks=1.0, shininess=shininess))(frame, normals, lights)
+    relit = RelightStage(Material(ks=1.0, shininess=shininess), RelightSettings(backend="numpy"))(frame, normals, lights)
     assert np.all(np.isfinite(relit.linear_rgb))
 
 
 def test_no_lights_gives_only_ambient():
     frame = _plane(np.full((8, 8), 1.0, np.float32))
     none = LightSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), ambient_rgb=np.full(3, 0.5))
-    relit = RelightStage(Material(ka=1.0))(frame, NormalsStage()(frame), none)
+    relit = RelightStage(Material(ka=1.0), RelightSettings(backend="numpy"))(frame, NormalsStage(NormalsSettings(backend="numpy"))(frame), none)
     np.testing.assert_allclose(relit.linear_rgb, np.pi * 0.5, rtol=1e-6)
 
 

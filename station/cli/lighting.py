@@ -1,0 +1,78 @@
+"""``station lights``: a lat-long environment EXR reduced to point lights, culled for a material."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from station.cli.arguments import numbers
+from station.core.envmap import latlong_solid_angles
+from station.core.errors import StationError
+from station.core.material import Material
+from station.core.products import EnvironmentMap
+from station.drivers.environments import load_environment
+from station.lighting.lights import LightsSettings, LightsStage
+from station.lighting.sampling import SAMPLERS
+
+__all__ = ["register"]
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    defaults = LightsSettings()
+    lig = commands.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
+    lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
+    lig.add_argument("--method", choices=SAMPLERS.names, default=defaults.method, help="light sampler")
+    lig.add_argument("--count", type=int, default=defaults.count, help=f"number of lights (default {defaults.count})")
+    lig.add_argument("--out", required=True, help="lights.json to write")
+    lig.add_argument(
+        "--material",
+        type=numbers(3, "kd,ks,n"),
+        help="cull for this material: lights it cannot show fold into the ambient term",
+    )
+    lig.add_argument(
+        "--cull-threshold",
+        type=float,
+        help=f"peak contribution / mean total to keep (default {defaults.cull_threshold})",
+    )
+    lig.add_argument(
+        "--point-specular",
+        action="store_true",
+        help="the lights also carry the specular term (default: a prefiltered map does)",
+    )
+    lig.add_argument("--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path")
+    lig.set_defaults(handler=lights_command)
+
+
+def lights_command(args: argparse.Namespace) -> int:
+    if args.cull_threshold is not None and args.material is None:
+        raise StationError("--cull-threshold needs --material kd,ks,n")
+    material = None
+    if args.material is not None:
+        kd, ks, shininess = args.material
+        material = Material(kd=kd, ks=ks, shininess=shininess)
+    settings = LightsSettings(method=args.method, count=args.count)
+    if args.cull_threshold is not None:
+        settings = LightsSettings(method=args.method, count=args.count, cull_threshold=args.cull_threshold)
+    radiance = load_environment(f"file:{args.env}")
+    height, width = radiance.shape[:2]
+    solid = latlong_solid_angles(width, height)
+    env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
+    stage = LightsStage(settings, material, sh9=args.sh9, point_specular=args.point_specular)
+    start = time.perf_counter()
+    lights = stage(env)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    total = (radiance.astype(np.float64) * solid[..., None]).sum(axis=(0, 1))
+    kept = lights.power_rgb.sum(axis=0) + 4.0 * np.pi * lights.ambient_rgb
+    energy_error = float(np.max(np.abs(kept - total) / np.maximum(total, 1e-300)))
+    lights.save(args.out)
+    culled = ""
+    if material is not None:
+        ambient = 4.0 * np.pi * lights.ambient_rgb.sum() / max(total.sum(), 1e-300)
+        culled = f" (culled from {lights.sampled}; {ambient:.2%} of the power now ambient)"
+    print(
+        f"{lights.count} lights{culled} by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
+        f"energy error {energy_error:.2e}; wrote {args.out}"
+    )
+    return 0

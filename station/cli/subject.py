@@ -1,0 +1,119 @@
+"""``station normals`` and ``station relight``: a depth image's normal map, and one subject frame
+relit with a light set (eq. 4)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from station.cli.arguments import numbers
+from station.core.errors import StationError
+from station.core.imageio import write_image
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.core.registry import BACKENDS
+from station.drivers.depth_image import read_depth_frame
+from station.drivers.environments import load_environment
+from station.drivers.sources import open_subject
+from station.lighting.specular import PhongPrefilter
+from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage
+from station.subject.phong import SPECULAR_PATHS, VIEW_MODELS
+from station.subject.relight import RelightSettings, RelightStage
+from station.subject.tonemap import auto_exposure, tonemap_srgb8
+
+__all__ = ["register"]
+
+LENS = "fx,fy,cx,cy"
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    normals, relight, material = NormalsSettings(), RelightSettings(), Material()
+    nor = commands.add_parser("normals", help="the normal map of a depth image (the paper's normal-map extraction)")
+    nor.add_argument("--depth", required=True, help="depth image: EXR in metres, or a uint16 PNG with --depth-scale")
+    nor.add_argument("--intrinsics", required=True, type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
+    nor.add_argument("--depth-scale", type=float, default=1.0, help="metres per stored unit (0.001 for millimetres)")
+    nor.add_argument("--method", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
+    nor.add_argument(
+        "--edge-threshold", type=float, default=normals.edge_threshold, help="relative depth jump that cuts a stencil"
+    )
+    nor.add_argument("--backend", choices=BACKENDS, default=normals.backend, help="numpy is the float64 reference")
+    nor.add_argument(
+        "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
+    )
+    nor.set_defaults(handler=normals_command)
+    rel = commands.add_parser("relight", help="relight one subject frame with a light set (eq. 4)")
+    rel.add_argument("--subject", help="subject URI (its first frame), e.g. fake://subject")
+    rel.add_argument("--depth", help="depth image instead of --subject (with --intrinsics)")
+    rel.add_argument("--texture", help="texture image for --depth (float: linear; 8/16-bit: sRGB)")
+    rel.add_argument("--intrinsics", type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
+    rel.add_argument("--depth-scale", type=float, default=1.0, help="metres per stored depth unit")
+    rel.add_argument("--lights", required=True, help="lights.json from station lights")
+    rel.add_argument("--env", help="the environment EXR the lights came from (for the prefiltered specular)")
+    rel.add_argument(
+        "--specular", choices=SPECULAR_PATHS.names, default=relight.specular, help="prefiltered needs --env"
+    )
+    rel.add_argument(
+        "--material",
+        type=numbers(3, "kd,ks,n"),
+        default=(material.kd, material.ks, material.shininess),
+        help="kd,ks,n",
+    )
+    rel.add_argument("--normals", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
+    rel.add_argument("--backend", choices=BACKENDS, default=relight.backend, help="numpy is the float64 reference")
+    rel.add_argument("--view", choices=VIEW_MODELS, default=relight.view, help="V per pixel, or along the axis")
+    rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
+    rel.set_defaults(handler=relight_command)
+
+
+def normals_command(args: argparse.Namespace) -> int:
+    frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics)
+    height, width = frame.depth_m.shape
+    stage = NormalsStage(NormalsSettings(args.method, args.edge_threshold, args.backend))
+    start = time.perf_counter()
+    normals = stage(frame)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    out = np.dstack([np.nan_to_num(normals.normals), normals.valid.astype(np.float32)])
+    write_image(args.out, out.astype(np.float32), ["X", "Y", "Z", "valid"])
+    print(
+        f"normals by {args.method} for {width}×{height}: {int(frame.mask.sum())} pixels with depth, "
+        f"{int(normals.valid.sum())} with a normal, in {elapsed_ms:.1f} ms ({args.backend}); wrote {args.out}"
+    )
+    return 0
+
+
+def relight_command(args: argparse.Namespace) -> int:
+    if bool(args.subject) == bool(args.depth):
+        raise StationError("station relight needs --subject URI or --depth FILE (with --intrinsics), not both")
+    if args.specular == "prefiltered" and not args.env:
+        raise StationError("--specular prefiltered needs --env env.exr, the map the lights came from")
+    if args.subject:
+        with open_subject(args.subject) as source:
+            frame = source.read()
+    else:
+        if not args.intrinsics:
+            raise StationError("--depth needs --intrinsics fx,fy,cx,cy")
+        frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, args.texture)
+    lights = LightSet.load(args.lights)
+    kd, ks, shininess = args.material
+    material = Material(kd=kd, ks=ks, shininess=shininess)
+    specular = None
+    if args.specular == "prefiltered" and ks > 0:
+        env = load_environment(f"file:{args.env}")
+        specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
+    normals = NormalsStage(NormalsSettings(method=args.normals, backend=args.backend))(frame)
+    stage = RelightStage(material, RelightSettings(backend=args.backend, view=args.view, specular=args.specular))
+    stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
+    start = time.perf_counter()
+    relit = stage(frame, normals, lights, specular)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    write_image(args.out, relit.linear_rgb)
+    preview = Path(args.out).with_suffix(".png")
+    write_image(preview, tonemap_srgb8(relit.linear_rgb, auto_exposure(relit.linear_rgb, relit.mask)))
+    print(
+        f"relit {int(relit.mask.sum())} pixels with {lights.count} lights ({args.specular} specular, "
+        f"{args.backend}) in {elapsed_ms:.1f} ms; wrote {args.out} and {preview}"
+    )
+    return 0

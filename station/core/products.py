@@ -1,0 +1,88 @@
+"""What the stages hand each other, in data-flow order.
+
+    Bracket ─merge─▶ HdrImage ─unwrap─▶ EnvironmentMap ─lights, specular─▶ Lighting
+    SubjectFrame ─normals─▶ NormalMap ─relight (with a Lighting)─▶ RelitFrame ─▶ walls
+
+:class:`Lighting` is the boundary between the two sites: Site A makes it from a bracket,
+Site B relights every subject frame with the newest one. Every array here is float32 unless
+a field says otherwise; the lat-long maps follow :mod:`station.core.envmap`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from station.core.envmap import sample_latlong
+from station.core.lightset import LightSet
+
+__all__ = ["EnvironmentMap", "HdrImage", "Lighting", "NormalMap", "RelitFrame", "SpecularMap"]
+
+
+@dataclass(frozen=True)
+class HdrImage:
+    """Linear radiance and its variance (H, W, 3) float32, and per-channel flags of unmeasured values."""
+
+    radiance: np.ndarray
+    saturated: np.ndarray
+    dark: np.ndarray
+    sequence: int
+    variance: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EnvironmentMap:
+    """Lat-long radiance (H, 2H, 3) float32 in the convention of :mod:`station.core.envmap`."""
+
+    radiance: np.ndarray
+    valid: np.ndarray
+    solid_angle_sr: np.ndarray
+    sequence: int
+
+
+@dataclass(frozen=True)
+class SpecularMap:
+    """S_n, the environment convolved with the normalised Phong lobe of exponent n
+    (:mod:`station.lighting.specular`), as a lat-long radiance map (h, 2h, 3) float32."""
+
+    radiance: np.ndarray
+    shininess: float
+    sequence: int = 0
+
+    def lobe_integral(self, reflections: np.ndarray) -> np.ndarray:
+        """∫ L(ω) max(0, ω·r)^n dΩ at unit reflection vectors (…, 3): eq. 4's specular sum."""
+        return sample_latlong(self.radiance, reflections) * (2.0 * np.pi / (self.shininess + 1.0))
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """One bracket's products: the HDR probe, the environment map, the lights and, on the
+    prefiltered specular path, the specular map; ``reused`` when the last ones were kept."""
+
+    hdr: HdrImage
+    env: EnvironmentMap
+    lights: LightSet
+    specular: SpecularMap | None = None
+    reused: bool = False
+
+
+@dataclass(frozen=True)
+class NormalMap:
+    """Unit normals (H, W, 3) float32 in the subject camera's frame (NaN where invalid), the
+    mask of valid ones, and the camera-frame points (H, W, 3) they were computed from."""
+
+    normals: np.ndarray
+    valid: np.ndarray
+    points_m: np.ndarray
+    sequence: int
+
+
+@dataclass(frozen=True)
+class RelitFrame:
+    """Linear relit radiance (H, W, 3) float32, 0 outside ``mask``."""
+
+    linear_rgb: np.ndarray
+    mask: np.ndarray
+    sequence: int
+    timestamp_s: float

@@ -1,0 +1,133 @@
+"""Site A's half of the live loop, in a thread of its own: capture a bracket, check it, light
+it, and publish the lighting, at most every ``lighting_interval_s``.
+
+A bracket that fails its checks (:func:`station.hdr.bracket_check.bracket_problem`) or its
+lighting is discarded with a warning, and the last good lighting stays published. A camera
+that disconnects is reopened with exponential backoff while relighting goes on, logged once
+per incident.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from station.core.errors import CameraDisconnected, EndOfStream, StationError
+from station.core.frames import Bracket
+from station.core.products import Lighting
+from station.drivers.camera import Camera
+from station.hdr.bracket_check import bracket_problem
+from station.loop.pipeline import Pipeline
+from station.loop.results import RunResult
+from station.loop.settings import RunSettings
+from station.loop.telemetry import Telemetry
+
+__all__ = ["LightingWorker"]
+
+
+class LightingWorker:
+    """The lighting thread's body (:meth:`run`) and what it publishes: :attr:`latest`, the
+    exposures it came from and the camera's state."""
+
+    def __init__(
+        self,
+        camera: Camera,
+        pipeline: Pipeline,
+        settings: RunSettings,
+        telemetry: Telemetry,
+        result: RunResult,
+        stop: threading.Event,
+        on_new_lighting: Callable[[Lighting], None],
+    ) -> None:
+        self.camera, self.pipeline, self.settings = camera, pipeline, settings
+        self.telemetry, self.result, self.stop = telemetry, result, stop
+        self.on_new_lighting = on_new_lighting
+        self.latest: Lighting | None = None
+        self.exposures: tuple[float, ...] = ()
+        self.camera_state = "ok"
+        self.ready = threading.Event()
+        """Set once the first good lighting is published."""
+        self.done = threading.Event()
+        """Set when the camera has no more brackets (a finite recording ended)."""
+
+    def run(self) -> None:
+        previous: Bracket | None = None
+        while not self.stop.is_set():
+            try:
+                bracket = self.pipeline.times.run(
+                    "capture", lambda: self.camera.capture_bracket(self.settings.exposures_s)
+                )
+            except EndOfStream:
+                break
+            except CameraDisconnected as error:
+                self._reconnect(error)
+                continue
+            except StationError as error:  # a stale frame after an exposure change, say
+                self._discard(f"a bracket from {self.camera.source_id} failed: {error}")
+                continue
+            if self._light(bracket, previous):
+                previous = bracket
+                self.stop.wait(self.settings.lighting_interval_s)
+        self.done.set()
+
+    def wait_for_first(self, failed: Callable[[], bool]) -> None:
+        """Return once there is a lighting to relight with (or ``failed()``); else say why not."""
+        source = self.camera.source_id
+        deadline = time.perf_counter() + self.settings.first_lighting_timeout_s
+        while not self.ready.wait(0.05):
+            if failed():
+                return
+            if self.done.is_set() or self.stop.is_set():
+                raise StationError(f"{source} gave no usable bracket, so there is nothing to relight with")
+            if time.perf_counter() > deadline:
+                raise StationError(
+                    f"{source} gave no usable bracket in {self.settings.first_lighting_timeout_s:.0f} s, "
+                    "so there is nothing to relight with"
+                )
+
+    def _light(self, bracket: Bracket, previous: Bracket | None) -> bool:
+        """Check and light one bracket, publishing the result; False when it was discarded."""
+        problem = bracket_problem(bracket, previous, self.pipeline.merge.response)
+        if problem is not None:
+            self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
+            return False
+        try:
+            lighting = self.pipeline.light(bracket)
+        except StationError as error:
+            self._discard(f"discarded a bracket from {self.camera.source_id}: {error}")
+            return False
+        self.latest = lighting
+        self.exposures = bracket.exposures_s
+        self.result.lighting_updates += 1
+        self.result.lighting_reused += lighting.reused
+        if not lighting.reused:
+            self.on_new_lighting(lighting)
+        self.ready.set()
+        return True
+
+    def _discard(self, message: str) -> None:
+        self.result.brackets_discarded += 1
+        self.telemetry.warn(message)
+        self.stop.wait(min(self.settings.lighting_interval_s, 0.5))
+
+    def _reconnect(self, error: CameraDisconnected) -> None:
+        """Reopen the camera with exponential backoff until it answers or the loop stops."""
+        name = self.camera.source_id
+        self.camera_state = "disconnected"
+        self.telemetry.warn(
+            f"{name} disconnected ({error}); relighting goes on with the last good lighting",
+            key=f"camera {name}",
+        )
+        lost = time.perf_counter()
+        delay = self.settings.reconnect_first_s
+        while not self.stop.wait(delay):
+            try:
+                self.camera.reopen()
+            except CameraDisconnected:
+                delay = min(2 * delay, self.settings.reconnect_max_s)
+                continue
+            self.result.camera_reconnects += 1
+            self.camera_state = "ok"
+            self.telemetry.resolve(f"camera {name}", f"{name} reconnected after {time.perf_counter() - lost:.1f} s")
+            return

@@ -1,0 +1,85 @@
+"""Every setting of a run, one dataclass per section of the config file.
+
+The stages own their sections (:class:`~station.hdr.merge.MergeSettings`,
+:class:`~station.probe.unwrap.EnvmapSettings`, :class:`~station.lighting.lights.LightsSettings`,
+:class:`~station.subject.normals.NormalsSettings`, :class:`~station.subject.relight.RelightSettings`,
+:class:`~station.core.material.Material`); the loop adds ``[run]`` and ``[kernels]``. Each
+field's default is written once, on its dataclass, and each dataclass checks its own values,
+so the config file, the command line and the report's presets cannot disagree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from station.core.errors import StationError
+from station.core.frames import check_exposures
+from station.core.material import Material
+from station.hdr.merge import MergeSettings
+from station.lighting.lights import LightsSettings
+from station.probe.unwrap import EnvmapSettings
+from station.subject.normals import NormalsSettings
+from station.subject.relight import RelightSettings
+
+__all__ = ["KernelSettings", "RunSettings", "Settings"]
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """``[run]``: what the loop connects, how long it runs and how often it lights."""
+
+    camera: str | None = None
+    """Probe camera URI."""
+    subject: str | None = None
+    """Subject depth + texture URI."""
+    wall: tuple[str, ...] = ()
+    """Wall output URIs."""
+    frames: int | None = None
+    """Stop after this many relit frames (None: until the subject ends or a stop)."""
+    calib: str | None = None
+    """calib.json; None: the camera's own, if it has one."""
+    exposures_s: tuple[float, ...] | None = None
+    """Bracket times; None: the camera's own bracket."""
+    lighting_interval_s: float = 1.0
+    """Shortest time between brackets: a bracket costs the other core ~40 ms here."""
+    subject_queue: int = 1
+    """Frames of a paced source that may wait for shading (the newest wins)."""
+    first_lighting_timeout_s: float = 30.0
+    reconnect_first_s: float = 0.1
+    reconnect_max_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.frames is not None and self.frames < 1:
+            raise StationError(f"--frames {self.frames} must be at least 1")
+        if self.exposures_s is not None:
+            object.__setattr__(self, "exposures_s", check_exposures(self.exposures_s))
+        for name in ("lighting_interval_s", "first_lighting_timeout_s", "reconnect_first_s", "reconnect_max_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise StationError(f"{name} = {value} must be a finite number of seconds, 0 or more")
+        if self.subject_queue < 1:
+            raise StationError(f"subject_queue = {self.subject_queue} must be at least 1")
+
+
+@dataclass(frozen=True)
+class KernelSettings:
+    """``[kernels]``: the OpenCL device."""
+
+    device: str | None = None
+    """A piece of the platform or device name, ``:N`` for the N-th match (as ``STATION_CL_DEVICE``,
+    which wins when both are set); None: a GPU first, then the fastest CPU platform."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All sections; a section the config file leaves out keeps its defaults."""
+
+    run: RunSettings = field(default_factory=RunSettings)
+    merge: MergeSettings = field(default_factory=MergeSettings)
+    envmap: EnvmapSettings = field(default_factory=EnvmapSettings)
+    lights: LightsSettings = field(default_factory=LightsSettings)
+    normals: NormalsSettings = field(default_factory=NormalsSettings)
+    relight: RelightSettings = field(default_factory=RelightSettings)
+    material: Material = field(default_factory=Material)
+    kernels: KernelSettings = field(default_factory=KernelSettings)

@@ -1,0 +1,107 @@
+"""Site B's half of the live loop: subject frames → normals → relight → tone map → walls, each
+with the newest good lighting.
+
+A paced source (frames on its own clock: a device, a paced replay) is read by a reader
+thread into a bounded drop-oldest queue; a source that delivers only when asked (a replay
+played as fast as possible, the fake) is read by the shading thread itself, since a frame
+read ahead would only wait in a queue (60 ms p50 latency at 62 fps, against 16 ms read on
+demand). A frame whose shading fails (NaN, no depth) is skipped with a warning, so NaN never
+reaches a wall. The tone map's exposure is fixed from the first frame, so brightness changes
+on the wall are the lighting's, not the tone mapper's.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+from station.core.errors import EndOfStream, StationError
+from station.core.frames import SubjectFrame
+from station.core.products import Lighting
+from station.drivers.camera import DepthSource
+from station.loop.pipeline import Pipeline
+from station.loop.queues import Closed, DropOldestQueue
+from station.loop.results import LastFrame, RunResult
+from station.loop.settings import RunSettings
+from station.loop.telemetry import Telemetry
+from station.loop.wall_worker import WallWorker
+from station.subject.tonemap import auto_exposure, tonemap_srgb8
+from station.walls import WallFrame
+
+__all__ = ["ShadingWorker"]
+
+
+class ShadingWorker:
+    """Shades subject frames in the calling thread (:meth:`run`) until the subject ends, the
+    settings' frame count is reached or ``stop`` is set."""
+
+    def __init__(
+        self,
+        subject: DepthSource,
+        pipeline: Pipeline,
+        settings: RunSettings,
+        telemetry: Telemetry,
+        result: RunResult,
+        stop: threading.Event,
+        walls: Sequence[WallWorker],
+    ) -> None:
+        self.subject, self.pipeline, self.settings = subject, pipeline, settings
+        self.telemetry, self.result, self.stop, self.walls = telemetry, result, stop, walls
+        self.queue: DropOldestQueue[tuple[SubjectFrame, float]] = DropOldestQueue(settings.subject_queue)
+
+    def read_ahead(self) -> None:
+        """The reader thread's body, for a paced source."""
+        while not self.stop.is_set():
+            try:
+                item = self._read()
+            except EndOfStream:
+                break
+            self.queue.put(item)
+        self.queue.close()
+
+    def run(self, lighting: Callable[[], Lighting | None], tick: Callable[[float], None]) -> None:
+        """Shade with the newest ``lighting()``; ``tick(now)`` when the telemetry is due."""
+        frames = self.settings.frames
+        while not self.stop.is_set() and (frames is None or self.result.frames < frames):
+            try:
+                item = self._next()
+            except Closed:
+                break
+            current = lighting()
+            if item is not None and current is not None:
+                self._shade(*item, current)
+            now = time.perf_counter()
+            if self.telemetry.due(now):
+                tick(now)
+
+    def _read(self) -> tuple[SubjectFrame, float]:
+        frame = self.pipeline.times.run("subject", self.subject.read)
+        return frame, time.perf_counter()
+
+    def _next(self) -> tuple[SubjectFrame, float] | None:
+        """The next frame to shade: the newest waiting one of a paced source (None when none
+        came in a quarter second), or one read now; :class:`Closed` when the subject ended."""
+        if not self.subject.paced:
+            try:
+                return self._read()
+            except EndOfStream:
+                raise Closed from None
+        return self.queue.get(timeout_s=0.25)
+
+    def _shade(self, frame: SubjectFrame, captured_s: float, lighting: Lighting) -> None:
+        try:
+            normals, relit = self.pipeline.shade(frame, lighting)
+        except StationError as error:
+            self.result.frames_skipped += 1
+            self.telemetry.warn(f"skipped subject frame {frame.sequence}: {error}")
+            return
+        exposure = self.result.exposure
+        if exposure is None:
+            exposure = self.result.exposure = auto_exposure(relit.linear_rgb, relit.mask)
+        srgb8 = self.pipeline.times.run("tonemap", lambda: tonemap_srgb8(relit.linear_rgb, exposure))
+        shown = WallFrame(self.result.frames, relit.linear_rgb, srgb8, relit.mask, frame.sequence, captured_s)
+        for wall in self.walls:
+            wall.put(shown)
+        self.result.frames += 1
+        self.result.last = LastFrame(lighting, frame, normals, relit, srgb8)

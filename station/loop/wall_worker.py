@@ -1,0 +1,69 @@
+"""One wall behind its own bounded queue and thread, so a slow wall (files, video) never holds
+up the others or the shading; the thread closes the wall when its queue is done."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from station.core.errors import StationError
+from station.core.timing import StageTimes
+from station.loop.queues import Closed, DropOldestQueue
+from station.loop.telemetry import Telemetry
+from station.walls import Wall, WallFrame
+
+__all__ = ["WallWorker"]
+
+
+class WallWorker:
+    """Shows the frames put in :attr:`queue` on one wall; a frame the wall refuses is a warning,
+    a bug anywhere else lands in ``errors`` and stops the loop."""
+
+    def __init__(
+        self, wall: Wall, telemetry: Telemetry, times: StageTimes, errors: list[BaseException]
+    ) -> None:
+        self.wall = wall
+        self.times = times
+        self.stage = f"show {wall.name.split(':')[0]}"
+        self.queue: DropOldestQueue[WallFrame] = DropOldestQueue(wall.queue_size)
+        self.telemetry = telemetry
+        self.errors = errors
+        self.shown = 0
+        self.finished = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=f"wall {wall.name}", daemon=True)
+
+    def put(self, frame: WallFrame) -> None:
+        """Hand a frame over: a recording waits for room (even when stopping: it was shaded);
+        a live wall drops its oldest waiting frame."""
+        if self.wall.records_every_frame:
+            self.queue.put_wait(frame, self.finished)
+        else:
+            self.queue.put(frame)
+
+    def _run(self) -> None:
+        try:
+            while True:
+                try:
+                    frame = self.queue.get(timeout_s=None)
+                except Closed:
+                    return
+                if frame is not None:
+                    self._show(frame)
+        except BaseException as error:  # a bug: stop the loop and let the caller see it
+            self.errors.append(error)
+        finally:
+            self.finished.set()
+            try:
+                self.wall.close()
+            except BaseException as error:
+                self.errors.append(error)
+
+    def _show(self, frame: WallFrame) -> None:
+        try:
+            self.times.run(self.stage, lambda: self.wall.show(frame))
+        except StationError as error:
+            self.telemetry.warn(f"{self.wall.name} could not show a frame: {error}", key=self.wall.name)
+            return
+        self.shown += 1
+        self.telemetry.resolve(self.wall.name, f"{self.wall.name} shows frames again")
+        self.telemetry.frame_shown((time.perf_counter() - frame.captured_s) * 1e3)

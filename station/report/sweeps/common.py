@@ -1,0 +1,112 @@
+"""What every sweep shares: the table it fills, the budget it may spend, the OpenCL relight
+timing at the loop's size, and the error of a light set against the scene's reference.
+
+A sweep is a generator of rows declared with :func:`sweep`, which gives it its table's
+name, title, note and plot, so each sweep's module holds only what it measures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from station.core.lightset import LightSet
+from station.core.material import Material
+from station.core.products import SpecularMap
+from station.core.timing import median_ms
+from station.drivers.fake_subject import FakeSubject
+from station.report.accuracy import nrmse
+from station.report.scene import TERMS, Pixels, Scene
+from station.subject.normals import NormalsSettings, NormalsStage
+from station.subject.phong_opencl import OpenClPhong
+
+__all__ = ["PLASTIC", "Budget", "RelightTiming", "Rows", "Sweep", "Table", "errors", "sweep"]
+
+Rows = Iterator[dict]
+PLASTIC = Material(ks=0.05, shininess=20.0)
+"""The loop's default material: the sweeps' material unless one says otherwise."""
+
+
+@dataclass
+class Table:
+    """One sweep's rows (dicts of the same keys), what it measured, and the plot it wants."""
+
+    name: str
+    title: str
+    note: str
+    rows: list[dict] = field(default_factory=list)
+    plot: tuple[str, str, str] | None = None
+    """(x column, y column, series column) for an error-against-time plot."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much a sweep may measure: the quick report for CI, the full one here."""
+
+    quick: bool
+    repeats: int
+
+    @property
+    def counts(self) -> tuple[int, ...]:
+        return (16, 64) if self.quick else (16, 32, 64, 128, 256)
+
+
+class RelightTiming:
+    """The OpenCL relight time of a light set at the loop's 512² (kernel call, median of repeats),
+    on the fake subject at that size (``frame``, its ``pixels``), which every timed sweep shares."""
+
+    def __init__(self, budget: Budget) -> None:
+        frame = self.frame = FakeSubject(motion=False).read()
+        normals = NormalsStage(NormalsSettings("four", backend="numpy"))(frame)
+        self.pixels = Pixels.of(frame, normals.normals, normals.valid)
+        self.budget = budget
+        self._kernels: dict[tuple, OpenClPhong] = {}
+
+    def relight_ms(
+        self,
+        lights: LightSet,
+        material: Material,
+        specular: str = "lights",
+        diffuse: str = "lights",
+        specular_map: SpecularMap | None = None,
+    ) -> float:
+        key = (material, specular, diffuse, 0 if specular_map is None else specular_map.radiance.shape[0])
+        if key not in self._kernels:
+            self._kernels[key] = OpenClPhong(material, diffuse=diffuse, specular=specular, map_height=key[3])
+        kernel, p = self._kernels[key], self.pixels
+        return median_ms(
+            lambda: kernel(p.normals, p.views, p.albedo, lights, np.eye(3), specular_map), self.budget.repeats
+        )
+
+
+def errors(scene: Scene, lights: LightSet, material: Material, **paths: object) -> dict[str, float]:
+    """nRMSE per term; a term the material leaves out (a zero reference) is not reported."""
+    estimate, truth = scene.render(lights, material, **paths), scene.reference(material)
+    return {f"error_{term}": nrmse(estimate[term], truth[term]) for term in TERMS if np.any(truth[term])}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One sweep: its table's name, title, note and plot, and the generator of its rows."""
+
+    name: str
+    title: str
+    note: str
+    plot: tuple[str, str, str] | None
+    rows: Callable[[Scene, RelightTiming, Budget], Rows]
+
+    def __call__(self, scene: Scene, timing: RelightTiming, budget: Budget) -> Table:
+        return Table(self.name, self.title, self.note, list(self.rows(scene, timing, budget)), self.plot)
+
+
+def sweep(
+    name: str, title: str, note: str, plot: tuple[str, str, str] | None = None
+) -> Callable[[Callable[[Scene, RelightTiming, Budget], Rows]], Sweep]:
+    """Declare a generator of rows as the sweep of table ``name``."""
+
+    def declare(rows: Callable[[Scene, RelightTiming, Budget], Rows]) -> Sweep:
+        return Sweep(name, title, note, plot, rows)
+
+    return declare
