@@ -22,7 +22,9 @@ def arguments(doc: str, repeats: int, *, per_device: bool = False) -> argparse.A
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=repeats)
     if per_device:
-        parser.add_argument("--here", action="store_true", help="measure only the device this process selects")
+        parser.add_argument(
+            "--here", action="store_true", help="measure only the device this process selects"
+        )
     return parser
 
 

@@ -140,7 +140,9 @@ def main() -> None:
     if args.here:
         measure(args.frames, args.repeats, args.soak)
     else:
-        on_every_device(__file__, ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)])
+        on_every_device(
+            __file__, ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)]
+        )
 
 
 if __name__ == "__main__":

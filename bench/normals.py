@@ -76,9 +76,7 @@ def main() -> None:
         stage_ms = median_ms(lambda s=kernel: s(read[True][0]), 5 * repeats)
         frame = read[True][0]
         depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
-        call = NormalsKernel(
-            runtime(), kernel.stencil, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE
-        )
+        call = NormalsKernel(runtime(), kernel.stencil, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE)
         k = frame.intrinsics
         call_ms = median_ms(lambda c=call, d=depth, lens=(k.fx, k.fy, k.cx, k.cy): c(d, lens), 5 * repeats)
         print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:9.1f} {stage_ms:10.2f} {call_ms:10.2f}")

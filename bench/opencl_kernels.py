@@ -23,6 +23,7 @@ import numpy as np
 from common import arguments, on_every_device
 
 from station.core.envmap import latlong_solid_angles
+from station.core.frames import SubjectFrame
 from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.timing import median_ms
@@ -45,7 +46,8 @@ PATHS = {
     "lights+map": ("lights", "prefiltered"),
     "sh9+map": ("sh9", "prefiltered"),
 }
-"""Rows by diffuse and specular path: both from the lights; lights and the prefiltered map; SH9 and the map."""
+"""Rows by (diffuse, specular) path: both from the lights; the lights and the prefiltered map;
+SH9 and the map."""
 FLOPS_PER_PAIR = {"lights": 29, "lights+map": 13, "sh9+map": 0}
 """FLOPs per pixel and light in the light loop (an FMA counts 2): N·L, the clamp, × k_d and
 three FMAs into the colour (13); point-light specular adds L·R_v, the clamp, x^20 by square
@@ -107,6 +109,11 @@ def measure(repeats: int) -> None:
             )
         print(f"{name:12s}" + "".join(f"{c:>32s}" for c in cells))
     _orthographic_view(n, view, albedo, env, solid, material, repeats)
+    _normals(frame, repeats)
+
+
+def _normals(frame: SubjectFrame, repeats: int) -> None:
+    """Each stencil's kernel call at 512², beside the numpy reference, then the build times."""
     depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
     lens = (frame.intrinsics.fx, frame.intrinsics.fy, frame.intrinsics.cx, frame.intrinsics.cy)
     print("normals, 512²: kernel call ms / numpy ms")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Self
 
 from station.core.calibration import Calibration
 from station.core.errors import CameraDisconnected, StaleFrameError, StationError
@@ -32,7 +33,7 @@ class Camera(ABC):
     max_stale_frames: int = 8
     """Frames past the advertised latency that may still be stale before giving up."""
 
-    def __enter__(self) -> Camera:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -111,7 +112,7 @@ class DepthSource(ABC):
     """True when frames arrive on the source's own clock (a device, a paced replay): the live
     loop then drops the oldest waiting frame rather than making the source wait."""
 
-    def __enter__(self) -> DepthSource:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -122,4 +123,5 @@ class DepthSource(ABC):
 
     @abstractmethod
     def read(self) -> SubjectFrame:
-        """The next subject frame; raises :class:`station.core.errors.EndOfStream` when a finite source ends."""
+        """The next subject frame; raises :class:`~station.core.errors.EndOfStream` when a finite
+        source ends."""

@@ -13,7 +13,7 @@ pixel is saturated exactly when gain · x ≥ 1. Exposure changes reach the fram
 ``latency`` frames late. The rendering is done once at open; a frame costs only the
 sensor model, which is what lets the fake drive the live loop.
 
-``dropout_at_s`` ≥ 0 simulates an unplugged camera: that many seconds after the first
+``dropout_at_s`` simulates an unplugged camera: that many seconds after the first
 grab, grabs raise :class:`~station.core.errors.CameraDisconnected` for ``dropout_s`` seconds,
 and :meth:`reopen` succeeds only once they have passed.
 """
@@ -86,86 +86,138 @@ class MirrorBallTruth:
     read_noise: float
 
 
-class FakeMirrorBallCamera(Camera):
-    """The simulated Site A camera; see the module docstring for its model."""
+def _check_camera(
+    bits: int, supersample: int, reflectance: float, latency: int, ball: tuple[float, float]
+) -> None:
+    """One sentence for the first of the fake's settings that cannot be."""
+    if bits not in (8, 10, 12, 14, 16):
+        raise StationError(f"bits={bits} is not a sensor depth; use 8, 10, 12, 14 or 16")
+    if supersample < 1:
+        raise StationError(f"supersample={supersample} must be at least 1")
+    if not 0 < reflectance <= 1:
+        raise StationError(f"reflectance={reflectance} must lie in (0, 1]")
+    if latency < 0:
+        raise StationError(f"latency={latency} frames must not be negative")
+    radius_m, distance_m = ball
+    if not distance_m > radius_m > 0:
+        raise StationError(f"the ball needs 0 < radius_m ({radius_m}) < distance_m ({distance_m})")
 
-    def __init__(
-        self,
-        *,
-        env: str = "sky",
-        sun: float = 1e4,
-        width: int = 400,
-        height: int = 400,
-        bits: int = 10,
-        noise: bool = True,
-        latency: int = 1,
-        seed: int = 0,
-        radius_m: float = 0.05,
-        distance_m: float = 0.5,
-        offset_x_px: float = 0.0,
-        offset_y_px: float = 0.0,
-        focal_px: float | None = None,
-        gain: float = 1.0,
-        sensitivity: float = 4.0,
-        full_well: float = 20000.0,
-        read_noise: float = 4.0,
-        env_height: int = 256,
-        supersample: int = 3,
-        reflectance: float = 1.0,
-        dropout_at_s: float = -1.0,
-        dropout_s: float = 2.0,
-        response: FilmicResponse | None = None,
-        source_id: str = "fake-mirrorball",
-    ) -> None:
-        if bits not in (8, 10, 12, 14, 16):
-            raise StationError(f"bits={bits} is not a sensor depth; use 8, 10, 12, 14 or 16")
-        for name, value in (("width", width), ("height", height), ("env_height", env_height)):
-            if value < 8:
-                raise StationError(f"{name}={value} is too small; use at least 8")
-        if supersample < 1:
-            raise StationError(f"supersample={supersample} must be at least 1")
-        for name, value in (("gain", gain), ("sensitivity", sensitivity), ("full_well", full_well)):
-            if not (np.isfinite(value) and value > 0):
-                raise StationError(f"{name}={value} must be positive and finite")
-        if not (np.isfinite(read_noise) and read_noise >= 0 and np.isfinite(sun) and sun >= 0):
-            raise StationError(f"read_noise={read_noise} and sun={sun} must be finite and not negative")
-        if not 0 < reflectance <= 1:
-            raise StationError(f"reflectance={reflectance} must lie in (0, 1]")
-        if latency < 0:
-            raise StationError(f"latency={latency} frames must not be negative")
-        if not distance_m > radius_m > 0:
-            raise StationError(f"the ball needs 0 < radius_m ({radius_m}) < distance_m ({distance_m})")
-        if focal_px is None:
-            # Fill 90% of the shorter side with the ball.
-            focal_px = 0.45 * min(width, height) / np.tan(np.arcsin(radius_m / distance_m))
-        intrinsics = Intrinsics(focal_px, focal_px, width / 2, height / 2, width, height)
-        towards = np.array([offset_x_px / focal_px, -offset_y_px / focal_px, -1.0])
-        ball = BallGeometry(tuple(distance_m * towards / np.linalg.norm(towards)), radius_m)
-        environment = load_environment(env, env_height, sun)
-        radiance, ball_mask = _render(environment, intrinsics, ball, supersample, reflectance)
+
+def _check_sizes(**sizes: int) -> None:
+    for name, size in sizes.items():
+        if size < 8:
+            raise StationError(f"{name}={size} is too small; use at least 8")
+
+
+def _check_positive(**amounts: float) -> None:
+    for name, amount in amounts.items():
+        if not (np.isfinite(amount) and amount > 0):
+            raise StationError(f"{name}={amount} must be positive and finite")
+
+
+def _check_not_negative(**amounts: float) -> None:
+    if not all(np.isfinite(amount) and amount >= 0 for amount in amounts.values()):
+        named = " and ".join(f"{name}={amount}" for name, amount in amounts.items())
+        raise StationError(f"{named} must be finite and not negative")
+
+
+def _lens_and_ball(
+    width: int,
+    height: int,
+    focal_px: float | None,
+    radius_m: float,
+    distance_m: float,
+    offset_px: tuple[float, float],
+) -> tuple[Intrinsics, BallGeometry]:
+    """The camera's pinhole lens and the ball in front of it, ``offset_px`` off the axis; without
+    a focal length the ball fills 90% of the shorter side."""
+    if focal_px is None:
+        focal_px = 0.45 * min(width, height) / np.tan(np.arcsin(radius_m / distance_m))
+    intrinsics = Intrinsics(focal_px, focal_px, width / 2, height / 2, width, height)
+    towards = np.array([offset_px[0] / focal_px, -offset_px[1] / focal_px, -1.0])
+    ball = BallGeometry(tuple(distance_m * towards / np.linalg.norm(towards)), radius_m)
+    return intrinsics, ball
+
+
+@dataclass(eq=False, repr=False, kw_only=True)
+class FakeMirrorBallCamera(Camera):
+    """The simulated Site A camera; see the module docstring for its model. Its options are
+    the fields below, which ``fake://mirrorball?…`` takes as URI keys."""
+
+    env: str = "sky"
+    """The environment: ``sky``, ``panels``, ``rainbow`` or ``file:PATH``."""
+    sun: float = 1e4
+    """The sky's sun, times the zenith sky."""
+    env_height: int = 256
+    reflectance: float = 1.0
+    supersample: int = 3
+    """Rays per pixel side when the photo is rendered."""
+    focal_px: float | None = None
+    """None: the ball fills 90% of the shorter side."""
+    width: int = 400
+    height: int = 400
+    radius_m: float = 0.05
+    distance_m: float = 0.5
+    """From the camera to the ball's centre."""
+    offset_px: tuple[float, float] = (0.0, 0.0)
+    """Where the ball sits off the principal point (x right, y down), in pixels."""
+    bits: int = 10
+    gain: float = 1.0
+    sensitivity: float = 4.0
+    """Sensor exposure fraction per radiance-second."""
+    full_well: float = 20000.0
+    read_noise: float = 4.0
+    """Electrons."""
+    response: FilmicResponse | None = None
+    noise: bool = True
+    """Shot and read noise on (off: exact codes)."""
+    seed: int = 0
+    latency: int = 1
+    """Frames an exposure change takes to reach the image."""
+    dropout_at_s: float | None = None
+    """Seconds after the first grab at which the camera goes away (None: never)."""
+    dropout_s: float = 2.0
+    source_id: str = "fake-mirrorball"
+
+    def __post_init__(self) -> None:
+        _check_sizes(width=self.width, height=self.height, env_height=self.env_height)
+        _check_camera(
+            self.bits, self.supersample, self.reflectance, self.latency, (self.radius_m, self.distance_m)
+        )
+        _check_positive(gain=self.gain, sensitivity=self.sensitivity, full_well=self.full_well)
+        _check_not_negative(read_noise=self.read_noise, sun=self.sun)
+        intrinsics, ball = _lens_and_ball(
+            self.width,
+            self.height,
+            self.focal_px,
+            self.radius_m,
+            self.distance_m,
+            self.offset_px,
+        )
+        environment = load_environment(self.env, self.env_height, self.sun)
+        radiance, ball_mask = _render(environment, intrinsics, ball, self.supersample, self.reflectance)
         self.truth = MirrorBallTruth(
             radiance=radiance,
             ball_mask=ball_mask,
             environment=environment,
-            response=response or FilmicResponse(),
+            response=self.response or FilmicResponse(),
             ball=ball,
             intrinsics=intrinsics,
-            sensitivity=sensitivity,
-            full_well=full_well,
-            read_noise=read_noise,
+            sensitivity=self.sensitivity,
+            full_well=self.full_well,
+            read_noise=self.read_noise,
         )
-        self.source_id = source_id
         self.live = True
-        self.exposure_latency = latency
-        self._pipeline_depth = latency  # the true latency, whatever a driver is told
-        self.bits = bits
-        self.noise = noise
-        self.gain = gain
+        self.exposure_latency = self.latency
+        self._pipeline_depth = self.latency  # the true latency, whatever a driver is told
+        self._start(self.seed)
+
+    def _start(self, seed: int) -> None:
+        """The running state: noise generator, exposure in force and in flight, frame count."""
         self._rng = np.random.default_rng(seed)
         self._current_s = 1.0 / 60.0
         self._in_flight: deque[float] = deque()
         self._sequence = 0
-        self._dropout = (dropout_at_s, dropout_s)
         self._first_grab_s: float | None = None
         self._connected = True
 
@@ -210,10 +262,9 @@ class FakeMirrorBallCamera(Camera):
 
     def _gone(self, now: float) -> bool:
         """Inside the configured dropout (``dropout_at_s`` after the first grab, for ``dropout_s``)."""
-        at, duration = self._dropout
-        if at < 0 or self._first_grab_s is None:
+        if self.dropout_at_s is None or self._first_grab_s is None:
             return False
-        return 0 <= now - self._first_grab_s - at < duration
+        return 0 <= now - self._first_grab_s - self.dropout_at_s < self.dropout_s
 
     def grab(self) -> Frame:
         now = time.monotonic()

@@ -82,7 +82,14 @@ class FakeSubject(DepthSource):
         self._rng = np.random.default_rng(seed)
         self._rays = self.intrinsics.view_rays()
         self._index = 0
-        self.truth: SubjectTruth | None = None
+        self._truth: SubjectTruth | None = None
+
+    @property
+    def truth(self) -> SubjectTruth:
+        """The analytic normals and body parts of the frame read last."""
+        if self._truth is None:
+            raise StationError("the fake subject knows the truth of a frame only once it is read")
+        return self._truth
 
     def pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Body and head rotations (3×3) at frame ``index``: a slow sway and nod."""
@@ -96,7 +103,7 @@ class FakeSubject(DepthSource):
         texture = self.texture(part, depth)
         if self.noise:
             depth = self._add_sensor_noise(depth, normals)
-        self.truth = SubjectTruth(normals=normals, part=part)
+        self._truth = SubjectTruth(normals=normals, part=part)
         frame = SubjectFrame(
             depth_m=depth,
             texture_rgb=texture,

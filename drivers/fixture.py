@@ -85,7 +85,9 @@ class FixtureWriter:
         if exc_type is not None:
             shutil.rmtree(self.work, ignore_errors=True)
             return
-        save_versioned(self.work / MANIFEST, FORMAT, VERSION, {"streams": self.streams, "files": self.files}, indent=1)
+        save_versioned(
+            self.work / MANIFEST, FORMAT, VERSION, {"streams": self.streams, "files": self.files}, indent=1
+        )
         if self.path.exists() and self.overwrite:
             shutil.rmtree(self.path)
         self.work.rename(self.path)

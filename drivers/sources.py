@@ -1,12 +1,12 @@
 """Open any camera or subject source by its URI.
 
 =========================  ==========================================================
-``fake://mirrorball?…``    :class:`station.drivers.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
-``fake://subject?…``       :class:`station.drivers.fake_subject.FakeSubject`
-``replay://DIR?…``         :class:`station.drivers.replay.ReplayCamera` / :class:`station.drivers.replay.ReplaySubject`
-``files://DIR``            :class:`station.drivers.files.FilesCamera` (cameras only)
-``v4l2:///dev/videoN?…``   :class:`station.drivers.v4l2.V4L2Camera` (width, height, fps, format, latency)
-``usb://VID:PID?…``        :class:`station.drivers.ptp.PtpCamera`, or a UVC webcam (:mod:`station.drivers.uvc`; ``index``)
+``fake://mirrorball?…``    :class:`~.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
+``fake://subject?…``       :class:`~.fake_subject.FakeSubject`
+``replay://DIR?…``         :class:`~.replay.ReplayCamera` / :class:`~.replay.ReplaySubject`
+``files://DIR``            :class:`~.files.FilesCamera` (cameras only)
+``v4l2:///dev/videoN?…``   :class:`~.v4l2.V4L2Camera` (width, height, fps, format, latency)
+``usb://VID:PID?…``        :class:`~.ptp.PtpCamera`, or a UVC webcam (:mod:`~.uvc`; ``index``)
 =========================  ==========================================================
 """
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from typing import TypeVar
 
 from station.core.errors import StationError
 from station.core.uri import Uri, keyword_arguments, parse_uri
@@ -28,10 +29,11 @@ from station.drivers.v4l2 import V4L2Camera, open_capture
 __all__ = ["CAMERA_SCHEMES", "SUBJECT_SCHEMES", "open_camera", "open_source", "open_subject"]
 
 _HIDDEN = ("response", "source_id")
+S = TypeVar("S")
 
 
-def _fake(expected: str, factory: Callable) -> Callable[[Uri], object]:
-    def open_fake(uri: Uri) -> object:
+def _fake(expected: str, factory: Callable[..., S]) -> Callable[[Uri], S]:
+    def open_fake(uri: Uri) -> S:
         if uri.target != expected:
             raise StationError(f"{uri.text!r}: the fake here is fake://{expected}, not fake://{uri.target}")
         return factory(**keyword_arguments(uri, factory, hidden=_HIDDEN))
@@ -39,8 +41,8 @@ def _fake(expected: str, factory: Callable) -> Callable[[Uri], object]:
     return open_fake
 
 
-def _with_folder(factory: Callable) -> Callable[[Uri], object]:
-    def open_folder(uri: Uri) -> object:
+def _with_folder(factory: Callable[..., S]) -> Callable[[Uri], S]:
+    def open_folder(uri: Uri) -> S:
         if not uri.target:
             raise StationError(f"{uri.text!r} names no folder")
         return factory(uri.target, **keyword_arguments(uri, factory))

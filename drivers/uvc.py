@@ -54,9 +54,10 @@ class UvcExposureControl:
                 f"USB camera {self.name} is bound to the uvcvideo kernel driver; use its v4l2:///dev/videoN "
                 "URI (`station devices` lists it) rather than usb://"
             )
-        self.terminal = _camera_terminal(bytes(control.extra_descriptors))
-        if self.terminal is None:
+        terminal = _camera_terminal(bytes(control.extra_descriptors))
+        if terminal is None:
             raise StationError(f"USB camera {self.name} describes no camera terminal")
+        self.terminal: int = terminal
 
     def _request(self, request_type: int, request: int, selector: int, data) -> bytes:
         try:

@@ -33,6 +33,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol, TypedDict
 
 import cv2
 import numpy as np
@@ -42,13 +43,36 @@ from station.core.frames import Frame
 from station.drivers.camera import DeviceCamera
 from station.drivers.v4l2_controls import EXPOSURE_ABSOLUTE, EXPOSURE_AUTO_PRIORITY, V4L2Controls
 
-__all__ = ["V4L2Camera", "list_v4l2_devices", "open_capture", "open_error"]
+__all__ = ["Capture", "V4L2Camera", "list_v4l2_devices", "open_capture", "open_error"]
 
 EXPOSURE_UNIT_S = 1e-4
 """V4L2's exposure_time_absolute unit: 100 µs."""
 MANUAL = 1
 """OpenCV's CAP_PROP_AUTO_EXPOSURE value for manual exposure on the V4L2 backend (3 is auto)."""
 SYSFS = Path("/sys/class/video4linux")
+
+
+class Capture(Protocol):
+    """OpenCV's ``VideoCapture`` interface, as far as the driver uses it."""
+
+    def isOpened(self) -> bool: ...  # noqa: N802 - OpenCV's name
+
+    def set(self, prop: int, value: float) -> bool: ...
+
+    def get(self, prop: int) -> float: ...
+
+    def read(self) -> tuple[bool, np.ndarray | None]: ...
+
+    def release(self) -> None: ...
+
+
+class Settings(TypedDict):
+    """Format, size and fps, as asked for or as the device applied them (0 or "": its own)."""
+
+    width: int
+    height: int
+    fps: float
+    format: str
 
 
 def open_error(path: str) -> str | None:
@@ -70,11 +94,11 @@ def open_error(path: str) -> str | None:
     return None
 
 
-def _opencv_capture(path: str):
+def _opencv_capture(path: str) -> Capture:
     return cv2.VideoCapture(path, cv2.CAP_V4L2)
 
 
-def open_capture(index: int):
+def open_capture(index: int) -> Capture:
     """OpenCV's capture of camera number ``index`` on the platform's default backend."""
     return cv2.VideoCapture(index)
 
@@ -93,7 +117,7 @@ class V4L2Camera(DeviceCamera):
         fps: float = 0.0,
         format: str = "",
         latency: int = 2,
-        capture_factory: Callable[[str], object] | None = None,
+        capture_factory: Callable[[str], Capture] | None = None,
         controls_factory: Callable[[str], V4L2Controls] | None = None,
     ) -> None:
         if format and len(format) != 4:
@@ -101,13 +125,15 @@ class V4L2Camera(DeviceCamera):
         self.path = path
         self.source_id = f"v4l2:{path}"
         self.exposure_latency = latency
-        self.requested = {"width": width, "height": height, "fps": fps, "format": format}
+        self.requested = Settings(width=width, height=height, fps=fps, format=format)
         self._factory = capture_factory or _opencv_capture
-        self._controls_factory = controls_factory or (V4L2Controls if capture_factory is None else None)
+        self._controls_factory: Callable[[str], V4L2Controls] | None = controls_factory or (
+            V4L2Controls if capture_factory is None else None
+        )
         self._controls: V4L2Controls | None = None
         self.exposure_range_units: tuple[int, int] | None = None
-        self._capture = None
-        self.applied: dict[str, object] = {}
+        self._capture: Capture | None = None
+        self.applied = Settings(width=0, height=0, fps=0.0, format="")
         self.warnings: list[str] = []
         self._exposure_s: float | None = None
         self._last_level: float | None = None
@@ -128,36 +154,38 @@ class V4L2Camera(DeviceCamera):
         self._capture = capture
         wanted = self.requested
         if wanted["format"]:
-            capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*wanted["format"]))
-        for key, prop in (("width", cv2.CAP_PROP_FRAME_WIDTH), ("height", cv2.CAP_PROP_FRAME_HEIGHT)):
-            if wanted[key]:
-                capture.set(prop, wanted[key])
+            capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*wanted["format"]))
+        for size, prop in (
+            (wanted["width"], cv2.CAP_PROP_FRAME_WIDTH),
+            (wanted["height"], cv2.CAP_PROP_FRAME_HEIGHT),
+        ):
+            if size:
+                capture.set(prop, size)
         if wanted["fps"]:
             capture.set(cv2.CAP_PROP_FPS, wanted["fps"])
         fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
-        self.applied = {
-            "width": int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-            "height": int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-            "fps": float(capture.get(cv2.CAP_PROP_FPS)),
-            "format": "".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)) if fourcc else "",
-        }
+        self.applied = Settings(
+            width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            fps=float(capture.get(cv2.CAP_PROP_FPS)),
+            format="".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)) if fourcc else "",
+        )
+        applied: dict[str, object] = dict(self.applied)
         for key, value in wanted.items():
-            if value and value != self.applied[key]:
-                self._warn(f"{self.path}: asked for {key} {value}, the device applied {self.applied[key]}")
+            if value and value != applied[key]:
+                self._warn(f"{self.path}: asked for {key} {value}, the device applied {applied[key]}")
         if self._controls_factory is not None:
-            self._open_controls()
+            self._open_controls(self._controls_factory)
         if self._exposure_s is not None:  # a reopen keeps the exposure it had
             self.set_exposure(self._exposure_s)
 
-    def _open_controls(self) -> None:
+    def _open_controls(self, factory: Callable[[str], V4L2Controls]) -> None:
         """The exposure's real range, and a frame rate that long exposures may not stretch."""
-        self._controls = self._controls_factory(self.path)
-        exposure = self._controls.query(EXPOSURE_ABSOLUTE)
+        self._controls = controls = factory(self.path)
+        exposure = controls.query(EXPOSURE_ABSOLUTE)
         if exposure is not None:
             self.exposure_range_units = (exposure.minimum, exposure.maximum)
-        if self._controls.query(EXPOSURE_AUTO_PRIORITY) is not None and not self._controls.set(
-            EXPOSURE_AUTO_PRIORITY, 0
-        ):
+        if controls.query(EXPOSURE_AUTO_PRIORITY) is not None and not controls.set(EXPOSURE_AUTO_PRIORITY, 0):
             self._warn(f"{self.path} keeps a dynamic frame rate: long exposures may lengthen the latency")
 
     def _warn(self, message: str) -> None:
@@ -213,7 +241,7 @@ class V4L2Camera(DeviceCamera):
         self._pending_step = applied / before_s if before_s > 0 else None
         return applied
 
-    def _require(self):
+    def _require(self) -> Capture:
         if self._capture is None:
             raise CameraDisconnected(f"{self.path} is closed")
         return self._capture

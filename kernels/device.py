@@ -83,7 +83,7 @@ def list_devices() -> list[DeviceInfo]:
                     platform=platform.name,
                     platform_version=platform.version,
                     device=device.name.strip(),
-                    kind=cl.device_type.to_string(device.type),
+                    kind=cl.device_type.to_string(device.type),  # type: ignore[operator]  # a stub slip
                     compute_units=int(device.max_compute_units),
                 )
             )

@@ -45,7 +45,11 @@ class MergeKernel:
         self.codes_buf = cl.Buffer(ctx, mf.READ_ONLY, self.codes.nbytes)
         self.table_buf = cl.Buffer(ctx, mf.READ_ONLY, frames * (1 << self.bit_depth) * 9 * 4)
         self.bounds_buf = cl.Buffer(ctx, mf.READ_ONLY, 6 * 4)
-        self.outputs = (np.empty(shape, np.float32), np.empty(shape, np.float32), np.empty(shape, np.uint8))
+        self.outputs: tuple[np.ndarray, np.ndarray, np.ndarray] = (
+            np.empty(shape, np.float32),
+            np.empty(shape, np.float32),
+            np.empty(shape, np.uint8),
+        )
         self.out_bufs = [cl.Buffer(ctx, mf.WRITE_ONLY, host.nbytes) for host in self.outputs]
         self._shape = (frames, *shape)
         self._tables_key = None
@@ -83,4 +87,5 @@ class MergeKernel:
         for host, buf in zip(self.outputs, self.out_bufs, strict=True):
             cl.enqueue_copy(q, host, buf)
         q.finish()
-        return tuple(host.copy() for host in self.outputs)  # type: ignore[return-value]
+        radiance, variance, flags = self.outputs
+        return radiance.copy(), variance.copy(), flags.copy()

@@ -109,10 +109,14 @@ class RelightKernel:
         if rows != self.build.map_height:
             raise ValueError(f"this kernel was built for a {self.build.map_height}-row map, not {rows}")
         data = np.ascontiguousarray(radiance, np.float32)
-        self._map_buf = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=data)
+        self._map_buf = cl.Buffer(
+            self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=data
+        )
         self._map_set = True
 
-    def __call__(self, normals: np.ndarray, views: np.ndarray | None, albedo: np.ndarray | None) -> np.ndarray:
+    def __call__(
+        self, normals: np.ndarray, views: np.ndarray | None, albedo: np.ndarray | None
+    ) -> np.ndarray:
         """Radiance (M, 3) float32 at M pixels from their unit normals, view vectors and albedo (M, 3).
 
         ``views`` is read only when :attr:`uses_view` (a specular term with per-pixel view),
@@ -148,7 +152,12 @@ class RelightKernel:
         return out[:, :count].T
 
     def _planes(
-        self, normals: np.ndarray, views: np.ndarray | None, albedo: np.ndarray | None, count: int, padded: int
+        self,
+        normals: np.ndarray,
+        views: np.ndarray | None,
+        albedo: np.ndarray | None,
+        count: int,
+        padded: int,
     ) -> np.ndarray:
         """The pixels as planes of ``padded`` floats: n, then v and the albedo where the build reads them."""
         inputs = [normals]
@@ -170,7 +179,9 @@ class RelightKernel:
         if self._capacity < padded or self._pixels_buf is None or self._out_buf is None:
             self._capacity = padded + padded // 4
             mf = cl.mem_flags
-            self._pixels_buf = cl.Buffer(self.rt.context, mf.READ_ONLY, 9 * self._capacity * 4)  # the most planes
+            self._pixels_buf = cl.Buffer(
+                self.rt.context, mf.READ_ONLY, 9 * self._capacity * 4
+            )  # the most planes
             self._out_buf = cl.Buffer(self.rt.context, mf.WRITE_ONLY, 3 * self._capacity * 4)
         cl.enqueue_copy(self.rt.queue, self._pixels_buf, planes)
         return self._pixels_buf, self._out_buf

@@ -16,6 +16,18 @@ SMALL_CAMERA = "fake://mirrorball?width=96&height=96&env_height=64&supersample=1
 SMALL_SUBJECT = "fake://subject?width=96&height=96"
 
 
+def run_on_fakes(*walls: str) -> list[str]:
+    """``station run`` on the small fakes into ``walls``: the command line without options after them."""
+    return [
+        "run",
+        "--camera",
+        SMALL_CAMERA,
+        "--subject",
+        SMALL_SUBJECT,
+        *(f"--wall={wall}" for wall in walls),
+    ]
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data``; tests using it skip, saying why, where it is absent."""

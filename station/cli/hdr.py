@@ -22,9 +22,13 @@ __all__ = ["register"]
 
 def register(commands: argparse._SubParsersAction) -> None:
     cal = commands.add_parser("calibrate", help="fit the camera response on site and write calib.json")
-    cal.add_argument("--camera", required=True, help="camera URI (a live camera, files://DIR or replay://DIR)")
+    cal.add_argument(
+        "--camera", required=True, help="camera URI (a live camera, files://DIR or replay://DIR)"
+    )
     cal.add_argument("--out", required=True, help="calib.json to write (a .png plot goes beside it)")
-    cal.add_argument("--method", choices=RESPONSE_METHODS.names, default=DEFAULT_METHOD, help="response method")
+    cal.add_argument(
+        "--method", choices=RESPONSE_METHODS.names, default=DEFAULT_METHOD, help="response method"
+    )
     cal.add_argument("--grey", type=region, help="neutral patch x,y,w,h in pixels, for white balance")
     cal.add_argument("--exposures", type=exposures, help="sweep times, e.g. 1/1000,1/250,1/60")
     cal.add_argument("--intrinsics", type=numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
@@ -34,7 +38,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
     mer.add_argument("--calib", required=True, help="calib.json, or 'linear' for RAW/linear data")
     mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
-    mer.add_argument("--weights", choices=WEIGHTINGS.names, default=MergeSettings().weighting, help="weighting")
+    mer.add_argument(
+        "--weights", choices=WEIGHTINGS.names, default=MergeSettings().weighting, help="weighting"
+    )
     mer.add_argument("--exposures", type=exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     mer.set_defaults(handler=merge_command)
 

@@ -24,7 +24,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     lig = commands.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
     lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
     lig.add_argument("--method", choices=SAMPLERS.names, default=defaults.method, help="light sampler")
-    lig.add_argument("--count", type=int, default=defaults.count, help=f"number of lights (default {defaults.count})")
+    lig.add_argument(
+        "--count", type=int, default=defaults.count, help=f"number of lights (default {defaults.count})"
+    )
     lig.add_argument("--out", required=True, help="lights.json to write")
     lig.add_argument(
         "--material",
@@ -41,7 +43,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the lights also carry the specular term (default: a prefiltered map does)",
     )
-    lig.add_argument("--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path")
+    lig.add_argument(
+        "--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path"
+    )
     lig.set_defaults(handler=lights_command)
 
 

@@ -39,7 +39,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     demo = commands.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
     demo.add_argument("--config", help=CONFIG_HELP)
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    demo.add_argument("--fixture", default=str(DEMO_FIXTURE), help="fixture folder (default: the bundled one)")
+    demo.add_argument(
+        "--fixture", default=str(DEMO_FIXTURE), help="fixture folder (default: the bundled one)"
+    )
     demo.add_argument("--frames", type=int, help="stop after N subject frames")
     demo.set_defaults(handler=demo_command)
 
@@ -55,7 +57,9 @@ def run_command(args: argparse.Namespace) -> int:
         "exposures_s": None if args.exposures is None else tuple(args.exposures),
     }
     run = replace(settings.run, **{key: value for key, value in given.items() if value is not None})
-    result = run_session(replace(settings, run=run), on_status=status, log=final, telemetry_path=args.telemetry)
+    result = run_session(
+        replace(settings, run=run), on_status=status, log=final, telemetry_path=args.telemetry
+    )
     summary = result.summary()
     final(f"done: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}")
     if args.summary:

@@ -26,7 +26,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     bal.add_argument("--intrinsics", type=numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
     bal.add_argument("--out", help="ball.json to write")
     bal.set_defaults(handler=ball_command)
-    unw = commands.add_parser("unwrap", help="unwrap an HDR mirror-ball image into a lat-long environment EXR")
+    unw = commands.add_parser(
+        "unwrap", help="unwrap an HDR mirror-ball image into a lat-long environment EXR"
+    )
     unw.add_argument("probe", help="HDR probe image (EXR), the size the camera gives")
     unw.add_argument("--out", required=True, help="environment EXR to write")
     unw.add_argument("--calib", help="calib.json holding the ball geometry and intrinsics")

@@ -31,15 +31,26 @@ LENS = "fx,fy,cx,cy"
 
 def register(commands: argparse._SubParsersAction) -> None:
     normals, relight, material = NormalsSettings(), RelightSettings(), Material()
-    nor = commands.add_parser("normals", help="the normal map of a depth image (the paper's normal-map extraction)")
-    nor.add_argument("--depth", required=True, help="depth image: EXR in metres, or a uint16 PNG with --depth-scale")
+    nor = commands.add_parser(
+        "normals", help="the normal map of a depth image (the paper's normal-map extraction)"
+    )
+    nor.add_argument(
+        "--depth", required=True, help="depth image: EXR in metres, or a uint16 PNG with --depth-scale"
+    )
     nor.add_argument("--intrinsics", required=True, type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
-    nor.add_argument("--depth-scale", type=float, default=1.0, help="metres per stored unit (0.001 for millimetres)")
+    nor.add_argument(
+        "--depth-scale", type=float, default=1.0, help="metres per stored unit (0.001 for millimetres)"
+    )
     nor.add_argument("--method", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
     nor.add_argument(
-        "--edge-threshold", type=float, default=normals.edge_threshold, help="relative depth jump that cuts a stencil"
+        "--edge-threshold",
+        type=float,
+        default=normals.edge_threshold,
+        help="relative depth jump that cuts a stencil",
     )
-    nor.add_argument("--backend", choices=BACKENDS, default=normals.backend, help="numpy is the float64 reference")
+    nor.add_argument(
+        "--backend", choices=BACKENDS, default=normals.backend, help="numpy is the float64 reference"
+    )
     nor.add_argument(
         "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
     )
@@ -62,8 +73,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="kd,ks,n",
     )
     rel.add_argument("--normals", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
-    rel.add_argument("--backend", choices=BACKENDS, default=relight.backend, help="numpy is the float64 reference")
-    rel.add_argument("--view", choices=VIEW_MODELS, default=relight.view, help="V per pixel, or along the axis")
+    rel.add_argument(
+        "--backend", choices=BACKENDS, default=relight.backend, help="numpy is the float64 reference"
+    )
+    rel.add_argument(
+        "--view", choices=VIEW_MODELS, default=relight.view, help="V per pixel, or along the axis"
+    )
     rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
     rel.set_defaults(handler=relight_command)
 
@@ -86,7 +101,9 @@ def normals_command(args: argparse.Namespace) -> int:
 
 def relight_command(args: argparse.Namespace) -> int:
     if bool(args.subject) == bool(args.depth):
-        raise StationError("station relight needs --subject URI or --depth FILE (with --intrinsics), not both")
+        raise StationError(
+            "station relight needs --subject URI or --depth FILE (with --intrinsics), not both"
+        )
     if args.specular == "prefiltered" and not args.env:
         raise StationError("--specular prefiltered needs --env env.exr, the map the lights came from")
     if args.subject:
@@ -104,7 +121,9 @@ def relight_command(args: argparse.Namespace) -> int:
         env = load_environment(f"file:{args.env}")
         specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
     normals = NormalsStage(NormalsSettings(method=args.normals, backend=args.backend))(frame)
-    stage = RelightStage(material, RelightSettings(backend=args.backend, view=args.view, specular=args.specular))
+    stage = RelightStage(
+        material, RelightSettings(backend=args.backend, view=args.view, specular=args.specular)
+    )
     stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
     start = time.perf_counter()
     relit = stage(frame, normals, lights, specular)

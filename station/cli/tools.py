@@ -47,6 +47,8 @@ def report_command(args: argparse.Namespace) -> int:
 def bench_command(args: argparse.Namespace) -> int:
     script = BENCH / f"{BENCHMARKS[args.name]}.py"
     if not script.is_file():
-        raise StationError(f"benchmarks live in the source checkout's bench/ folder, and {script} is not there")
+        raise StationError(
+            f"benchmarks live in the source checkout's bench/ folder, and {script} is not there"
+        )
     extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
     return subprocess.run([sys.executable, str(script), *extra], check=False).returncode

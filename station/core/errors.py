@@ -21,7 +21,7 @@ class StaleFrameError(StationError):
 
 
 class CameraDisconnected(StationError):  # noqa: N818 - a device state, named as the operator says it
-    """A camera went away (unplugged, timed out); :meth:`station.drivers.camera.Camera.reopen` may bring it back."""
+    """A camera went away (unplugged, timed out); ``Camera.reopen`` may bring it back."""
 
 
 class EndOfStream(Exception):  # noqa: N818 - an ending, not an error

@@ -94,14 +94,8 @@ class Intrinsics:
     @classmethod
     def from_dict(cls, data: dict) -> Intrinsics:
         try:
-            return cls(
-                fx=float(data["fx"]),
-                fy=float(data["fy"]),
-                cx=float(data["cx"]),
-                cy=float(data["cy"]),
-                width=int(data["width"]),
-                height=int(data["height"]),
-            )
+            lens = {key: float(data[key]) for key in ("fx", "fy", "cx", "cy")}
+            return cls(**lens, width=int(data["width"]), height=int(data["height"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise StationError(f"intrinsics {data!r} need numeric fx, fy, cx, cy, width, height") from exc
 
@@ -188,7 +182,7 @@ class SubjectFrame:
     timestamp_s: float
     sequence: int
     source_id: str
-    mask: np.ndarray = field(default=None)  # type: ignore[assignment]
+    mask: np.ndarray = field(default=None)  # type: ignore[arg-type]  # None: where depth is finite
 
     def __post_init__(self) -> None:
         if self.mask is None:

@@ -78,7 +78,7 @@ class BallGeometry:
         if not 0 < alpha < np.pi / 2:
             raise StationError(f"a circle of {radius_px} px does not fit a ball in front of this camera")
         distance = radius_m / np.sin(alpha)
-        return cls(tuple(distance * centre_ray), radius_m)  # type: ignore[arg-type]
+        return cls(_triple(distance * centre_ray), radius_m)
 
     @classmethod
     def from_silhouette(
@@ -101,7 +101,7 @@ class BallGeometry:
             raise StationError("the outline does not fit a ball in front of this camera")
         axis = w * cos_alpha
         distance = radius_m / np.sqrt(1.0 - cos_alpha**2)
-        return cls(tuple(distance * axis), radius_m)  # type: ignore[arg-type]
+        return cls(_triple(distance * axis), radius_m)
 
     def outline_px(self, intrinsics: Intrinsics, count: int = 360) -> np.ndarray:
         """Points (count, 2) on the ball's outline in the image: its silhouette cone projected."""
@@ -119,13 +119,18 @@ class BallGeometry:
     @classmethod
     def from_dict(cls, data: dict) -> BallGeometry:
         try:
-            centre = tuple(float(c) for c in data["centre_m"])
+            centre = [float(c) for c in data["centre_m"]]
             radius = float(data["radius_m"])
         except (KeyError, TypeError, ValueError) as exc:
             raise StationError(f"ball geometry {data!r} needs centre_m [x, y, z] and radius_m") from exc
         if len(centre) != 3:
             raise StationError(f"ball centre_m {data['centre_m']!r} needs three coordinates")
-        return cls(centre_m=centre, radius_m=radius)  # type: ignore[arg-type]
+        return cls(centre_m=_triple(centre), radius_m=radius)
+
+
+def _triple(values: np.ndarray | list[float]) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in values)
+    return x, y, z
 
 
 def _pixel_ray(x_px: float, y_px: float, intrinsics: Intrinsics) -> np.ndarray:

@@ -40,7 +40,9 @@ def parse_uri(text: str) -> Uri:
     parts = urlsplit(text)
     target = parts.netloc + parts.path
     params = _params(f"source {text!r}", parts.query)
-    return Uri(text=text, scheme=parts.scheme, target=target, params=params, label=f"{parts.scheme}://{target}")
+    return Uri(
+        text=text, scheme=parts.scheme, target=target, params=params, label=f"{parts.scheme}://{target}"
+    )
 
 
 def parse_wall_uri(text: str, schemes: Collection[str]) -> Uri:
@@ -52,7 +54,9 @@ def parse_wall_uri(text: str, schemes: Collection[str]) -> Uri:
         raise StationError(f"wall {text!r} is not one of {known}")
     target, _, query = rest.partition("?")
     params = _params(f"wall {text!r}", query)
-    return Uri(text=text, scheme=scheme, target=target.removeprefix("//"), params=params, label=f"the {scheme}: wall")
+    return Uri(
+        text=text, scheme=scheme, target=target.removeprefix("//"), params=params, label=f"the {scheme}: wall"
+    )
 
 
 def _params(what: str, query: str) -> dict[str, str]:
@@ -89,6 +93,14 @@ def _convert(uri: Uri, key: str, raw: str, kind: object) -> object:
     options = [a for a in typing.get_args(kind) if a is not type(None)] or [kind]
     target = options[0]
     where = f"{uri.label}: {key}={raw!r}"
+    if typing.get_origin(target) is tuple:  # numbers separated by commas, as in offset_px=12,-3
+        kinds = typing.get_args(target)
+        parts = raw.split(",")
+        if len(parts) != len(kinds):
+            raise StationError(f"{where} is not {len(kinds)} numbers separated by commas")
+        return tuple(
+            _convert(uri, key, part, part_kind) for part, part_kind in zip(parts, kinds, strict=True)
+        )
     if target is bool:
         if raw.lower() in _TRUE:
             return True
@@ -99,7 +111,9 @@ def _convert(uri: Uri, key: str, raw: str, kind: object) -> object:
         try:
             value = target(raw)
         except ValueError:
-            raise StationError(f"{where} is not {'a whole number' if target is int else 'a number'}") from None
+            raise StationError(
+                f"{where} is not {'a whole number' if target is int else 'a number'}"
+            ) from None
         if target is float and value != value:
             raise StationError(f"{where} is not a number")
         return value

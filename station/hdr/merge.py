@@ -166,7 +166,8 @@ class MergeStage:
                 self._tables.clear()
             per_frame = [
                 np.stack(
-                    merge_tables(self.response, self.noise, self.settings.weighting, f.exposure_s, f.gain), axis=-1
+                    merge_tables(self.response, self.noise, self.settings.weighting, f.exposure_s, f.gain),
+                    axis=-1,
                 )
                 for f in bracket.frames
             ]

@@ -35,7 +35,8 @@ class LightsSettings:
     irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (bench/lights.py)."""
     count: int = 128
     cull_threshold: float = CULL_THRESHOLD
-    """A light whose largest contribution is under this share of the mean total folds into the ambient term."""
+    """A light whose largest contribution is under this share of the mean total folds into the
+    ambient term."""
     reuse_threshold: float = 0.03
     """A probe that changed less than this (:func:`station.loop.pipeline.probe_change`) keeps its lights."""
 

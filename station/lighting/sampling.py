@@ -290,10 +290,13 @@ def variance_min(
     return tables.regions(np.array([b for _, _, b in boxes] + done))
 
 
-def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
+Box = tuple[int, int, int, int]
+
+
+def _variance_split(tables: _Tables, box: Box) -> tuple[Box, Box]:
     r0, r1, c0, c1 = box
     whole = tables.box(*box)
-    best = (np.inf, None)
+    best: tuple[float, tuple[Box, Box] | None] = (np.inf, None)
     if r1 - r0 > 1:
         upper = tables.row_prefix(*box)
         cost = _variance(upper) + _variance(whole - upper)
@@ -305,6 +308,7 @@ def _variance_split(tables: _Tables, box: tuple[int, int, int, int]):
         k = int(np.argmin(cost))
         if cost[k] < best[0]:
             best = (cost[k], ((r0, r1, c0, c0 + 1 + k), (r0, r1, c0 + 1 + k, c1)))
+    assert best[1] is not None  # only boxes of two or more texels are split
     return best[1]
 
 

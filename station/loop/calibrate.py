@@ -146,13 +146,7 @@ def calibrate(
     intrinsics = camera.nominal_intrinsics()
     with Progress((5 if live else 3) + (lens is not None or intrinsics is not None), "calibrate") as bar:
         latency = None
-        sweep = tuple(
-            sorted(check_exposures(camera.default_exposures() if exposures_s is None else exposures_s))
-        )
-        if len(set(sweep)) != len(sweep):
-            raise StationError(f"the sweep {list(sweep)} lists an exposure time twice")
-        if len(sweep) < 2:
-            raise StationError(f"calibration needs at least two exposures, not {len(sweep)}")
+        sweep = _sweep(camera.default_exposures() if exposures_s is None else exposures_s)
         if live:
             latency = measure_latency(camera, short_s=sweep[0], long_s=sweep[-1])
             camera.exposure_latency = latency
@@ -190,6 +184,16 @@ def calibrate(
         plot_curves(Path(out).with_suffix(".png"), fit)
         bar.step(f"wrote {out}")
     return calibration, fit, consistency
+
+
+def _sweep(exposures_s: Sequence[float]) -> tuple[float, ...]:
+    """The calibration's exposures, shortest first: at least two, none twice."""
+    sweep = tuple(sorted(check_exposures(exposures_s)))
+    if len(set(sweep)) != len(sweep):
+        raise StationError(f"the sweep {list(sweep)} lists an exposure time twice")
+    if len(sweep) < 2:
+        raise StationError(f"calibration needs at least two exposures, not {len(sweep)}")
+    return sweep
 
 
 def locate_ball(

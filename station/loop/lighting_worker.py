@@ -129,5 +129,7 @@ class LightingWorker:
                 continue
             self.result.camera_reconnects += 1
             self.camera_state = "ok"
-            self.telemetry.resolve(f"camera {name}", f"{name} reconnected after {time.perf_counter() - lost:.1f} s")
+            self.telemetry.resolve(
+                f"camera {name}", f"{name} reconnected after {time.perf_counter() - lost:.1f} s"
+            )
             return

@@ -46,12 +46,12 @@ class LiveLoop:
         subject: DepthSource,
         walls: Sequence[Wall],
         pipeline: Pipeline,
-        settings: RunSettings | None = None,
-        telemetry: Telemetry | None = None,
+        settings: RunSettings,
+        telemetry: Telemetry,
     ) -> None:
         self.pipeline = pipeline
-        self.settings = settings or RunSettings()
-        self.telemetry = telemetry or Telemetry()
+        self.settings = settings
+        self.telemetry = telemetry
         self.result = RunResult()
         self._errors: list[BaseException] = []
         self._stop = threading.Event()
@@ -62,7 +62,9 @@ class LiveLoop:
         self._shading = ShadingWorker(
             subject, pipeline, self.settings, self.telemetry, self.result, self._stop, self._walls
         )
-        self._threads = [threading.Thread(target=self._guarded(self._lighting.run), name="lighting", daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._guarded(self._lighting.run), name="lighting", daemon=True)
+        ]
         if subject.paced:
             self._threads.append(
                 threading.Thread(target=self._guarded(self._shading.read_ahead), name="subject", daemon=True)

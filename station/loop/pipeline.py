@@ -33,7 +33,6 @@ from station.subject.relight import RelightStage
 __all__ = ["Pipeline", "probe_change"]
 
 
-
 def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> float:
     """Relative L1 change of luminous power between two maps, on blocks of ``block``² texels.
 
@@ -67,7 +66,10 @@ class Pipeline:
         self.merge = MergeStage(calibration.response, calibration.noise, s.merge, device=device)
         self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.envmap)
         self.sample_lights = LightsStage(
-            s.lights, s.material, sh9=s.relight.diffuse == "sh9", point_specular=s.relight.specular == "lights"
+            s.lights,
+            s.material,
+            sh9=s.relight.diffuse == "sh9",
+            point_specular=s.relight.specular == "lights",
         )
         prefiltered = s.relight.specular == "prefiltered" and s.material.ks > 0
         self.prefilter = (
@@ -86,8 +88,9 @@ class Pipeline:
             return replace(current, hdr=hdr, reused=True)
         lights = self.times.run("lights", lambda: self.sample_lights(env))
         specular = None
-        if self.prefilter is not None:
-            specular = self.times.run("specular", lambda: self.prefilter(env.radiance, env.sequence))
+        prefilter = self.prefilter
+        if prefilter is not None:
+            specular = self.times.run("specular", lambda: prefilter(env.radiance, env.sequence))
         self._current = Lighting(hdr=hdr, env=env, lights=lights, specular=specular)
         return self._current
 

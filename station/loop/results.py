@@ -26,20 +26,23 @@ class LastFrame:
 
 @dataclass
 class RunResult:
+    """The counts of a run, kept up to date while it runs (a benchmark may poll ``frames``)."""
+
     frames: int = 0
+    frames_skipped: int = 0
     elapsed_s: float = 0.0
+    latency_ms: dict[str, float | None] = field(default_factory=dict)
+    stage_ms: dict[str, float] = field(default_factory=dict)
     lighting_updates: int = 0
     lighting_reused: int = 0
     """Of the updates, those whose probe had not changed enough to resample the lights."""
     brackets_discarded: int = 0
     camera_reconnects: int = 0
-    frames_skipped: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
     shown: dict[str, int] = field(default_factory=dict)
-    latency_ms: dict[str, float | None] = field(default_factory=dict)
-    stage_ms: dict[str, float] = field(default_factory=dict)
     warnings: int = 0
     exposure: float | None = None
+    """The tone map's exposure, fixed from the first frame."""
     interrupted: bool = False
     last: LastFrame | None = None
 

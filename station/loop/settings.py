@@ -54,7 +54,12 @@ class RunSettings:
             raise StationError(f"--frames {self.frames} must be at least 1")
         if self.exposures_s is not None:
             object.__setattr__(self, "exposures_s", check_exposures(self.exposures_s))
-        for name in ("lighting_interval_s", "first_lighting_timeout_s", "reconnect_first_s", "reconnect_max_s"):
+        for name in (
+            "lighting_interval_s",
+            "first_lighting_timeout_s",
+            "reconnect_first_s",
+            "reconnect_max_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise StationError(f"{name} = {value} must be a finite number of seconds, 0 or more")

@@ -79,8 +79,8 @@ def find_ball(image: np.ndarray, *, max_code: int | None = None) -> BallOutline:
     lum, clipped = _luminance(image, max_code)
     scale = min(1.0, COARSE_SIZE / max(lum.shape))
     small = _Pyramid.level(lum, clipped, scale)
-    found = [_refine(small, cx, cy, r, coarse=True) for cx, cy, r in _candidates(small.log)]
-    found = [(outline, score) for outline, score in found if outline is not None and _tight(outline)]
+    refined = [_refine(small, cx, cy, r, coarse=True) for cx, cy, r in _candidates(small.log)]
+    found = [(outline, score) for outline, score in refined if outline is not None and _tight(outline)]
     if not found:
         raise StationError("could not find a mirror ball's outline in the image")
     # Inside the ball the environment's own circles (a horizon, a lamp's ring) can be as

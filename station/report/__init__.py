@@ -28,7 +28,6 @@ from station.report.sweeps import DEFAULT_PRESET, PRESETS, SWEEPS, Budget, Relig
 __all__ = ["build_report"]
 
 
-
 def build_report(out: str | Path, *, quick: bool = False) -> Path:
     """Run every sweep and write the report into ``out``; the path of ``report.md``."""
     folder = Path(out)
@@ -97,7 +96,8 @@ def _default_preset(presets: Table) -> str:
     settings = PRESETS[DEFAULT_PRESET]
     return (
         f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.lights.count} "
-        f"{settings.lights.method} lights, {settings.relight.specular} specular, {settings.normals.method}-neighbour "
+        f"{settings.lights.method} lights, {settings.relight.specular} specular, "
+        f"{settings.normals.method}-neighbour "
         f"normals). On the whole-frame plot it costs {chosen['frame_ms']:.1f} ms a frame and "
         f"{chosen['lighting_ms']:.0f} ms a bracket for {chosen['error_interior']:.2%} error off the "
         f"silhouettes; the reference costs {reference['frame_ms']:.1f} ms a frame but "

@@ -121,6 +121,13 @@ class CropBox:
         return min(self.right - self.left, self.bottom - self.top) / 2
 
 
+def _number(pattern: str, text: str) -> int:
+    found = re.search(pattern, text)
+    if found is None:
+        raise ValueError(f"params.txt has no {pattern!r} in {text!r}")
+    return int(found.group(1))
+
+
 def crop_boxes(folder: Path) -> dict[str, CropBox]:
     """File name → :class:`CropBox`, read from the folder's ``params.txt`` (a JavaScript-like list
     of objects with ``path``, ``width``, ``height`` and ``crop: {top, bot, left, right}``)."""
@@ -130,11 +137,10 @@ def crop_boxes(folder: Path) -> dict[str, CropBox]:
         path = re.search(r'path:\s*"([^"]+)"', entry)
         if path is None:
             continue
-        width = int(re.search(r'width:\s*"?(\d+)', entry).group(1))
-        height = int(re.search(r'height:\s*"?(\d+)', entry).group(1))
+        width = _number(r'width:\s*"?(\d+)', entry)
+        height = _number(r'height:\s*"?(\d+)', entry)
         margin = {
-            k: int(re.search(rf"{k}:\s*(\d+)", entry.split("crop")[1]).group(1))
-            for k in ("top", "bot", "left", "right")
+            k: _number(rf"{k}:\s*(\d+)", entry.split("crop")[1]) for k in ("top", "bot", "left", "right")
         }
         boxes[Path(path.group(1)).name] = CropBox(
             margin["left"], width - margin["right"], margin["top"], height - margin["bot"]

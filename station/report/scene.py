@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+import cv2
 import numpy as np
 
 from station.core.envmap import latlong_directions, latlong_solid_angles
@@ -21,13 +22,12 @@ from station.core.material import Material
 from station.core.products import EnvironmentMap
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
+from station.report.accuracy import subject_interior
 from station.subject.phong import phong
 
 __all__ = ["TERMS", "Pixels", "Scene"]
 
 TERMS = ("diffuse", "specular", "total")
-REFERENCE_CHUNK = 256
-"""Pixels per block of the all-texel reference render (keeps its matrices small)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,10 @@ class Pixels:
         points = frame.intrinsics.back_project(frame.depth_m)[valid]
         views = -points / np.linalg.norm(points, axis=-1, keepdims=True)
         return cls(normals[valid].astype(np.float64), views, frame.texture_rgb[valid].astype(np.float64))
+
+
+REFERENCE_CHUNK = 256
+"""Pixels per block of the all-texel reference render (keeps its matrices small)."""
 
 
 class Scene:
@@ -81,6 +85,13 @@ class Scene:
         self.valid &= sparse
         self.pixels = Pixels.of(frame, true_normals, self.valid)
         self._references: dict[Material, dict[str, np.ndarray]] = {}
+
+    def interior(self) -> np.ndarray:
+        """The subject's pixels off its silhouette and, where its parts are known, off the creases
+        between them (:func:`~station.report.accuracy.subject_interior`); else 2 px off the silhouette."""
+        if self.part is not None:
+            return subject_interior(self.frame.mask, self.part)
+        return cv2.erode(self.frame.mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
 
     @cached_property
     def every_texel(self) -> LightSet:

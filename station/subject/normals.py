@@ -231,7 +231,9 @@ class NormalsStage:
             if self.smooth:
                 z32 = bilateral_depth(z32).astype(np.float32)
             if self._kernel is None:
-                self._kernel = NormalsKernel(runtime(self.device), self.stencil, threshold, ADAPTIVE_CURVATURE)
+                self._kernel = NormalsKernel(
+                    runtime(self.device), self.stencil, threshold, ADAPTIVE_CURVATURE
+                )
             k = frame.intrinsics
             normals, valid = self._kernel(z32, (k.fx, k.fy, k.cx, k.cy))
             return NormalMap(normals, valid, _points32(z32, frame.intrinsics), frame.sequence)

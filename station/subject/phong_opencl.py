@@ -73,7 +73,9 @@ class OpenClPhong:
         """Radiance (M, 3) float32 at M pixels from their normals, view vectors and albedo (M, 3)."""
         key = (id(lights), rotation.tobytes())
         if self._lights_key != key:  # lights change per probe, not per frame
-            self.kernel.set_lights(self._light_table(lights, rotation), lights.count, self._constants(lights, rotation))
+            self.kernel.set_lights(
+                self._light_table(lights, rotation), lights.count, self._constants(lights, rotation)
+            )
             self._lights_key, self._lights = key, lights  # the reference keeps id() unique while held
         if self.kernel.build.specular == "prefiltered":
             if specular_map is None:

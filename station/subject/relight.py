@@ -88,7 +88,9 @@ class RelightStage:
                 gather(normals.normals), view, gather(frame.texture_rgb), lights, self.rotation, specular
             )
         else:
-            shaded = self._reference(gather(normals.normals), gather(normals.points_m), gather(frame.texture_rgb), lights, specular)
+            shaded = self._reference(
+                gather(normals.normals), gather(normals.points_m), gather(frame.texture_rgb), lights, specular
+            )
         if not np.all(np.isfinite(shaded)):
             raise StationError("relighting produced NaN or inf; check the lights and material")
         out = np.zeros((*mask.shape, 3), dtype=np.float32)

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from station.core.uri import keyword_arguments, parse_wall_uri
 from station.walls.base import Wall, WallFrame
 from station.walls.faces import FacesWall
@@ -22,7 +24,7 @@ from station.walls.window import WindowWall
 __all__ = ["WALLS", "Wall", "WallFrame", "open_wall"]
 
 
-WALLS: dict[str, type[Wall]] = {
+WALLS: dict[str, Callable[..., Wall]] = {
     "files": FilesWall,
     "null": NullWall,
     "video": VideoWall,

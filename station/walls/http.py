@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -46,7 +47,7 @@ class _Picture:
     def __init__(self) -> None:
         self.version = -1
         self._source: object = None
-        self._render = None
+        self._render: Callable[[Any], np.ndarray] | None = None
         self._jpeg: tuple[int, bytes] | None = None
         self._lock = threading.Lock()
 
@@ -56,7 +57,7 @@ class _Picture:
 
     def jpeg(self) -> tuple[int, bytes] | None:
         with self._lock:
-            if self._source is None:
+            if self._source is None or self._render is None:
                 return None
             if self._jpeg is None or self._jpeg[0] != self.version:
                 rgb = self._render(self._source)
@@ -88,7 +89,8 @@ class HttpWall(Wall):
             raise StationError(f"the http wall cannot listen on {target}: {error.strerror}") from None
         self.server.daemon_threads = True
         bound_host, bound_port = self.server.server_address[:2]
-        self.url = f"http://{bound_host}:{bound_port}/"
+        shown_host = bound_host.decode() if isinstance(bound_host, bytes) else bound_host
+        self.url = f"http://{shown_host}:{bound_port}/"
         self.name = f"http:{self.url}"
         self._thread = threading.Thread(target=self.server.serve_forever, name="http-wall", daemon=True)
         self._thread.start()

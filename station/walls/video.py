@@ -42,7 +42,7 @@ class VideoWall(Wall):
     def show(self, frame: WallFrame) -> None:
         height, width = frame.srgb8.shape[:2]
         if self._writer is None:
-            fourcc = cv2.VideoWriter_fourcc(*CODECS[self.path.suffix.lower()])
+            fourcc = cv2.VideoWriter.fourcc(*CODECS[self.path.suffix.lower()])
             self._writer = cv2.VideoWriter(str(self._partial), fourcc, self.fps, (width, height))
             if not self._writer.isOpened():
                 raise StationError(f"OpenCV cannot write video {self.path}")

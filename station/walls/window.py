@@ -7,8 +7,13 @@ the window or pressing Escape does not stop the loop; SIGINT does.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
+
+if TYPE_CHECKING:
+    import pygame
 
 __all__ = ["WindowWall"]
 
@@ -29,10 +34,10 @@ class WindowWall(Wall):
         self.display = display
         self.fullscreen = fullscreen
         self.name = f"window:{self.display}"
-        self._screen = None
+        self._screen: pygame.Surface | None = None
         self.frames = 0
 
-    def _open(self, width: int, height: int):
+    def _open(self, width: int, height: int) -> pygame.Surface:
         pg = self.pygame
         pg.display.init()
         flags = pg.FULLSCREEN if self.fullscreen else 0
@@ -45,17 +50,18 @@ class WindowWall(Wall):
     def show(self, frame: WallFrame) -> None:
         pg = self.pygame
         height, width = frame.srgb8.shape[:2]
-        if self._screen is None:
-            self._screen = self._open(width, height)
+        screen = self._screen
+        if screen is None:
+            screen = self._screen = self._open(width, height)
         for event in pg.event.get():  # keeps the window responsive; quitting is left to SIGINT
             if event.type == pg.KEYDOWN and event.key == pg.K_ESCAPE:
                 pg.display.iconify()
         picture = pg.image.frombuffer(frame.srgb8.tobytes(), (width, height), "RGB")
-        screen_w, screen_h = self._screen.get_size()
+        screen_w, screen_h = screen.get_size()
         scale = min(screen_w / width, screen_h / height)
         size = (round(width * scale), round(height * scale))
-        self._screen.fill((0, 0, 0))
-        self._screen.blit(
+        screen.fill((0, 0, 0))
+        screen.blit(
             pg.transform.smoothscale(picture, size), ((screen_w - size[0]) // 2, (screen_h - size[1]) // 2)
         )
         pg.display.flip()

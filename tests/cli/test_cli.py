@@ -10,7 +10,7 @@ import station.kernels.runtime
 from station.cli import main
 from station.core.checkout import DEMO_FIXTURE
 from station.core.imageio import read_image
-from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_station
+from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_on_fakes, run_station
 
 NULL_WALL = ["--wall", "null:"]
 
@@ -25,15 +25,7 @@ def test_help_works_as_a_module_and_a_script():
 def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
     code = main(
         [
-            "run",
-            "--camera",
-            SMALL_CAMERA,
-            "--subject",
-            SMALL_SUBJECT,
-            "--wall",
-            f"files:{tmp_path / 'wall'}",
-            "--wall",
-            "null:",
+            *run_on_fakes(f"files:{tmp_path / 'wall'}", "null:"),
             "--frames",
             "3",
             "--summary",
@@ -69,7 +61,9 @@ def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
     monkeypatch.delenv("STATION_CL_DEVICE", raising=False)  # restored after the test
     asked = []
     choose = station.kernels.runtime.select_device
-    monkeypatch.setattr(station.kernels.runtime, "select_device", lambda wanted: asked.append(wanted) or choose(wanted))
+    monkeypatch.setattr(
+        station.kernels.runtime, "select_device", lambda wanted: asked.append(wanted) or choose(wanted)
+    )
     config = tmp_path / "station.toml"
     config.write_text(
         f'[run]\ncamera = "{SMALL_CAMERA}"\nsubject = "{SMALL_SUBJECT}"\nwall = ["null:"]\nframes = 2\n'

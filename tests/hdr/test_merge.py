@@ -26,6 +26,7 @@ def test_merge_recovers_true_radiance_with_honest_variance(noise, median_tol):
         z = (hdr.radiance - truth)[measured] / np.sqrt(hdr.variance[measured])
         assert 0.85 < z.std() < 1.2
 
+
 def test_merge_flags_a_sun_saturated_in_every_exposure_with_a_lower_bound():
     camera = FakeMirrorBallCamera(**PROBE, noise=False, sun=1e6)
     hdr = MergeStage(camera.factory_calibration().response)(camera.capture_bracket((1 / 480, 1 / 30)))
@@ -33,6 +34,7 @@ def test_merge_flags_a_sun_saturated_in_every_exposure_with_a_lower_bound():
     assert np.all(np.isfinite(hdr.radiance)) and np.all(hdr.radiance > 0)
     truth = camera.truth.radiance
     assert np.all(hdr.radiance[hdr.saturated] <= truth[hdr.saturated] * 1.001)  # a lower bound
+
 
 def test_merge_refuses_a_bracket_of_the_wrong_bit_depth():
     camera = FakeMirrorBallCamera(**PROBE, bits=12)

@@ -15,12 +15,13 @@ from station.core.lightset import LightSet
 from station.core.material import Material
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
+from station.kernels.relight import DIFFUSE_TERMS, SPECULAR_TERMS
 from station.lighting.sampling import median_cut
 from station.lighting.sh9 import sh9_coefficients
 from station.lighting.specular import PhongPrefilter
 from station.report.accuracy import nrmse
 from station.subject.normals import NormalsSettings, NormalsStage
-from station.subject.phong import ORTHOGRAPHIC_VIEW
+from station.subject.phong import DIFFUSE_PATHS, ORTHOGRAPHIC_VIEW, SPECULAR_PATHS
 from station.subject.phong_opencl import OpenClPhong
 from station.subject.relight import RelightSettings, RelightStage
 from tests.conftest import run_station
@@ -40,9 +41,9 @@ def _both(material: Material, lights: LightSet, diffuse: str, specular: bool, vi
     kernel = RelightStage(material, RelightSettings(backend="opencl", diffuse=diffuse, view=view), ROTATION)(
         FRAME, NORMALS, lights, specular_map
     )
-    reference = RelightStage(material, RelightSettings(backend="numpy", diffuse=diffuse, view=view), ROTATION)(
-        FRAME, NORMALS, lights, specular_map
-    )
+    reference = RelightStage(
+        material, RelightSettings(backend="numpy", diffuse=diffuse, view=view), ROTATION
+    )(FRAME, NORMALS, lights, specular_map)
     return kernel.linear_rgb, reference.linear_rgb
 
 
@@ -85,7 +86,12 @@ def test_orthographic_view_compiles_the_view_planes_out_and_matches_its_referenc
 def test_matte_scenes_compile_the_specular_term_out():
     stage = RelightStage(Material(ks=0.0), RelightSettings(backend="opencl"), ROTATION)
     kernel = stage(FRAME, NORMALS, LIGHTS).linear_rgb
-    _assert_close(kernel, RelightStage(Material(ks=0.0), RelightSettings(backend="numpy"), ROTATION)(FRAME, NORMALS, LIGHTS).linear_rgb)
+    _assert_close(
+        kernel,
+        RelightStage(Material(ks=0.0), RelightSettings(backend="numpy"), ROTATION)(
+            FRAME, NORMALS, LIGHTS
+        ).linear_rgb,
+    )
     options = next(iter(stage._kernels.values())).kernel.options
     assert "-DSPECULAR=0" in options and "-DDIFFUSE=1" in options
 
@@ -173,3 +179,8 @@ def test_a_map_of_another_height_than_the_kernel_was_built_for_is_refused():
     n = NORMALS.normals[NORMALS.valid]
     with pytest.raises(ValueError, match=f"{rows + 1}-row map, not {rows}"):
         kernel(n, -n, FRAME.texture_rgb[NORMALS.valid], LIGHTS, ROTATION, specular_map)
+
+
+def test_the_kernel_knows_every_path_by_the_registries_names():
+    """One vocabulary: the names the settings, the CLI and the report use are the kernel's own."""
+    assert set(DIFFUSE_PATHS) <= set(DIFFUSE_TERMS) and set(SPECULAR_PATHS) <= set(SPECULAR_TERMS)

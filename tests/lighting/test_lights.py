@@ -17,6 +17,7 @@ def _env(radiance):
     height, width = radiance.shape[:2]
     return EnvironmentMap(radiance, np.ones((height, width), bool), latlong_solid_angles(width, height), 0)
 
+
 @pytest.mark.parametrize("count", [16, 144, 256])
 def test_lat_long_lights_conserve_energy_and_approximate_irradiance(count):
     radiance = FakeMirrorBallCamera(**PROBE, env="sky", sun=1e5).truth.environment
@@ -36,6 +37,7 @@ def test_lat_long_lights_conserve_energy_and_approximate_irradiance(count):
     error = np.sqrt(np.mean((irradiance(lights, normals) - reference) ** 2)) / np.sqrt(np.mean(reference**2))
     assert error < (0.05 if count >= 144 else 0.15)
 
+
 def test_light_sets_round_trip_through_json(tmp_path):
     env = _env(FakeMirrorBallCamera(**PROBE, env="panels").truth.environment)
     lights = LightsStage(LightsSettings("latlong", 32))(env)
@@ -45,6 +47,7 @@ def test_light_sets_round_trip_through_json(tmp_path):
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(StationError, match="is not a station light set"):
         LightSet.load(tmp_path / "bad.json")
+
 
 def test_lights_refuse_non_finite_maps_and_bad_settings():
     radiance = np.ones((8, 16, 3), np.float32)

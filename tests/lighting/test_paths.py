@@ -1,4 +1,4 @@
-"""The relighting's second paths (prefiltered specular, SH9 diffuse) and temporal reuse of lighting."""
+"""The relighting's second paths (prefiltered specular, SH9 diffuse) against the exact integrals."""
 
 import numpy as np
 import pytest
@@ -8,14 +8,9 @@ from station.core.errors import StationError
 from station.core.lightset import LightSet
 from station.core.material import Material
 from station.drivers.environments import load_environment
-from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import MergeSettings
-from station.lighting.lights import LightsSettings
 from station.lighting.sampling import variance_min
 from station.lighting.sh9 import sh9_coefficients
 from station.lighting.specular import PhongPrefilter
-from station.loop.pipeline import Pipeline
-from station.loop.settings import Settings
 from station.report.accuracy import exact_irradiance, exact_lobe, nrmse, unit_vectors
 from station.subject.phong import phong
 
@@ -60,30 +55,3 @@ def test_sh9_diffuse_path_against_the_exact_irradiance():
             ROTATION,
             diffuse="sh9",
         )
-
-
-EXPOSURES = (1 / 120000, 1 / 7500, 1 / 480, 1 / 30)
-PROBE = {"width": 200, "height": 200, "env_height": 128, "supersample": 2, "latency": 0}
-
-
-def test_an_unchanged_probe_reuses_lights_and_specular_map_and_a_changed_one_does_not():
-    camera = FakeMirrorBallCamera(**PROBE)
-    pipeline = Pipeline(camera.factory_calibration(), Settings(merge=MergeSettings(backend="numpy")))
-    first = pipeline.light(camera.capture_bracket(EXPOSURES))
-    again = pipeline.light(camera.capture_bracket(EXPOSURES))  # new noise, same scene
-    assert not first.reused and again.reused
-    assert again.lights is first.lights and again.specular is first.specular and again.hdr is not first.hdr
-    brighter = FakeMirrorBallCamera(**PROBE, sun=2e4)
-    changed = pipeline.light(brighter.capture_bracket(EXPOSURES))
-    assert not changed.reused and changed.lights is not first.lights
-    # The sun clips even the shortest exposure, so its doubling shows only in part.
-    assert changed.lights.power_rgb.sum() > 1.05 * first.lights.power_rgb.sum()
-
-
-def test_reuse_threshold_zero_always_recomputes():
-    camera = FakeMirrorBallCamera(**PROBE)
-    pipeline = Pipeline(
-        camera.factory_calibration(), Settings(merge=MergeSettings(backend="numpy"), lights=LightsSettings(reuse_threshold=0.0))
-    )
-    bracket = camera.capture_bracket(EXPOSURES)
-    assert not pipeline.light(bracket).reused and not pipeline.light(bracket).reused

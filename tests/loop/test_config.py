@@ -10,7 +10,7 @@ def test_a_good_config_fills_the_settings(tmp_path):
     path = tmp_path / "station.toml"
     path.write_text(
         '[run]\ncamera = "fake://mirrorball"\nframes = 3\nwall = ["null:"]\n'
-        '[lights]\ncount = 64\ncull_threshold = 0\nreuse_threshold = 0.05\n'
+        "[lights]\ncount = 64\ncull_threshold = 0\nreuse_threshold = 0.05\n"
         '[relight]\ndiffuse = "sh9"\nspecular = "lights"\n'
         "[material]\nks = 0\nshininess = 50\n[normals]\nedge_threshold = 0.1\n[envmap]\nsupersample = 1\n"
     )

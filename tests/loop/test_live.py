@@ -55,7 +55,7 @@ class RecordingWall(Wall):
 
 def _loop(camera: Camera, subject: DepthSource, walls, telemetry=None, **settings) -> LiveLoop:
     pipeline = Pipeline(camera.factory_calibration(), SETTINGS)
-    return LiveLoop(camera, subject, walls, pipeline, RunSettings(**settings), telemetry)
+    return LiveLoop(camera, subject, walls, pipeline, RunSettings(**settings), telemetry or Telemetry())
 
 
 def _stop_after(loop: LiveLoop, seconds: float) -> threading.Timer:

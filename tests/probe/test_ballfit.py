@@ -26,8 +26,7 @@ def _fake(d_over_r: float, offset_px: float = 0.0, **kwargs) -> FakeMirrorBallCa
         height=400,
         distance_m=0.05 * d_over_r,
         reflectance=CHROME,
-        offset_x_px=offset_px,
-        offset_y_px=-offset_px / 2,
+        offset_px=(offset_px, -offset_px / 2),
         latency=0,
         **kwargs,
     )

@@ -27,6 +27,7 @@ def test_unwrap_of_true_radiance_gives_the_true_environment():
     assert not env.valid[blind].any() and env.valid[~blind & away].all()
     assert np.all(np.isfinite(env.radiance))
 
+
 def test_unwrap_refuses_a_probe_of_the_wrong_size():
     t = FakeMirrorBallCamera(**PROBE).truth
     stage = UnwrapStage(t.ball, t.intrinsics)

@@ -28,7 +28,9 @@ def _irradiance(directions: np.ndarray, power: np.ndarray) -> np.ndarray:
 def _unwrap(camera: FakeMirrorBallCamera, width: int, height: int):
     t = camera.truth
     none = np.zeros(t.radiance.shape, bool)
-    return UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(width, height))(HdrImage(t.radiance, none, none, 0))
+    return UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(width, height))(
+        HdrImage(t.radiance, none, none, 0)
+    )
 
 
 @pytest.fixture(
@@ -43,8 +45,7 @@ def camera(request):
         height=400,
         radius_m=0.05,
         distance_m=0.05 * d_over_r,
-        offset_x_px=offset,
-        offset_y_px=-offset,
+        offset_px=(offset, -offset),
         env_height=256,
         supersample=3,
         sun=1e4,

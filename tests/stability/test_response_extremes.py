@@ -8,7 +8,7 @@ from station.core.errors import StationError
 from station.core.frames import Bracket, Frame
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.hdr.merge import MergeStage, merge_reference
-from station.hdr.response import MitsunagaOptions, mitsunaga_nayar_1999, recover_response
+from station.hdr.response import ChannelSamples, MitsunagaOptions, mitsunaga_nayar_1999, recover_response
 
 SMALL = {"width": 128, "height": 128, "env_height": 64, "supersample": 1}
 
@@ -91,7 +91,8 @@ def test_all_black_or_all_saturated_brackets_merge_to_flagged_bounds(code, flag)
 def test_a_degree_ten_polynomial_is_finite(bracket):
     flat = np.stack([f.pixels.reshape(-1, 3)[::7] for f in bracket.frames], axis=1)
     log_t = np.log(bracket.exposures_s)
-    fit = mitsunaga_nayar_1999(flat[..., 1].astype(np.int64), log_t, 1023, options=MitsunagaOptions(degree=10))
+    samples = ChannelSamples(flat[..., 1].astype(np.int64), log_t, 1023)
+    fit = mitsunaga_nayar_1999(samples, options=MitsunagaOptions(degree=10))
     assert np.all(np.isfinite(fit.log_exposure[np.isfinite(fit.log_exposure)]))
     assert fit.detail["degree"] == 10
 

@@ -53,15 +53,19 @@ def test_single_exposure_merges_to_the_inverse_response(merge):
 def test_unwrap_stays_finite_from_a_close_ball_to_a_distant_one(d_over_r):
     camera = FakeMirrorBallCamera(**SMALL, radius_m=0.05, distance_m=0.05 * d_over_r)
     t = camera.truth
-    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
+    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(
+        HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0)
+    )
     assert np.all(np.isfinite(env.radiance))
     assert env.valid.mean() > 0.8
 
 
 def test_a_ball_touching_the_frame_edge_marks_the_lost_directions_invalid():
-    camera = FakeMirrorBallCamera(**SMALL, offset_x_px=20.0)  # the ball's right edge leaves the image
+    camera = FakeMirrorBallCamera(**SMALL, offset_px=(20.0, 0.0))  # the ball's right edge leaves the image
     t = camera.truth
-    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0))
+    env = UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(72, 36))(
+        HdrImage(t.radiance, t.radiance < 0, t.radiance < 0, 0)
+    )
     centred = FakeMirrorBallCamera(**SMALL).truth
     reference = UnwrapStage(centred.ball, centred.intrinsics, EnvmapSettings(72, 36))
     assert env.valid.sum() < reference.valid.sum()
@@ -98,14 +102,18 @@ def test_extreme_phong_exponents_stay_finite(shininess):
     frame = _plane(np.full((8, 8), 1.0, np.float32))
     normals = NormalsStage(NormalsSettings(backend="numpy"))(frame)
     lights = LightSet(np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]]), np.ones((2, 3)), np.ones(2))
-    relit = RelightStage(Material(ks=1.0, shininess=shininess), RelightSettings(backend="numpy"))(frame, normals, lights)
+    relit = RelightStage(Material(ks=1.0, shininess=shininess), RelightSettings(backend="numpy"))(
+        frame, normals, lights
+    )
     assert np.all(np.isfinite(relit.linear_rgb))
 
 
 def test_no_lights_gives_only_ambient():
     frame = _plane(np.full((8, 8), 1.0, np.float32))
     none = LightSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), ambient_rgb=np.full(3, 0.5))
-    relit = RelightStage(Material(ka=1.0), RelightSettings(backend="numpy"))(frame, NormalsStage(NormalsSettings(backend="numpy"))(frame), none)
+    relit = RelightStage(Material(ka=1.0), RelightSettings(backend="numpy"))(
+        frame, NormalsStage(NormalsSettings(backend="numpy"))(frame), none
+    )
     np.testing.assert_allclose(relit.linear_rgb, np.pi * 0.5, rtol=1e-6)
 
 

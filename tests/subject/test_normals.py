@@ -74,7 +74,9 @@ def test_a_ninety_degree_fold_keeps_each_face_and_stays_finite(method):
     x = (np.arange(40) + 0.5 - 20.0) / 100.0  # ray slope per column
     # The faces z = -(1 - |X|) meet at X = 0: depth d with X = x d gives d = 1 / (1 + |x|).
     depth = np.repeat((1.0 / (1.0 + np.abs(x)))[None, :], 40, axis=0)
-    normals = NormalsStage(NormalsSettings(method, backend="numpy"))(SubjectFrame(depth, np.ones((40, 40, 3), np.float32), k, 0, 0, "t"))
+    normals = NormalsStage(NormalsSettings(method, backend="numpy"))(
+        SubjectFrame(depth, np.ones((40, 40, 3), np.float32), k, 0, 0, "t")
+    )
     assert normals.valid.all() and np.all(np.isfinite(normals.normals))
     # Depth falls away from the ridge, so the faces turn towards the middle.
     left, right = np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([-1.0, 0.0, 1.0]) / np.sqrt(2)
@@ -90,7 +92,8 @@ def test_adaptive_takes_four_neighbours_where_the_surface_is_smooth():
     plane = _frame((1.0 + 0.003 * xx).astype(np.float64))
     inner = (slice(1, -1), slice(1, -1))  # on the border a neighbour is missing: eight there
     np.testing.assert_array_equal(
-        NormalsStage(NormalsSettings("adaptive", backend="numpy"))(plane).normals[inner], NormalsStage(NormalsSettings("four", backend="numpy"))(plane).normals[inner]
+        NormalsStage(NormalsSettings("adaptive", backend="numpy"))(plane).normals[inner],
+        NormalsStage(NormalsSettings("four", backend="numpy"))(plane).normals[inner],
     )
 
 
@@ -125,7 +128,9 @@ def test_station_normals_reads_millimetre_png_and_writes_the_map(tmp_path):
     assert written.shape == (128, 128, 4)
     valid = written[..., 3] > 0.5
     millimetres = read_image(depth_png)[..., 0].astype(np.float64)
-    same = NormalsStage(NormalsSettings("eight", backend="numpy"))(_frame_like(np.where(millimetres > 0, millimetres / 1000, np.nan), k))
+    same = NormalsStage(NormalsSettings("eight", backend="numpy"))(
+        _frame_like(np.where(millimetres > 0, millimetres / 1000, np.nan), k)
+    )
     np.testing.assert_array_equal(valid, same.valid)
     assert valid.sum() > 0.9 * frame.mask.sum()
     np.testing.assert_allclose(np.linalg.norm(written[valid][:, :3], axis=1), 1.0, atol=1e-5)
@@ -142,6 +147,7 @@ def test_four_neighbour_normals_match_the_analytic_ones():
     assert np.median(error) < 0.1
     assert np.percentile(error, 95) < 1.0
 
+
 def test_a_depth_step_does_not_tilt_the_normals_on_either_side():
     k = Intrinsics(100.0, 100.0, 16.0, 16.0, 32, 32)
     depth = np.full((32, 32), 1.0, np.float32)
@@ -151,6 +157,7 @@ def test_a_depth_step_does_not_tilt_the_normals_on_either_side():
     assert normals.valid.all()
     # plane normals face the camera: +Z in the camera frame, everywhere, step included
     np.testing.assert_allclose(normals.normals[..., 2], 1.0, atol=1e-6)
+
 
 def test_isolated_pixels_have_no_normal():
     k = Intrinsics(100.0, 100.0, 4.0, 4.0, 8, 8)

@@ -15,6 +15,7 @@ def test_tonemap_puts_the_median_at_mid_grey_and_never_emits_nan():
     assert codes.dtype == np.uint8 and codes[0, 0].tolist() == [0, 0, 0]
     assert 117 <= codes[1, 1, 0] <= 119
 
+
 def test_the_tone_curve_table_is_within_one_code_of_the_exact_curve():
     rng = np.random.default_rng(3)
     linear = rng.lognormal(-2.0, 2.0, (256, 256, 3)).astype(np.float32)

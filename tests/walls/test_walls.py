@@ -31,7 +31,7 @@ from station.loop.telemetry import Telemetry
 from station.probe.unwrap import EnvmapSettings
 from station.walls import WallFrame, open_wall
 from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
-from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT
+from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_on_fakes
 
 SETTINGS = Settings(envmap=EnvmapSettings(128, 64), lights=LightsSettings(count=32))
 
@@ -217,15 +217,7 @@ def test_sigterm_finalises_the_video_and_the_last_png_and_exits_0(tmp_path):
             sys.executable,
             "-m",
             "station",
-            "run",
-            "--camera",
-            SMALL_CAMERA,
-            "--subject",
-            SMALL_SUBJECT,
-            "--wall",
-            f"video:{video}",
-            "--wall",
-            f"files:{folder}?exr=0",
+            *run_on_fakes(f"video:{video}", f"files:{folder}?exr=0"),
             "--summary",
             str(tmp_path / "summary.json"),
         ],

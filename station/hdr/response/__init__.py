@@ -17,7 +17,7 @@ calibration is kept beside them as the peer (:func:`opencv_response`), and
 """
 
 from station.hdr.response.consistency import cross_exposure_consistency
-from station.hdr.response.curves import ChannelFit
+from station.hdr.response.curves import ChannelFit, ChannelSamples
 from station.hdr.response.debevec1997 import DebevecOptions, debevec_1997
 from station.hdr.response.mitsunaga1999 import MitsunagaOptions, mitsunaga_nayar_1999
 from station.hdr.response.opencv_peer import opencv_response
@@ -29,6 +29,7 @@ __all__ = [
     "DEFAULT_METHOD",
     "RESPONSE_METHODS",
     "ChannelFit",
+    "ChannelSamples",
     "DebevecOptions",
     "MitsunagaOptions",
     "ResponseFit",

@@ -47,6 +47,7 @@ def complete(
         out[hi + 1 :] = np.exp(max(slope, 0.0) * (codes[hi + 1 :] - hi))
     return out, was_monotonic, (lo, hi)
 
+
 def saturation_exposure(bracket: Bracket, table: np.ndarray) -> np.ndarray:
     """Per channel, the exposure at which the sensor clips, measured rather than extrapolated.
 
@@ -72,6 +73,7 @@ def saturation_exposure(bracket: Bracket, table: np.ndarray) -> np.ndarray:
         if values.size >= 20 and np.percentile(values, 5) > 0:
             out[c] = np.percentile(values, 5)
     return out
+
 
 def balance_on_patch(bracket: Bracket, table: np.ndarray, grey: tuple[int, int, int, int]) -> np.ndarray:
     """Scale channels so the patch's merged radiance is neutral, keeping green's scale."""

@@ -15,6 +15,7 @@ import numpy as np
 from station.core.errors import StationError
 from station.hdr.response.curves import (
     ChannelFit,
+    ChannelSamples,
     constrained_knots,
     hat,
     interpolation,
@@ -38,14 +39,7 @@ class DebevecOptions:
             raise StationError(f"smoothness λ={self.smoothness} is outside 1e-3 to 1e7")
 
 
-def debevec_1997(
-    codes: np.ndarray,
-    log_t: np.ndarray,
-    max_code: int,
-    *,
-    black: float = 0.0,
-    options: DebevecOptions | None = None,
-) -> ChannelFit:
+def debevec_1997(samples: ChannelSamples, options: DebevecOptions | None = None) -> ChannelFit:
     """g(z) = ln exposure on knots; ``codes`` (N, P) samples × exposures, ``log_t`` (P,) natural logs.
 
     Debevec & Malik's objective Σ w² (g(z_ij) − ln E_i − ln t_j)² + λ² Σ (w D³g)², with every
@@ -58,6 +52,7 @@ def debevec_1997(
     principle: a first solve at λ₀ = 300 measures the weighted RMS misfit r (stops), and
     the final λ = λ₀ √(1 + r / 0.005): noisy data are smoothed more than clean data.
     """
+    codes, log_t, max_code, black = samples.codes, samples.log_t, samples.max_code, samples.black
     smoothness = (options or DebevecOptions()).smoothness
     knots = knot_codes(max_code)
     k = len(knots)
@@ -68,14 +63,7 @@ def debevec_1997(
         raise StationError("no pixel is well exposed in two exposures; the bracket needs more overlap")
     lower, w0, w1 = interpolation(codes.astype(np.float64), knots)
     share = weights**2 / (weights**2).sum(axis=1, keepdims=True)  # p_ij: how ln E_i averages its views
-    normal = np.zeros((k, k))
-    rhs = np.zeros(k)
-    for chunk in np.array_split(np.arange(len(codes)), max(1, len(codes) // 4000)):
-        rows = _projected_rows(lower[chunk], w0[chunk], w1[chunk], weights[chunk], share[chunk], k)
-        targets = weights[chunk] * (log_t - (share[chunk] * log_t).sum(axis=1, keepdims=True))
-        flat_rows = rows.reshape(-1, k)
-        normal += flat_rows.T @ flat_rows
-        rhs += flat_rows.T @ targets.reshape(-1)
+    normal, rhs = _normal_equations(lower, w0, w1, weights, share, log_t, k)
     data_weight = float((weights**2).sum())
     used = weights > 0
 
@@ -101,6 +89,28 @@ def debevec_1997(
         {"samples": len(codes), "smoothness": round(smoothness, 3)},
     )
 
+
+def _normal_equations(
+    lower: np.ndarray,
+    w0: np.ndarray,
+    w1: np.ndarray,
+    weights: np.ndarray,
+    share: np.ndarray,
+    log_t: np.ndarray,
+    k: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The data term's normal equations (k × k, k) over the knots, summed in chunks of samples."""
+    normal = np.zeros((k, k))
+    rhs = np.zeros(k)
+    for chunk in np.array_split(np.arange(len(lower)), max(1, len(lower) // 4000)):
+        rows = _projected_rows(lower[chunk], w0[chunk], w1[chunk], weights[chunk], share[chunk], k)
+        targets = weights[chunk] * (log_t - (share[chunk] * log_t).sum(axis=1, keepdims=True))
+        flat_rows = rows.reshape(-1, k)
+        normal += flat_rows.T @ flat_rows
+        rhs += flat_rows.T @ targets.reshape(-1)
+    return normal, rhs
+
+
 def _log_code_curvature(knots: np.ndarray, max_code: int, smoothness: float, black: float) -> np.ndarray:
     """Rows λ w(z) of the third difference of g against u = ln(z − black), over knots.
 
@@ -124,6 +134,7 @@ def _log_code_curvature(knots: np.ndarray, max_code: int, smoothness: float, bla
         second[r, c + 1] = weight / right
     second *= (k - 1) / 255.0
     return second[1:] - second[:-1]
+
 
 def _projected_rows(lower, w0, w1, weights, share, k) -> np.ndarray:
     """Rows w_ij (B_ij − Σ_l p_il B_il) of the eliminated system, dense over knots: (n, P, k)."""

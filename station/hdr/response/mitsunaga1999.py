@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.core.errors import StationError
-from station.hdr.response.curves import ChannelFit, clip_code, constrained_knots, hat
+from station.hdr.response.curves import ChannelFit, ChannelSamples, clip_code, constrained_knots, hat
 
 __all__ = ["MitsunagaOptions", "mitsunaga_nayar_1999"]
 
@@ -30,15 +30,9 @@ class MitsunagaOptions:
             raise StationError(f"polynomial degree up to {self.max_degree} is outside 1 to 15")
 
 
-def mitsunaga_nayar_1999(
-    codes: np.ndarray,
-    log_t: np.ndarray,
-    max_code: int,
-    *,
-    black: float = 0.0,
-    options: MitsunagaOptions | None = None,
-) -> ChannelFit:
+def mitsunaga_nayar_1999(samples: ChannelSamples, options: MitsunagaOptions | None = None) -> ChannelFit:
     """f(M) = Σ c_k T_k(2M − 1) with f(0) = 0, f(1) = 1, from pairs of consecutive exposures."""
+    codes, log_t, max_code, black = samples.codes, samples.log_t, samples.max_code, samples.black
     options = options or MitsunagaOptions()
     max_degree, degree = options.max_degree, options.degree
     usable = (codes > 0) & (codes < clip_code(max_code))
@@ -69,13 +63,16 @@ def mitsunaga_nayar_1999(
         log_exposure = np.where(inside & (exposure > 0), np.log(exposure), np.nan)
     return ChannelFit(log_exposure, residual, {"degree": d, "best_residual_stops": best})
 
+
 def _chebyshev(m: np.ndarray, degree: int) -> np.ndarray:
     """Chebyshev polynomials T_0..T_degree of (2m − 1), shape (…, degree + 1)."""
     return np.polynomial.chebyshev.chebvander(2.0 * m - 1.0, degree)
 
+
 def _pair_weights(m_short: np.ndarray, m_long: np.ndarray) -> np.ndarray:
     """How much a pair's ratio is trusted: Debevec's hat at both codes (dark codes are noise)."""
     return (1.0 - np.abs(2.0 * m_short - 1.0)) * (1.0 - np.abs(2.0 * m_long - 1.0))
+
 
 def _constrained_fit(
     m_short: np.ndarray, m_long: np.ndarray, ratio: np.ndarray, degree: int, m_black: float
@@ -110,6 +107,7 @@ def _constrained_fit(
         peak = max(float(level.max()), 1e-300)
         coefficients, level = coefficients / peak, level / peak
     return coefficients
+
 
 def _ratio_residual(coefficients, degree, m_short, m_long, ratio) -> float:
     """Trust-weighted RMS of the pairs' log2 ratio errors, in stops."""

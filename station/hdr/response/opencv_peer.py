@@ -16,6 +16,7 @@ __all__ = ["OPENCV_CALIBRATORS", "opencv_response"]
 OPENCV_CALIBRATORS = {"debevec": "createCalibrateDebevec", "robertson": "createCalibrateRobertson"}
 """OpenCV's own response recovery, kept beside ours as the peer that benchmarks and tests compare against."""
 
+
 def opencv_response(bracket: Bracket, method: str = "debevec") -> InverseResponse:
     """OpenCV's curve for an 8-bit bracket as an InverseResponse (NaN codes zeroed, made monotonic)."""
     if bracket.bit_depth != 8:

@@ -20,7 +20,7 @@ from station.core.errors import StationError
 from station.core.frames import Bracket
 from station.core.registry import Method, Registry
 from station.hdr.response.completion import balance_on_patch, complete, saturation_exposure
-from station.hdr.response.curves import ChannelFit
+from station.hdr.response.curves import ChannelFit, ChannelSamples
 from station.hdr.response.debevec1997 import DebevecOptions, debevec_1997
 from station.hdr.response.mitsunaga1999 import MitsunagaOptions, mitsunaga_nayar_1999
 from station.hdr.response.robertson2003 import RobertsonOptions, robertson_2003
@@ -50,7 +50,7 @@ RESPONSE_METHODS: Registry[Callable[..., ChannelFit]] = Registry(
         RobertsonOptions,
     ),
 )
-"""Each fits one channel: (codes (N, P), natural log exposure times (P,), top code) → ChannelFit."""
+"""Each fits one channel: (ChannelSamples, its options) → ChannelFit."""
 DEFAULT_METHOD = "debevec"
 """Debevec–Malik: the method ``station calibrate`` uses unless told otherwise."""
 
@@ -104,7 +104,7 @@ def recover_response(
     blacks = black_level(bracket)
     fits = [
         RESPONSE_METHODS.call(
-            method, flat[..., c].astype(np.int64), log_t, max_code, black=blacks[c], options=own
+            method, ChannelSamples(flat[..., c].astype(np.int64), log_t, max_code, blacks[c]), options=own
         )
         for c in range(3)
     ]
@@ -122,7 +122,11 @@ def recover_response(
     return ResponseFit(
         method=method,
         response=InverseResponse(bracket.bit_depth, table),
-        residual_stops=(float(fits[0].residual_stops), float(fits[1].residual_stops), float(fits[2].residual_stops)),
+        residual_stops=(
+            float(fits[0].residual_stops),
+            float(fits[1].residual_stops),
+            float(fits[2].residual_stops),
+        ),
         monotonic=(completed[0][1], completed[1][1], completed[2][1]),
         constrained_codes=tuple(span for _, _, span in completed),
         samples=len(picked),

@@ -13,7 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.core.errors import StationError
-from station.hdr.response.curves import ChannelFit, bridge, clip_code, constrained_knots, knot_codes, on_codes
+from station.hdr.response.curves import (
+    ChannelFit,
+    ChannelSamples,
+    bridge,
+    clip_code,
+    constrained_knots,
+    knot_codes,
+    on_codes,
+)
 
 __all__ = ["RobertsonOptions", "robertson_2003"]
 
@@ -27,20 +35,14 @@ class RobertsonOptions:
     """The Gaussian's width in knots (0 turns the smoothing off, as in the paper)."""
 
 
-def robertson_2003(
-    codes: np.ndarray,
-    log_t: np.ndarray,
-    max_code: int,
-    *,
-    black: float = 0.0,
-    options: RobertsonOptions | None = None,
-) -> ChannelFit:
+def robertson_2003(samples: ChannelSamples, options: RobertsonOptions | None = None) -> ChannelFit:
     """Alternating ML updates of radiance E and response x(z) with Robertson's Gaussian weights.
 
     Codes linked only through equal exposure ratios form chains whose scales the
     likelihood leaves free, so each response update is smoothed in log exposure by a
     Gaussian of ``smoothing`` knots (0 turns this off, as in the paper).
     """
+    codes, log_t, max_code, black = samples.codes, samples.log_t, samples.max_code, samples.black
     iterations, tolerance, smoothing = _unpack(options or RobertsonOptions())
     knots = knot_codes(max_code)
     k = len(knots)
@@ -80,6 +82,7 @@ def robertson_2003(
     constrained = constrained_knots(codes[used], weights[used], knots)
     log_x = np.where(constrained, np.log(np.maximum(x, 1e-300)), np.nan)
     return ChannelFit(on_codes(bridge(log_x), knots, max_code), residual)
+
 
 def _unpack(options: RobertsonOptions) -> tuple[int, float, float]:
     return options.iterations, options.tolerance, options.smoothing

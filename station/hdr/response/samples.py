@@ -29,6 +29,7 @@ def black_level(bracket: Bracket) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.0)
     return tuple(float(np.median(first[still, c])) for c in range(3))  # type: ignore[return-value]
 
+
 def select_samples(bracket: Bracket, count: int, *, seed: int = 0) -> np.ndarray:
     """Flat pixel indices of up to ``count`` smooth, motion-free pixels spread over the radiance range.
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import cv2
-import numpy as np
 
 from station.core.calibration import Calibration
 from station.core.checkout import DEMO_FIXTURE
@@ -21,7 +21,7 @@ from station.lighting.lights import LightsSettings
 from station.loop.pipeline import Pipeline
 from station.loop.settings import Settings
 from station.probe.unwrap import EnvmapSettings
-from station.report.accuracy import nrmse, subject_interior
+from station.report.accuracy import nrmse
 from station.report.scene import Scene
 from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, sweep
 from station.subject.normals import NormalsSettings
@@ -50,32 +50,24 @@ PRESETS = {
 DEFAULT_PRESET = "balanced"
 
 
-@sweep(
-    "presets",
-    "Whole frame: end-to-end presets",
-    "The whole chain from a bracket of the fake camera (10-bit, noisy, sky with a sun 1e4×) "
-    "through merge, unwrap, lights and specular map, and from the subject's depth through "
-    "normals and relight; error: nRMSE of the relit frame against the all-texel render of "
-    "the camera's true environment with the subject's analytic normals, over every pixel and "
-    "over the interior (off silhouettes and creases, where any stencil straddles a jump in "
-    "the true normal and which every preset shares). frame_ms: normals, "
-    "relight and tone map of a 512² frame; lighting_ms: one bracket's lighting (its own thread).",
-    plot=("frame_ms", "error_interior", "preset"),
-)
+@sweep("presets", "Whole frame: end-to-end presets", plot=("frame_ms", "error_interior", "preset"))
 def presets_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """The whole chain from a bracket of the fake camera (10-bit, noisy, sky with a sun 1e4×)
+    through merge, unwrap, lights and specular map, and from the subject's depth through normals and
+    relight; error: nRMSE of the relit frame against the all-texel render of the camera's true
+    environment with the subject's analytic normals, over every pixel and over the interior (off
+    silhouettes and creases, where any stencil straddles a jump in the true normal and which every
+    preset shares). frame_ms: normals, relight and tone map of a 512² frame; lighting_ms: one
+    bracket's lighting (its own thread)."""
     camera = FakeMirrorBallCamera(
         env_height=64 if budget.quick else 128, supersample=1 if budget.quick else 2
     )
     truth = Scene.fake(camera.truth.environment, 2 * scene.frame.intrinsics.width)
-    interior = subject_interior(truth.frame.mask, truth.part)
-    yield from _preset_rows(
-        truth, interior, camera.capture_bracket(), camera.factory_calibration(), timing, budget
-    )
+    yield from _preset_rows(truth, camera.capture_bracket(), camera.factory_calibration(), timing, budget)
 
 
 def _preset_rows(
     truth: Scene,
-    interior: np.ndarray,
     bracket: Bracket,
     calibration: Calibration,
     timing: RelightTiming,
@@ -84,9 +76,12 @@ def _preset_rows(
     """Each preset's whole-chain error on ``truth`` (from ``bracket`` and ``truth.frame``) and
     its times (the 512² frame of ``timing``)."""
     reference = truth.reference(PLASTIC)["total"]
+    interior = truth.interior()
     for name, settings in PRESETS.items():
-        pipeline = Pipeline(calibration, replace(settings, lights=replace(settings.lights, reuse_threshold=0.0)))
-        lighting_ms = median_ms(lambda p=pipeline: p.light(bracket), max(1, budget.repeats // 4))
+        pipeline = Pipeline(
+            calibration, replace(settings, lights=replace(settings.lights, reuse_threshold=0.0))
+        )
+        lighting_ms = median_ms(partial(pipeline.light, bracket), max(1, budget.repeats // 4))
         lighting = pipeline.light(bracket)
         _, relit = pipeline.shade(truth.frame, lighting)
         estimate = relit.linear_rgb[truth.valid]
@@ -109,24 +104,23 @@ def _preset_rows(
 
 
 @sweep(
-    "fixture",
-    "The bundled fixture, end to end, per preset",
-    "fixtures/demo replayed: its first bracket (8-bit) and first 512² subject frame through "
-    "each preset; error against the all-texel render of the fake camera's true environment "
-    "(area-averaged to 128×64) with the recorded analytic normals, at every 4th pixel each "
-    "way (every 2nd in the full report); interior: 2 px off the silhouette.",
-    plot=("frame_ms", "error_interior", "preset"),
+    "fixture", "The bundled fixture, end to end, per preset", plot=("frame_ms", "error_interior", "preset")
 )
 def fixture_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """fixtures/demo replayed: its first bracket (8-bit) and first 512² subject frame through each
+    preset; error against the all-texel render of the fake camera's true environment (area-averaged
+    to 128×64) with the recorded analytic normals, at every 4th pixel each way (every 2nd in the
+    full report); interior: 2 px off the silhouette."""
     if not (FIXTURE / "manifest.json").is_file():
         return
     with ReplayCamera(str(FIXTURE)) as camera, ReplaySubject(str(FIXTURE)) as subject:
         bracket, frame = camera.capture_bracket(), subject.read()
         calibration = camera.factory_calibration()
         uri = camera.fixture.streams[camera.stream]["uri"]
-    environment = open_camera(uri).truth.environment
-    environment = cv2.resize(environment, (128, 64), interpolation=cv2.INTER_AREA)
+    source = open_camera(uri)
+    if calibration is None or not isinstance(source, FakeMirrorBallCamera):
+        return  # a fixture not recorded from the fake has no truth to compare with
+    environment = cv2.resize(source.truth.environment, (128, 64), interpolation=cv2.INTER_AREA)
     normals = read_image(FIXTURE / Fixture(str(FIXTURE)).streams["subject0"]["frames"][0]["truth_normals"])
     truth = Scene(environment, frame, normals, stride=4 if budget.quick else 2)
-    interior = cv2.erode(frame.mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    yield from _preset_rows(truth, interior, bracket, calibration, timing, budget)
+    yield from _preset_rows(truth, bracket, calibration, timing, budget)

@@ -2,7 +2,7 @@
 timing at the loop's size, and the error of a light set against the scene's reference.
 
 A sweep is a generator of rows declared with :func:`sweep`, which gives it its table's
-name, title, note and plot, so each sweep's module holds only what it measures.
+name, title and plot; its docstring, which says what it measures, is the table's note.
 """
 
 from __future__ import annotations
@@ -102,11 +102,11 @@ class Sweep:
 
 
 def sweep(
-    name: str, title: str, note: str, plot: tuple[str, str, str] | None = None
+    name: str, title: str, plot: tuple[str, str, str] | None = None
 ) -> Callable[[Callable[[Scene, RelightTiming, Budget], Rows]], Sweep]:
-    """Declare a generator of rows as the sweep of table ``name``."""
+    """Declare a generator of rows, its docstring saying what it measures, as the sweep of table ``name``."""
 
     def declare(rows: Callable[[Scene, RelightTiming, Budget], Rows]) -> Sweep:
-        return Sweep(name, title, note, plot, rows)
+        return Sweep(name, title, " ".join((rows.__doc__ or "").split()), plot, rows)
 
     return declare

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 
 import cv2
 import numpy as np
 
-from station.core.calibration import NoiseModel
+from station.core.calibration import InverseResponse, NoiseModel
 from station.core.checkout import SHARED_DATA
 from station.core.frames import Bracket
 from station.core.timing import median_ms
@@ -30,6 +31,10 @@ __all__ = ["memorial_sweep", "merge_sweep"]
 MEMORIAL = SHARED_DATA / "memorial"
 
 
+def _fitted(bracket: Bracket, method: str) -> InverseResponse:
+    return recover_response(bracket, method).response
+
+
 def _radiance_error(radiance: np.ndarray, truth: np.ndarray, measured: np.ndarray) -> float:
     """Median relative error after the one global scale a recovered response leaves free."""
     r, t = radiance[measured].astype(np.float64), truth[measured].astype(np.float64)
@@ -37,16 +42,12 @@ def _radiance_error(radiance: np.ndarray, truth: np.ndarray, measured: np.ndarra
     return float(np.median(np.abs(r * scale - t) / t))
 
 
-@sweep(
-    "merge",
-    "Merge: response method × exposures",
-    "The fake 8-bit camera (200² probe, noisy), exposures 2 stops apart: the response fitted "
-    "from the bracket by each method (and OpenCV's CalibrateDebevec + MergeDebevec), then "
-    "merged; median relative radiance error against the true radiance over pixels measured "
-    "in some frame; ms: fit plus merge.",
-    plot=("ms", "error", "method"),
-)
+@sweep("merge", "Merge: response method × exposures", plot=("ms", "error", "method"))
 def merge_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """The fake 8-bit camera (200² probe, noisy), exposures 2 stops apart: the response fitted from
+    the bracket by each method (and OpenCV's CalibrateDebevec + MergeDebevec), then merged; median
+    relative radiance error against the true radiance over pixels measured in some frame; ms: fit
+    plus merge."""
     camera = FakeMirrorBallCamera(width=200, height=200, bits=8, env_height=128, supersample=1)
     truth = camera.truth.radiance
     for count in (2, 3, 5):
@@ -92,20 +93,18 @@ def _merge_row(
     }
 
 
-@sweep(
-    "memorial",
-    "Response recovery on the real Memorial sequence",
-    "No truth here: the cross-exposure consistency, the RMS in stops of "
-    "(g(Z_a) − g(Z_b)) − log(t_a/t_b) over well-exposed pixel pairs, per channel, for each "
-    "method and OpenCV; ms of the fit. Skipped in the quick report and where "
-    "../shared/data/memorial is absent.",
-)
+@sweep("memorial", "Response recovery on the real Memorial sequence")
 def memorial_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """No truth here: the cross-exposure consistency, the RMS in stops of (g(Z_a) − g(Z_b)) −
+    log(t_a/t_b) over well-exposed pixel pairs, per channel, for each method and OpenCV; ms of the
+    fit. Skipped in the quick report and where ../shared/data/memorial is absent."""
     if budget.quick or not MEMORIAL.is_dir():
         return
     bracket = FilesCamera(str(MEMORIAL)).capture_bracket()
-    fits = {method: lambda m=method: recover_response(bracket, m).response for method in RESPONSE_METHODS}
-    fits["cv2 debevec"] = lambda: opencv_response(bracket, "debevec")
+    fits: dict[str, Callable[[], InverseResponse]] = {
+        method: partial(_fitted, bracket, method) for method in RESPONSE_METHODS
+    }
+    fits["cv2 debevec"] = partial(opencv_response, bracket, "debevec")
     for name, fit in fits.items():
         start = time.perf_counter()
         response = fit()

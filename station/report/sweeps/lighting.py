@@ -3,6 +3,8 @@ samplers on the real probes."""
 
 from __future__ import annotations
 
+from functools import partial
+
 import cv2
 
 from station.core.material import Material
@@ -19,19 +21,15 @@ from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, e
 __all__ = ["culling_sweep", "lights_sweep", "real_probes_sweep", "sh9_sweep", "specular_sweep"]
 
 
-@sweep(
-    "lights",
-    "Lights: sampler × N",
-    "Relit-image nRMSE (diffuse, specular, total) of N point lights for both terms, k_s = 0.05, "
-    "n = 20, against the all-texel render; ms: sampling the map (numpy) and relighting 512² "
-    "with them (OpenCL kernel call).",
-    plot=("relight_ms", "error_total", "sampler"),
-)
+@sweep("lights", "Lights: sampler × N", plot=("relight_ms", "error_total", "sampler"))
 def lights_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Relit-image nRMSE (diffuse, specular, total) of N point lights for both terms,
+    k_s = 0.05, n = 20, against the all-texel render; ms: sampling the map (numpy) and
+    relighting 512² with them (OpenCL kernel call)."""
     for sampler in SAMPLERS:
         for count in budget.counts:
             stage = LightsStage(LightsSettings(sampler, count))
-            sample_ms = median_ms(lambda s=stage: s(scene.env), budget.repeats)
+            sample_ms = median_ms(partial(stage, scene.env), budget.repeats)
             lights = stage(scene.env)
             yield {
                 "sampler": sampler,
@@ -45,19 +43,17 @@ def lights_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
 @sweep(
     "specular",
     "Specular path: 128 point lights (lights) against the prefiltered map",
-    "Specular-term nRMSE (k_s = 0.5) against the all-texel render; ms: building the map "
-    "(once per probe) and relighting 512² (diffuse from the same 128 median-cut lights).",
     plot=("relight_ms", "error_specular", "path"),
 )
 def specular_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Specular-term nRMSE (k_s = 0.5) against the all-texel render; ms: building the map (once per
+    probe) and relighting 512² (diffuse from the same 128 median-cut lights)."""
     lights = LightsStage(LightsSettings("median-cut", 128))(scene.env)
     height, width = scene.env.solid_angle_sr.shape
     for shininess in (10.0, 50.0, 200.0):
         material = Material(ks=0.5, shininess=shininess)
         prefilter = PhongPrefilter(shininess, width, height)
-        build_ms = median_ms(
-            lambda p=prefilter: p(scene.env.radiance, scene.env.sequence + 1), budget.repeats
-        )
+        build_ms = median_ms(partial(prefilter, scene.env.radiance, scene.env.sequence + 1), budget.repeats)
         specular_map = prefilter(scene.env.radiance, scene.env.sequence)
         for path, extra in (("lights", {}), ("prefiltered", {"specular_map": specular_map})):
             yield {
@@ -65,17 +61,15 @@ def specular_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
                 "path": path,
                 **errors(scene, lights, material, **extra),
                 "build_ms": build_ms if path == "prefiltered" else 0.0,
-                "relight_ms": timing.relight_ms(lights, material, path, specular_map=extra.get("specular_map")),
+                "relight_ms": timing.relight_ms(
+                    lights, material, path, specular_map=extra.get("specular_map")
+                ),
             }
 
 
-@sweep(
-    "sh9",
-    "Diffuse: SH9 against point lights",
-    "Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512².",
-    plot=("relight_ms", "error_diffuse", "path"),
-)
+@sweep("sh9", "Diffuse: SH9 against point lights", plot=("relight_ms", "error_diffuse", "path"))
 def sh9_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512²."""
     matte = Material(ks=0.0)
     for count in budget.counts:
         stage = LightsStage(LightsSettings("median-cut", count), sh9=True)
@@ -92,15 +86,11 @@ def sh9_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     }
 
 
-@sweep(
-    "culling",
-    "Culling threshold",
-    "128 median-cut lights for both terms (k_s = 0.05, n = 20), culled at each threshold "
-    "with the dropped power folded into the ambient term: lights kept, total nRMSE, and the "
-    "512² relight time saved against no culling.",
-    plot=("relight_ms", "error_total", "material"),
-)
+@sweep("culling", "Culling threshold", plot=("relight_ms", "error_total", "material"))
 def culling_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """128 median-cut lights for both terms (k_s = 0.05, n = 20), culled at each threshold with the
+    dropped power folded into the ambient term: lights kept, total nRMSE, and the 512² relight time
+    saved against no culling."""
     sampled = LightsStage(LightsSettings("median-cut", 128))(scene.env)
     base = timing.relight_ms(sampled, PLASTIC)
     for threshold in (0.0, 0.001, 0.003, 0.01, 0.03):
@@ -116,15 +106,11 @@ def culling_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
         }
 
 
-@sweep(
-    "real_probes",
-    "Lights on the real probes of ../shared/data/probes",
-    "Each CC0 probe (area-averaged to the scene's map size) lights the fake subject; relit-"
-    "image nRMSE of 128 lights per sampler against that probe's all-texel render, and the "
-    "sampling time. Skipped in the quick report and where the data is absent.",
-    plot=None,
-)
+@sweep("real_probes", "Lights on the real probes of ../shared/data/probes", plot=None)
 def real_probes_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Each CC0 probe (area-averaged to the scene's map size) lights the fake subject; relit-image
+    nRMSE of 128 lights per sampler against that probe's all-texel render, and the sampling time.
+    Skipped in the quick report and where the data is absent."""
     probes = sorted(PROBES.glob("*.exr")) if PROBES.is_dir() and not budget.quick else []
     height = scene.env.solid_angle_sr.shape[0]
     for path in probes:
@@ -139,5 +125,5 @@ def real_probes_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Ro
                 "probe": path.stem,
                 "sampler": sampler,
                 **errors(probe, lights, PLASTIC),
-                "sample_ms": median_ms(lambda s=stage, e=probe.env: s(e), max(1, budget.repeats // 3)),
+                "sample_ms": median_ms(partial(stage, probe.env), max(1, budget.repeats // 3)),
             }

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from station.core.timing import median_ms
@@ -21,11 +23,11 @@ __all__ = ["normals_sweep", "precision_sweep"]
 @sweep(
     "normals",
     "Normals: stencil and smoothing, clean and noisy depth",
-    "Mean angle (°) to the fake subject's analytic normals over its interior; ms per 512² "
-    "frame, numpy (float64 reference) and OpenCL stage.",
     plot=("opencl_ms", "error_deg", "depth"),
 )
 def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Mean angle (°) to the fake subject's analytic normals over its interior; ms per 512² frame,
+    numpy (float64 reference) and OpenCL stage."""
     for noise in (False, True):
         source = FakeSubject(noise=noise, motion=False)
         frame = source.read()
@@ -39,25 +41,24 @@ def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
                 "depth": "noisy" if noise else "clean",
                 "method": method,
                 "error_deg": float(angle_deg(normals.normals[good], source.truth.normals[good]).mean()),
-                "numpy_ms": median_ms(lambda s=numpy_stage, f=frame: s(f), max(2, budget.repeats // 2)),
-                "opencl_ms": median_ms(lambda s=opencl_stage, f=frame: s(f), budget.repeats),
+                "numpy_ms": median_ms(partial(numpy_stage, frame), max(2, budget.repeats // 2)),
+                "opencl_ms": median_ms(partial(opencl_stage, frame), budget.repeats),
             }
 
 
-@sweep(
-    "precision",
-    "Precision: the float32 OpenCL kernel against the float64 reference",
-    "The same lights and material through both; max relative difference (over pixels above "
-    "1e-3 of the peak) and nRMSE, per path, at 512²; ms of each.",
-)
+@sweep("precision", "Precision: the float32 OpenCL kernel against the float64 reference")
 def precision_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """The same lights and material through both; max relative difference (over pixels above 1e-3 of
+    the peak) and nRMSE, per path, at 512²; ms of each."""
     p = timing.pixels
     height, width = scene.env.solid_angle_sr.shape
     specular_map = PhongPrefilter(PLASTIC.shininess, width, height)(scene.env.radiance, 0)
     lights = LightsStage(LightsSettings("median-cut", 128), sh9=True)(scene.env)
     for diffuse, specular in (("lights", "lights"), ("lights", "prefiltered"), ("sh9", "prefiltered")):
         spec = specular_map if specular == "prefiltered" else None
-        kernel = OpenClPhong(PLASTIC, diffuse=diffuse, specular=specular, map_height=specular_map.radiance.shape[0])
+        kernel = OpenClPhong(
+            PLASTIC, diffuse=diffuse, specular=specular, map_height=specular_map.radiance.shape[0]
+        )
         f32 = kernel(p.normals, p.views, p.albedo, lights, np.eye(3), spec).astype(np.float64)
         f64 = phong(
             p.normals, p.views, p.albedo, lights, PLASTIC, np.eye(3), specular_map=spec, diffuse=diffuse
@@ -68,12 +69,19 @@ def precision_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows
             "max_rel": float(np.max(np.abs(f32 - f64)[big] / np.abs(f64)[big])),
             "nrmse": nrmse(f32, f64),
             "float32_ms": median_ms(
-                lambda k=kernel, s=spec: k(p.normals, p.views, p.albedo, lights, np.eye(3), s),
-                budget.repeats,
+                partial(kernel, p.normals, p.views, p.albedo, lights, np.eye(3), spec), budget.repeats
             ),
             "float64_ms": median_ms(
-                lambda s=spec, d=diffuse: phong(
-                    p.normals, p.views, p.albedo, lights, PLASTIC, np.eye(3), specular_map=s, diffuse=d
+                partial(
+                    phong,
+                    p.normals,
+                    p.views,
+                    p.albedo,
+                    lights,
+                    PLASTIC,
+                    np.eye(3),
+                    specular_map=spec,
+                    diffuse=diffuse,
                 ),
                 max(2, budget.repeats // 4),
             ),
