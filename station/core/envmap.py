@@ -18,12 +18,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "box_centre_directions",
     "direction",
     "direction_angles",
     "directions_to_latlong",
     "latlong_directions",
     "latlong_elevations",
     "latlong_solid_angles",
+    "row_edge_elevations",
     "sample_latlong",
     "uv_directions",
 ]
@@ -69,9 +71,24 @@ def directions_to_latlong(directions: np.ndarray, width: int, height: int) -> np
     return np.stack([x, y], axis=-1)
 
 
+def row_edge_elevations(rows: np.ndarray, height: int) -> np.ndarray:
+    """Elevation θ of the edges above texel rows ``rows`` (row ``height`` is the bottom edge)."""
+    return np.pi * (0.5 - rows / height)
+
+
+def box_centre_directions(
+    rows: tuple[np.ndarray, np.ndarray], columns: tuple[np.ndarray, np.ndarray], width: int, height: int
+) -> np.ndarray:
+    """Unit directions (M, 3) midway in elevation and azimuth through boxes of texels
+    rows r0:r1 and columns c0:c1 (their edges as arrays of M)."""
+    theta = 0.5 * (row_edge_elevations(rows[0], height) + row_edge_elevations(rows[1], height))
+    phi = np.pi * ((columns[0] + columns[1]) / width - 1.0)  # φ = 2π(u − 0.5) at u = (c0 + c1) / 2W
+    return direction(phi, theta)
+
+
 def latlong_solid_angles(width: int, height: int) -> np.ndarray:
     """Exact solid angle of each texel in steradians, shape (height, width); sums to 4π."""
-    edges = np.pi * (0.5 - np.arange(height + 1) / height)
+    edges = row_edge_elevations(np.arange(height + 1), height)
     band = np.sin(edges[:-1]) - np.sin(edges[1:])
     return np.repeat((band * 2.0 * np.pi / width)[:, None], width, axis=1)
 

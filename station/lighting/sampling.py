@@ -30,7 +30,12 @@ import cv2
 import numpy as np
 
 from station.core.colour import LUMINANCE
-from station.core.envmap import direction, latlong_directions, latlong_elevations
+from station.core.envmap import (
+    box_centre_directions,
+    latlong_directions,
+    latlong_elevations,
+    row_edge_elevations,
+)
 from station.core.registry import Method, Registry
 
 __all__ = ["SAMPLERS", "Workspace", "latlong_grid", "median_cut", "rings", "variance_min"]
@@ -179,12 +184,9 @@ class _Tables:
             return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
 
         power, weighted = query(self.power), query(self.weighted)
-        top, bottom = np.pi * (0.5 - r0 / height), np.pi * (0.5 - r1 / height)
+        top, bottom = row_edge_elevations(r0, height), row_edge_elevations(r1, height)
         solid = (np.sin(top) - np.sin(bottom)) * (c1 - c0) * (2 * np.pi / width)
-        # A black box points at its centre.
-        theta = 0.5 * (top + bottom)
-        phi = np.pi * ((c0 + c1) / width - 1.0)
-        centre = direction(phi, theta)
+        centre = box_centre_directions((r0, r1), (c0, c1), width, height)  # where a black box points
         norm = np.linalg.norm(weighted, axis=1, keepdims=True)
         directions = np.where(norm > 1e-300, weighted / np.maximum(norm, 1e-300), centre)
         return directions, power, solid
