@@ -2,6 +2,8 @@
 
 import ast
 
+import pytest
+
 from station.core.checkout import CHECKOUT, TESTS
 
 MAX_MODULE_LINES = 400
@@ -31,3 +33,16 @@ def test_modules_and_functions_stay_small():
 def test_every_package_has_its_tests_folder():
     packages = {path.name for path in (CHECKOUT / "station").iterdir() if (path / "__init__.py").is_file()}
     assert packages and packages <= {path.name for path in TESTS.iterdir() if path.is_dir()}
+
+
+def test_the_wheel_takes_every_package_and_no_generic_top_level_one():
+    """What ``pip install .`` packs (setuptools' find over the checkout, links followed)."""
+    setuptools = pytest.importorskip("setuptools", reason="setuptools is not installed")
+    found = set(setuptools.find_packages(str(CHECKOUT), include=["station*"]))
+    on_disk = {
+        ".".join(path.parent.relative_to(CHECKOUT).parts)
+        for folder in ("station", "drivers", "kernels")
+        for path in (CHECKOUT / folder).rglob("__init__.py")
+    }
+    expected = {name if name.startswith("station") else f"station.{name}" for name in on_disk}
+    assert found == expected and {"station.drivers", "station.kernels", "station.hdr.response"} <= found
