@@ -1,5 +1,5 @@
 // Normals from depth, eight pixels of a row per work-item in float8 lanes (PoCL vectorises
-// one-pixel work-items badly; DESIGN.md). The float32 twin of station/stages/normals.py.
+// one-pixel work-items badly; DESIGN.md). The float32 twin of station/subject/normals.py.
 //
 // depth is metres, NaN where there is none, in a buffer padded by the host: row y of the
 // image starts at (y + 1) * PITCH + 1, and the border and the tail of each row are NaN, so

@@ -1,5 +1,5 @@
 // Relighting by the paper's eq. 4 over the subject's pixels, LANES (16) per work-item in
-// float vectors (structure of arrays), the float32 twin of station.stages.relight.phong.
+// float vectors (structure of arrays), the float32 twin of station.subject.phong.phong.
 //
 // The host hands over only the pixels with a normal, compacted and padded to a multiple of
 // LANES: per pixel the unit normal n, the unit view vector v (towards the subject camera;
@@ -60,7 +60,7 @@ inline vecf atan2_v(vecf y, vecf x)
 }
 
 // Texel coordinates and bilinear lookup of a lat-long map (MAP_H rows of 2·MAP_H texels,
-// RGB) along unit directions, in the convention of station/envmap.py (sample_latlong).
+// RGB) along unit directions, in the convention of station/core/envmap.py (sample_latlong).
 inline void sample_map(__global const float *map, vecf dx, vecf dy, vecf dz, vecf *r, vecf *g, vecf *b)
 {
     const float pi = 3.14159265358979f;
