@@ -11,7 +11,7 @@ from pathlib import Path
 from station.cli.arguments import exposures, write_json
 from station.core.checkout import DEMO_FIXTURE
 from station.core.errors import StationError
-from station.loop.config import load_config
+from station.loop.config import describe, load_config
 from station.loop.session import run_session
 from station.walls.contact_sheet import write_contact_sheet
 
@@ -21,7 +21,13 @@ CONFIG_HELP = "TOML file with options, one [section] per stage (see station.loop
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    run = commands.add_parser("run", help="run the capture-and-relight loop")
+    sections = f"config file sections, keys and defaults:\n{describe()}"
+    run = commands.add_parser(
+        "run",
+        help="run the capture-and-relight loop",
+        epilog=sections,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     run.add_argument("--config", help=CONFIG_HELP)
     run.add_argument("--camera", help="probe camera URI")
     run.add_argument("--subject", help="subject depth+texture URI")

@@ -16,7 +16,7 @@ produced ``code``, per channel; radiance follows by dividing by exposure time an
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -121,9 +121,6 @@ class Calibration:
     latency_frames: int | None = None
     camera_id: str = ""
     date: str = ""
-
-    def with_ball(self, ball: BallGeometry, intrinsics: Intrinsics) -> Calibration:
-        return replace(self, ball=ball, intrinsics=intrinsics)
 
     def save(self, path: str | Path) -> None:
         data = {

@@ -1,9 +1,12 @@
 """Config files: every key is checked before anything runs."""
 
+import dataclasses
+
 import pytest
 
 from station.core.errors import StationError
-from station.loop.config import load_config
+from station.loop.config import describe, load_config
+from station.loop.settings import Settings
 
 
 def test_a_good_config_fills_the_settings(tmp_path):
@@ -50,3 +53,9 @@ def test_bad_material_values_are_refused(tmp_path):
     path.write_text("[material]\nks = -1\n")
     with pytest.raises(StationError, match="ks=-1"):
         load_config(path)
+
+
+def test_the_help_lists_every_section_with_the_settings_defaults():
+    text = describe()
+    assert "[lights] method = 'median-cut', count = 128" in text and "[relight] backend = 'opencl'" in text
+    assert text.count("\n") == len(dataclasses.fields(Settings)) - 1
