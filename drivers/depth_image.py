@@ -20,7 +20,7 @@ def read_depth_frame(
     through ``lens`` (fx, fy, cx, cy), and an optional texture (float: linear; 8/16-bit: sRGB,
     linearised), white without one."""
     if not (np.isfinite(scale) and scale > 0):
-        raise StationError(f"--depth-scale {scale} must be positive")
+        raise StationError(f"a depth scale of {scale} m per unit must be positive")
     stored = read_image(path)
     depth = stored[..., 0].astype(np.float64) * scale
     depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)

@@ -186,6 +186,9 @@ class FakeMirrorBallCamera(Camera):
         )
         _check_positive(gain=self.gain, sensitivity=self.sensitivity, full_well=self.full_well)
         _check_not_negative(read_noise=self.read_noise, sun=self.sun)
+        if self.dropout_at_s is not None:
+            _check_not_negative(dropout_at_s=self.dropout_at_s)
+            _check_positive(dropout_s=self.dropout_s)
         intrinsics, ball = _lens_and_ball(
             self.width,
             self.height,

@@ -66,7 +66,7 @@ class Capture(Protocol):
     def release(self) -> None: ...
 
 
-class Settings(TypedDict):
+class CaptureSettings(TypedDict):
     """Format, size and fps, as asked for or as the device applied them (0 or "": its own)."""
 
     width: int
@@ -125,7 +125,7 @@ class V4L2Camera(DeviceCamera):
         self.path = path
         self.source_id = f"v4l2:{path}"
         self.exposure_latency = latency
-        self.requested = Settings(width=width, height=height, fps=fps, format=format)
+        self.requested = CaptureSettings(width=width, height=height, fps=fps, format=format)
         self._factory = capture_factory or _opencv_capture
         self._controls_factory: Callable[[str], V4L2Controls] | None = controls_factory or (
             V4L2Controls if capture_factory is None else None
@@ -133,7 +133,7 @@ class V4L2Camera(DeviceCamera):
         self._controls: V4L2Controls | None = None
         self.exposure_range_units: tuple[int, int] | None = None
         self._capture: Capture | None = None
-        self.applied = Settings(width=0, height=0, fps=0.0, format="")
+        self.applied = CaptureSettings(width=0, height=0, fps=0.0, format="")
         self.warnings: list[str] = []
         self._exposure_s: float | None = None
         self._last_level: float | None = None
@@ -164,7 +164,7 @@ class V4L2Camera(DeviceCamera):
         if wanted["fps"]:
             capture.set(cv2.CAP_PROP_FPS, wanted["fps"])
         fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
-        self.applied = Settings(
+        self.applied = CaptureSettings(
             width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
             height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
             fps=float(capture.get(cv2.CAP_PROP_FPS)),

@@ -1,6 +1,6 @@
 """Pick the OpenCL device: a GPU first, then the fastest CPU platform, unless told otherwise.
 
-``STATION_CL_DEVICE`` (or the config key ``station.kernels.device``) overrides the choice with
+``[kernels] device`` in the config, or ``STATION_CL_DEVICE`` over it, overrides the choice with
 a case-insensitive piece of the platform or device name, optionally followed by
 ``:N`` for the N-th matching device, e.g. ``PoCL 3.1`` or ``NVIDIA:0``. CPU platforms
 are ranked by a measured FMA throughput (``fma_probe.cl``), which is cached per

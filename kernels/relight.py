@@ -1,8 +1,8 @@
 """The Python side of ``relight.cl``: build options, device buffers and the call.
 
-It takes arrays and numbers only; the station's relight stage
-(:class:`station.subject.relight.OpenClPhong`) packs a scene's lights and material into
-them, and its float64 numpy twin is :func:`station.subject.relight.phong`. A program is
+It takes arrays and numbers only; :class:`station.subject.phong_opencl.OpenClPhong` packs a
+scene's lights and material into them, and its float64 numpy twin is
+:func:`station.subject.phong.phong`. A program is
 built per scene (:class:`RelightBuild`) and cached by the runtime, so what a scene does
 not use is compiled out; the build time is in the runtime's ``build_ms``.
 """
@@ -72,13 +72,10 @@ class RelightKernel:
     """Eq. 4 at compacted pixels for one :class:`RelightBuild`; lights and the specular map stay
     on the device until :meth:`set_lights` or :meth:`set_map` replaces them."""
 
-    def __init__(
-        self, rt: Runtime, build: RelightBuild, *, lanes: int | None = None, work_group: int = WORK_GROUP
-    ) -> None:
+    def __init__(self, rt: Runtime, build: RelightBuild, *, lanes: int | None = None) -> None:
         self.rt = rt
         self.build = build
         self.lanes = lanes or rt.device.float_lanes
-        self.work_group = work_group
         self.uses_view = build.specular != "none" and build.per_pixel_view
         self.options = build.options(self.lanes)
         self.kernel = cl.Kernel(rt.program("relight.cl", self.options), "relight")
@@ -136,8 +133,8 @@ class RelightKernel:
         q = self.rt.queue
         event = self.kernel(
             q,
-            (-(-groups // self.work_group) * self.work_group,),
-            (self.work_group,),
+            (-(-groups // WORK_GROUP) * WORK_GROUP,),
+            (WORK_GROUP,),
             np.int32(padded),
             pixels_buf,
             self._lights_buf,

@@ -4,17 +4,15 @@ commands have in common (exposure lists, lens and circle numbers, pixel regions)
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any, NoReturn
+from typing import NoReturn
 
 from station.core.errors import StationError
 from station.core.frames import parse_seconds
-from station.core.imageio import atomic_path
+from station.core.registry import Registry
 
-__all__ = ["Parser", "exposures", "numbers", "region", "write_json"]
+__all__ = ["LENS", "Parser", "add_method", "exposures", "grey_patch", "numbers"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -29,7 +27,11 @@ def exposures(text: str) -> list[float]:
     return [parse_seconds(part) for part in text.split(",") if part.strip()]
 
 
-def region(text: str) -> tuple[int, int, int, int]:
+LENS = "fx,fy,cx,cy"
+"""How a lens is written on the command line: pinhole focal lengths and principal point, in pixels."""
+
+
+def grey_patch(text: str) -> tuple[int, int, int, int]:
     """``x,y,w,h`` in whole pixels."""
     try:
         x, y, w, h = (int(p) for p in text.split(","))
@@ -53,7 +55,10 @@ def numbers(count: int, form: str) -> Callable[[str], tuple[float, ...]]:
     return parse
 
 
-def write_json(path: str | Path, data: dict[str, Any]) -> None:
-    """``data`` as indented JSON at ``path``, whole or not at all."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=1))
+def add_method(
+    parser: argparse.ArgumentParser, flag: str, what: str, registry: Registry, default: str
+) -> None:
+    """An option choosing one of a family's methods: the registry's names, each with where it
+    comes from in the help, and the settings' default."""
+    described = "; ".join(f"{name} ({registry[name].reference})" for name in registry)
+    parser.add_argument(flag, choices=registry.names, default=default, help=f"{what}: {described}")

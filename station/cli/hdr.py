@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from station.cli.arguments import exposures, numbers, region
+from station.cli.arguments import LENS, add_method, exposures, grey_patch, numbers
 from station.core.calibration import Calibration, InverseResponse
 from station.core.errors import StationError
 from station.core.imageio import write_image
@@ -26,21 +26,17 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--camera", required=True, help="camera URI (a live camera, files://DIR or replay://DIR)"
     )
     cal.add_argument("--out", required=True, help="calib.json to write (a .png plot goes beside it)")
-    cal.add_argument(
-        "--method", choices=RESPONSE_METHODS.names, default=DEFAULT_METHOD, help="response method"
-    )
-    cal.add_argument("--grey", type=region, help="neutral patch x,y,w,h in pixels, for white balance")
+    add_method(cal, "--method", "response method", RESPONSE_METHODS, DEFAULT_METHOD)
+    cal.add_argument("--grey", type=grey_patch, help="neutral patch x,y,w,h in pixels, for white balance")
     cal.add_argument("--exposures", type=exposures, help="sweep times, e.g. 1/1000,1/250,1/60")
-    cal.add_argument("--intrinsics", type=numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
+    cal.add_argument("--intrinsics", type=numbers(4, LENS), help="lens: fx,fy,cx,cy in pixels")
     cal.add_argument("--ball", type=numbers(3, "cx,cy,r"), help="ball outline by hand: cx,cy,r in pixels")
     cal.set_defaults(handler=calibrate_command)
     mer = commands.add_parser("merge", help="merge one bracket into linear HDR radiance (EXR)")
     mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
     mer.add_argument("--calib", required=True, help="calib.json, or 'linear' for RAW/linear data")
     mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
-    mer.add_argument(
-        "--weights", choices=WEIGHTINGS.names, default=MergeSettings().weighting, help="weighting"
-    )
+    add_method(mer, "--weights", "weighting", WEIGHTINGS, MergeSettings().weighting)
     mer.add_argument("--exposures", type=exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     mer.set_defaults(handler=merge_command)
 

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from station.cli.arguments import numbers
+from station.cli.arguments import add_method, numbers
 from station.core.envmap import latlong_solid_angles
 from station.core.errors import StationError
 from station.core.material import Material
@@ -23,7 +23,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     defaults = LightsSettings()
     lig = commands.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
     lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
-    lig.add_argument("--method", choices=SAMPLERS.names, default=defaults.method, help="light sampler")
+    add_method(lig, "--method", "light sampler", SAMPLERS, defaults.method)
     lig.add_argument(
         "--count", type=int, default=defaults.count, help=f"number of lights (default {defaults.count})"
     )
@@ -56,9 +56,8 @@ def lights_command(args: argparse.Namespace) -> int:
     if args.material is not None:
         kd, ks, shininess = args.material
         material = Material(kd=kd, ks=ks, shininess=shininess)
-    settings = LightsSettings(method=args.method, count=args.count)
-    if args.cull_threshold is not None:
-        settings = LightsSettings(method=args.method, count=args.count, cull_threshold=args.cull_threshold)
+    culling = {} if args.cull_threshold is None else {"cull_threshold": args.cull_threshold}
+    settings = LightsSettings(method=args.method, count=args.count, **culling)
     radiance = load_environment(f"file:{args.env}")
     height, width = radiance.shape[:2]
     solid = latlong_solid_angles(width, height)

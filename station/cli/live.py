@@ -8,9 +8,10 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from station.cli.arguments import exposures, write_json
+from station.cli.arguments import exposures
 from station.core.checkout import DEMO_FIXTURE
 from station.core.errors import StationError
+from station.core.formats import save_json
 from station.loop.config import describe, load_config
 from station.loop.session import run_session
 from station.walls.contact_sheet import write_contact_sheet
@@ -69,7 +70,7 @@ def run_command(args: argparse.Namespace) -> int:
     summary = result.summary()
     final(f"done: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}")
     if args.summary:
-        write_json(args.summary, summary)
+        save_json(args.summary, summary, indent=1)
     return 0
 
 
@@ -95,7 +96,7 @@ def demo_command(args: argparse.Namespace) -> int:
     last = result.last
     write_contact_sheet(out / "contact_sheet.png", last.lighting, last.normals, last.srgb8)
     summary = result.summary()
-    write_json(out / "summary.json", summary)
+    save_json(out / "summary.json", summary, indent=1)
     final(
         f"demo: {summary['frames']} frames at {summary['fps']} fps into {out / 'frames'}; "
         f"contact sheet {out / 'contact_sheet.png'}; summary {out / 'summary.json'}"

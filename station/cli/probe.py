@@ -7,9 +7,10 @@ import argparse
 
 import numpy as np
 
-from station.cli.arguments import numbers, write_json
+from station.cli.arguments import LENS, numbers
 from station.core.calibration import Calibration
 from station.core.errors import StationError
+from station.core.formats import save_json
 from station.core.frames import Intrinsics
 from station.core.imageio import read_image, write_image
 from station.core.mirrorball import BallGeometry
@@ -23,7 +24,7 @@ __all__ = ["register"]
 def register(commands: argparse._SubParsersAction) -> None:
     bal = commands.add_parser("ball", help="fit the mirror ball's outline in a probe image and derive d/R")
     bal.add_argument("image", help="probe image: EXR/HDR radiance or an 8/16-bit photo")
-    bal.add_argument("--intrinsics", type=numbers(4, "fx,fy,cx,cy"), help="lens: fx,fy,cx,cy in pixels")
+    bal.add_argument("--intrinsics", type=numbers(4, LENS), help="lens: fx,fy,cx,cy in pixels")
     bal.add_argument("--out", help="ball.json to write")
     bal.set_defaults(handler=ball_command)
     unw = commands.add_parser(
@@ -33,7 +34,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     unw.add_argument("--out", required=True, help="environment EXR to write")
     unw.add_argument("--calib", help="calib.json holding the ball geometry and intrinsics")
     unw.add_argument("--ball", type=numbers(3, "cx,cy,r"), help="ball outline in pixels: cx,cy,r")
-    unw.add_argument("--intrinsics", type=numbers(4, "fx,fy,cx,cy"), help="camera intrinsics: fx,fy,cx,cy")
+    unw.add_argument("--intrinsics", type=numbers(4, LENS), help="camera intrinsics: fx,fy,cx,cy")
     width = EnvmapSettings().width
     unw.add_argument("--width", type=int, default=width, help=f"map width (height is half; default {width})")
     unw.set_defaults(handler=unwrap_command)
@@ -62,7 +63,7 @@ def ball_command(args: argparse.Namespace) -> int:
     else:
         print("  give --intrinsics fx,fy,cx,cy for d/R")
     if args.out:
-        write_json(args.out, result)
+        save_json(args.out, result, indent=1)
         print(f"wrote {args.out}")
     return 0
 

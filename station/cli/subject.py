@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from station.cli.arguments import numbers
+from station.cli.arguments import LENS, add_method, numbers
 from station.core.errors import StationError
 from station.core.imageio import write_image
 from station.core.lightset import LightSet
@@ -26,7 +26,8 @@ from station.subject.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["register"]
 
-LENS = "fx,fy,cx,cy"
+DEPTH_SCALE = 1.0
+"""Metres per stored depth unit unless told: depth stored in metres (an EXR)."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -39,9 +40,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     nor.add_argument("--intrinsics", required=True, type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
     nor.add_argument(
-        "--depth-scale", type=float, default=1.0, help="metres per stored unit (0.001 for millimetres)"
+        "--depth-scale",
+        type=float,
+        default=DEPTH_SCALE,
+        help="metres per stored unit (0.001 for millimetres)",
     )
-    nor.add_argument("--method", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
+    add_method(nor, "--method", "normal method", NORMAL_METHODS, normals.method)
     nor.add_argument(
         "--edge-threshold",
         type=float,
@@ -60,7 +64,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     rel.add_argument("--depth", help="depth image instead of --subject (with --intrinsics)")
     rel.add_argument("--texture", help="texture image for --depth (float: linear; 8/16-bit: sRGB)")
     rel.add_argument("--intrinsics", type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
-    rel.add_argument("--depth-scale", type=float, default=1.0, help="metres per stored depth unit")
+    rel.add_argument("--depth-scale", type=float, default=DEPTH_SCALE, help="metres per stored depth unit")
     rel.add_argument("--lights", required=True, help="lights.json from station lights")
     rel.add_argument("--env", help="the environment EXR the lights came from (for the prefiltered specular)")
     rel.add_argument(
@@ -72,7 +76,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         default=(material.kd, material.ks, material.shininess),
         help="kd,ks,n",
     )
-    rel.add_argument("--normals", choices=NORMAL_METHODS.names, default=normals.method, help="normal method")
+    add_method(rel, "--normals", "normal method", NORMAL_METHODS, normals.method)
     rel.add_argument(
         "--backend", choices=BACKENDS, default=relight.backend, help="numpy is the float64 reference"
     )
@@ -121,9 +125,7 @@ def relight_command(args: argparse.Namespace) -> int:
         env = load_environment(f"file:{args.env}")
         specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
     normals = NormalsStage(NormalsSettings(method=args.normals, backend=args.backend))(frame)
-    stage = RelightStage(
-        material, RelightSettings(backend=args.backend, view=args.view, specular=args.specular)
-    )
+    stage = RelightStage(material, RelightSettings(backend=args.backend, view=args.view))
     stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
     start = time.perf_counter()
     relit = stage(frame, normals, lights, specular)

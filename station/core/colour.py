@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LUMINANCE", "srgb_to_linear"]
+__all__ = ["LUMINANCE", "LUMINANCE32", "srgb_to_linear"]
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 """Rec. 709 / sRGB luminance weights of linear R, G, B."""
+LUMINANCE32 = LUMINANCE.astype(np.float32)
+"""The same weights for float32 images."""
 
 
 def srgb_to_linear(x: np.ndarray) -> np.ndarray:

@@ -15,15 +15,20 @@ from typing import Any
 from station.core.errors import StationError
 from station.core.imageio import atomic_path
 
-__all__ = ["load_versioned", "save_versioned"]
+__all__ = ["load_versioned", "save_json", "save_versioned"]
+
+
+def save_json(path: str | Path, data: dict[str, Any], *, indent: int | None = None) -> None:
+    """Write ``data`` as JSON to ``path``, whole or not at all."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=indent))
 
 
 def save_versioned(
     path: str | Path, format_name: str, version: int, fields: dict[str, Any], *, indent: int | None = None
 ) -> None:
     """Write ``{"format": format_name, "version": version, **fields}`` to ``path``."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps({"format": format_name, "version": version, **fields}, indent=indent))
+    save_json(path, {"format": format_name, "version": version, **fields}, indent=indent)
 
 
 def load_versioned(

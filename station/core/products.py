@@ -4,8 +4,8 @@
     SubjectFrame ─normals─▶ NormalMap ─relight (with a Lighting)─▶ RelitFrame ─▶ walls
 
 :class:`Lighting` is the boundary between the two sites: Site A makes it from a bracket,
-Site B relights every subject frame with the newest one. Every array here is float32 unless
-a field says otherwise; the lat-long maps follow :mod:`station.core.envmap`.
+Site B relights every subject frame with the newest one. The stages hand over float32 arrays
+(the float64 references, float64); the lat-long maps follow :mod:`station.core.envmap`.
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from station.core.colour import LUMINANCE
+from station.core.colour import LUMINANCE, LUMINANCE32
 from station.core.envmap import (
     box_centre_directions,
     latlong_directions,
@@ -143,7 +143,7 @@ class _Tables:
         s32 = solid.astype(np.float32)
         cv2.merge([s32, s32, s32], dst=w.solid3)
         cv2.multiply(np.asarray(radiance, np.float32), w.solid3, dst=w.power)
-        cv2.transform(w.power, LUMINANCE[None].astype(np.float32), dst=w.lum)
+        cv2.transform(w.power, LUMINANCE32[None], dst=w.lum)
         cv2.merge([w.lum, w.lum, w.lum], dst=w.lum3)
         cv2.multiply(w.lum3, _directions32(width, height), dst=w.weighted)
         self.lum = cv2.integral(w.lum, w.lum_sat, sdepth=cv2.CV_64F)

@@ -66,8 +66,12 @@ class LightingWorker:
             except StationError as error:  # a stale frame after an exposure change, say
                 self._discard(f"a bracket from {self.camera.source_id} failed: {error}")
                 continue
-            if self._light(bracket, previous):
-                previous = bracket
+            problem = bracket_problem(bracket, previous, self.pipeline.merge.response)
+            if problem is not None:
+                self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
+                continue
+            previous = bracket  # a later copy of it is stale, even if its lighting fails
+            if self._light(bracket):
                 self.stop.wait(self.settings.lighting_interval_s)
         self.done.set()
 
@@ -86,12 +90,14 @@ class LightingWorker:
                     "so there is nothing to relight with"
                 )
 
-    def _light(self, bracket: Bracket, previous: Bracket | None) -> bool:
-        """Check and light one bracket, publishing the result; False when it was discarded."""
-        problem = bracket_problem(bracket, previous, self.pipeline.merge.response)
-        if problem is not None:
-            self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
-            return False
+    def current(self) -> Lighting:
+        """The latest good lighting (there is one once :attr:`ready` is set)."""
+        if self.latest is None:
+            raise RuntimeError("no lighting is published yet")
+        return self.latest
+
+    def _light(self, bracket: Bracket) -> bool:
+        """Light one checked bracket and publish the result; False when it was discarded."""
         try:
             lighting = self.pipeline.light(bracket)
         except StationError as error:

@@ -83,7 +83,7 @@ class LiveLoop:
             self._lighting.wait_for_first(failed=lambda: bool(self._errors))
             for thread in self._threads[1:]:
                 thread.start()
-            self._shading.run(lambda: self._lighting.latest, self._tick)
+            self._shading.run(self._lighting.current, self._tick)
         except KeyboardInterrupt:
             self.result.interrupted = True
         finally:

@@ -49,18 +49,28 @@ class DropOldestQueue(Generic[T]):
                 self._items.append(item)
                 self._ready.notify_all()
 
-    def get(self, timeout_s: float | None = None) -> T | None:
+    def take(self) -> T:
+        """The oldest item, waiting as long as it takes; :class:`Closed` once the queue is
+        closed and empty."""
+        with self._ready:
+            self._ready.wait_for(lambda: self._items or self._closed)
+            return self._pop()
+
+    def get(self, timeout_s: float) -> T | None:
         """The oldest item, waiting up to ``timeout_s`` (None when none came); :class:`Closed`
         once the queue is closed and empty."""
         with self._ready:
-            self._ready.wait_for(lambda: self._items or self._closed, timeout_s)
-            if self._items:
-                item = self._items.popleft()
-                self._ready.notify_all()
-                return item
-            if self._closed:
-                raise Closed
-            return None
+            if not self._ready.wait_for(lambda: self._items or self._closed, timeout_s):
+                return None
+            return self._pop()
+
+    def _pop(self) -> T:
+        """The oldest item, under the lock once there is one or the queue is closed."""
+        if not self._items:
+            raise Closed
+        item = self._items.popleft()
+        self._ready.notify_all()
+        return item
 
     def close(self) -> None:
         """No more items will come; takers get what is left, then :class:`Closed`."""

@@ -7,8 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from station.core.frames import SubjectFrame
-from station.core.products import Lighting, NormalMap, RelitFrame
+from station.core.products import Lighting, NormalMap
 
 __all__ = ["LastFrame", "RunResult"]
 
@@ -18,9 +17,7 @@ class LastFrame:
     """The final frame's products, kept for the demo's contact sheet."""
 
     lighting: Lighting
-    subject: SubjectFrame
     normals: NormalMap
-    relit: RelitFrame
     srgb8: np.ndarray
 
 

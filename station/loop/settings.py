@@ -46,23 +46,26 @@ class RunSettings:
     subject_queue: int = 1
     """Frames of a paced source that may wait for shading (the newest wins)."""
     first_lighting_timeout_s: float = 30.0
+    """How long the run waits for its first usable bracket before it gives up."""
     reconnect_first_s: float = 0.1
+    """The first wait before a lost camera is reopened; each failed try doubles it ..."""
     reconnect_max_s: float = 2.0
+    """... up to this."""
 
     def __post_init__(self) -> None:
         if self.frames is not None and self.frames < 1:
             raise StationError(f"--frames {self.frames} must be at least 1")
         if self.exposures_s is not None:
             object.__setattr__(self, "exposures_s", check_exposures(self.exposures_s))
-        for name in (
-            "lighting_interval_s",
-            "first_lighting_timeout_s",
-            "reconnect_first_s",
-            "reconnect_max_s",
-        ):
+        interval = self.lighting_interval_s
+        if not (math.isfinite(interval) and interval >= 0):
+            raise StationError(
+                f"lighting_interval_s = {interval} must be a finite number of seconds, 0 or more"
+            )
+        for name in ("first_lighting_timeout_s", "reconnect_first_s", "reconnect_max_s"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise StationError(f"{name} = {value} must be a finite number of seconds, 0 or more")
+            if not (math.isfinite(value) and value > 0):
+                raise StationError(f"{name} = {value} must be a finite, positive number of seconds")
         if self.subject_queue < 1:
             raise StationError(f"subject_queue = {self.subject_queue} must be at least 1")
 

@@ -60,7 +60,7 @@ class ShadingWorker:
             self.queue.put(item)
         self.queue.close()
 
-    def run(self, lighting: Callable[[], Lighting | None], tick: Callable[[float], None]) -> None:
+    def run(self, lighting: Callable[[], Lighting], tick: Callable[[float], None]) -> None:
         """Shade with the newest ``lighting()``; ``tick(now)`` when the telemetry is due."""
         frames = self.settings.frames
         while not self.stop.is_set() and (frames is None or self.result.frames < frames):
@@ -68,9 +68,8 @@ class ShadingWorker:
                 item = self._next()
             except Closed:
                 break
-            current = lighting()
-            if item is not None and current is not None:
-                self._shade(*item, current)
+            if item is not None:
+                self._shade(*item, lighting())
             now = time.perf_counter()
             if self.telemetry.due(now):
                 tick(now)
@@ -104,4 +103,4 @@ class ShadingWorker:
         for wall in self.walls:
             wall.put(shown)
         self.result.frames += 1
-        self.result.last = LastFrame(lighting, frame, normals, relit, srgb8)
+        self.result.last = LastFrame(lighting, normals, srgb8)

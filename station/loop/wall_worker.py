@@ -44,11 +44,10 @@ class WallWorker:
         try:
             while True:
                 try:
-                    frame = self.queue.get(timeout_s=None)
+                    frame = self.queue.take()
                 except Closed:
                     return
-                if frame is not None:
-                    self._show(frame)
+                self._show(frame)
         except BaseException as error:  # a bug: stop the loop and let the caller see it
             self.errors.append(error)
         finally:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from station.core.colour import LUMINANCE
+from station.core.colour import LUMINANCE32
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry
@@ -144,7 +144,7 @@ def _luminance(image: np.ndarray, max_code: int | None) -> tuple[np.ndarray, np.
         if not np.all(np.isfinite(scaled)):
             raise StationError("the probe image holds NaN or inf")
         clipped = np.zeros(scaled.shape[:2], bool)
-    lum = scaled[..., 0] if scaled.shape[2] == 1 else scaled @ LUMINANCE.astype(np.float32)
+    lum = scaled[..., 0] if scaled.shape[2] == 1 else scaled @ LUMINANCE32
     clipped = cv2.dilate(clipped.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     return np.maximum(lum, 0.0).astype(np.float32), clipped
 

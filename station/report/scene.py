@@ -3,7 +3,7 @@
 Errors are taken at a reduced subject resolution (where the high-accuracy reference is
 affordable), times at the loop's real size (512²). The reference relit image is an
 all-pixel float64 render: every texel of the environment map a light of its own power,
-through the same eq. 4 (:func:`station.subject.relight.phong`), with the subject's analytic
+through the same eq. 4 (:func:`station.subject.phong.phong`), with the subject's analytic
 normals.
 """
 

@@ -181,16 +181,17 @@ def bilateral_depth_reference(z: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(z), np.exp(total / weight + offset), np.nan)
 
 
+SMOOTHED = "smoothed"
+"""The method that filters the depth before its stencil."""
 NORMAL_METHODS: Registry[Callable[[np.ndarray, np.ndarray, float], np.ndarray]] = Registry(
     "normal method",
     Method("four", four_normals, "the 4-neighbour form: the cross product of central differences"),
     Method("eight", eight_normals, "the paper's average of the 8 triangles around the pixel"),
     Method("adaptive", adaptive_normals, "the paper's choice of 4 or 8 neighbours by local complexity"),
-    Method("smoothed", eight_normals, "a bilateral filter on log depth (OpenCV), then the 8 triangles"),
+    Method(SMOOTHED, eight_normals, "a bilateral filter on log depth (OpenCV), then the 8 triangles"),
 )
 """Stencils by name, each the float64 reference of its kernel; ``smoothed`` runs
 :func:`bilateral_depth` on the depth first."""
-SMOOTHED = "smoothed"
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from station.core.products import SpecularMap
 from station.core.registry import Method, Registry
 from station.lighting.sh9 import sh9_irradiance
 
-__all__ = ["DIFFUSE_PATHS", "ORTHOGRAPHIC_VIEW", "SPECULAR_PATHS", "VIEW_MODELS", "phong"]
+__all__ = ["DIFFUSE_PATHS", "ORTHOGRAPHIC_VIEW", "SPECULAR_PATHS", "VIEW_MODELS", "phong", "sh9_of"]
 
 VIEW_MODELS = ("perspective", "orthographic")
 """V per pixel towards the camera, or one V along the optical axis (cheaper, and close when
@@ -51,13 +51,18 @@ def diffuse_from_lights(cos_nl: np.ndarray, lights: LightSet, material: Material
     return light + material.ka * np.pi * lights.ambient_rgb * material.attenuation_k
 
 
+def sh9_of(lights: LightSet) -> np.ndarray:
+    """The light set's SH9 coefficients, or the sentence saying the SH9 path cannot use it."""
+    if lights.sh9 is None:
+        raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
+    return lights.sh9
+
+
 def diffuse_from_sh9(
     normals: np.ndarray, lights: LightSet, material: Material, rotation: np.ndarray
 ) -> np.ndarray:
     """k_d E(N) from the light set's SH9 coefficients (Ramamoorthi and Hanrahan 2001)."""
-    if lights.sh9 is None:
-        raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
-    return material.kd * sh9_irradiance(lights.sh9, normals @ rotation)
+    return material.kd * sh9_irradiance(sh9_of(lights), normals @ rotation)
 
 
 def specular_from_map(

@@ -36,7 +36,6 @@ class OpenClPhong:
         map_height: int = 0,
         per_pixel_view: bool = True,
         device: str | None = None,
-        lanes: int | None = None,
     ) -> None:
         self.material = m = material
         build = RelightBuild(
@@ -50,7 +49,7 @@ class OpenClPhong:
             per_pixel_view=per_pixel_view,
             map_height=map_height,
         )
-        self.kernel = RelightKernel(runtime(device), build, lanes=lanes)
+        self.kernel = RelightKernel(runtime(device), build)
         self.uses_view = self.kernel.uses_view
         self._lights_key: tuple[int, bytes] | None = None
         self._lights: LightSet | None = None

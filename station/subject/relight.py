@@ -17,7 +17,7 @@ from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.products import NormalMap, RelitFrame, SpecularMap
 from station.core.registry import BACKENDS, check_choice
-from station.subject.phong import DIFFUSE_PATHS, ORTHOGRAPHIC_VIEW, SPECULAR_PATHS, VIEW_MODELS, phong
+from station.subject.phong import DIFFUSE_PATHS, ORTHOGRAPHIC_VIEW, SPECULAR_PATHS, VIEW_MODELS, phong, sh9_of
 from station.subject.phong_opencl import OpenClPhong
 
 __all__ = ["RelightSettings", "RelightStage"]
@@ -70,8 +70,8 @@ class RelightStage:
     def __call__(
         self, frame: SubjectFrame, normals: NormalMap, lights: LightSet, specular: SpecularMap | None = None
     ) -> RelitFrame:
-        if self.settings.diffuse == "sh9" and lights.sh9 is None:
-            raise StationError("the SH9 diffuse path needs a light set made with its SH9 coefficients")
+        if self.settings.diffuse == "sh9":
+            sh9_of(lights)  # refused before any work, on either backend
         mask = normals.valid
         where = np.flatnonzero(mask)
 

@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from station.core.colour import LUMINANCE
+from station.core.colour import LUMINANCE32
 
 __all__ = ["auto_exposure", "srgb8_exact", "tonemap_srgb8"]
 
 MID_GREY = 0.18
-LUMINANCE32 = LUMINANCE.astype(np.float32)
 _DROPPED_BITS = 13
 
 

@@ -139,7 +139,16 @@ def test_a_camera_that_never_applies_the_exposure_fails_clearly():
 
 @pytest.mark.parametrize(
     "options",
-    [{"bits": 9}, {"latency": -1}, {"radius_m": 0.6}, {"width": 2}, {"gain": 0.0}, {"supersample": 0}],
+    [
+        {"bits": 9},
+        {"latency": -1},
+        {"radius_m": 0.6},
+        {"width": 2},
+        {"gain": 0.0},
+        {"supersample": 0},
+        {"dropout_at_s": -1.0},
+        {"dropout_at_s": 0.5, "dropout_s": 0.0},
+    ],
 )
 def test_bad_settings_are_refused(options):
     with pytest.raises(StationError):

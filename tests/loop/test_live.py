@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from station.core.errors import StationError
 from station.core.frames import Bracket
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.sources import open_camera, open_subject
@@ -169,6 +170,42 @@ def test_bad_brackets_are_discarded_with_a_warning():
     assert result.brackets_discarded >= 1 and result.lighting_updates >= 1
     assert any("saturated almost everywhere" in line for line in logged)
     assert wall.frames and all(np.isfinite(f.linear_rgb).all() for f in wall.frames)
+
+
+class _Repeating(_SometimesSaturated):
+    """The wrapped camera's first bracket comes back twice."""
+
+    def capture_bracket(self, exposures_s=None) -> Bracket:
+        self.count += 1
+        if self.count == 1:
+            self.first = self.inner.capture_bracket(exposures_s)
+        return self.first if self.count <= 2 else self.inner.capture_bracket(exposures_s)
+
+
+def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again():
+    logged: list[str] = []
+    with open_camera(SMALL_CAMERA) as inner, open_subject(SMALL_SUBJECT) as subject:
+        loop = _loop(
+            _Repeating(inner),
+            subject,
+            [RecordingWall()],
+            Telemetry(log=logged.append),
+            lighting_interval_s=0.02,
+        )
+        light, calls = loop.pipeline.light, []
+
+        def light_failing_once(bracket):
+            calls.append(bracket)
+            if len(calls) == 1:
+                raise StationError("the first lighting failed")
+            return light(bracket)
+
+        loop.pipeline.light = light_failing_once
+        _stop_after(loop, 1.5)
+        result = loop.run()
+    assert any("the first lighting failed" in line for line in logged)
+    assert any("repeats frames of the previous bracket (stale)" in line for line in logged)
+    assert result.brackets_discarded >= 2 and result.lighting_updates >= 1
 
 
 class _PoisonedSubject(DepthSource):

@@ -11,7 +11,7 @@ from station.drivers.fake_subject import FakeSubject
 from station.hdr.merge import MergeSettings
 from station.lighting.lights import LightsSettings
 from station.loop.pipeline import Pipeline
-from station.loop.settings import KernelSettings, Settings
+from station.loop.settings import KernelSettings, RunSettings, Settings
 from station.probe.unwrap import EnvmapSettings
 from station.subject.normals import NormalsSettings
 from station.subject.relight import RelightSettings
@@ -104,6 +104,7 @@ def test_a_calibration_without_the_ball_is_refused():
         (lambda: RelightSettings(specular="points"), "unknown specular path 'points'"),
         (lambda: MergeSettings(backend="cuda"), "unknown merge backend 'cuda'"),
         (lambda: NormalsSettings(edge_threshold=2.0), "edge threshold 2.0"),
+        (lambda: RunSettings(reconnect_first_s=0.0), "reconnect_first_s = 0.0 must be a finite, positive"),
     ],
 )
 def test_settings_refuse_what_no_stage_can_do(make, message):

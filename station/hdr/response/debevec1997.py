@@ -40,7 +40,7 @@ class DebevecOptions:
 
 
 def debevec_1997(samples: ChannelSamples, options: DebevecOptions | None = None) -> ChannelFit:
-    """g(z) = ln exposure on knots; ``codes`` (N, P) samples × exposures, ``log_t`` (P,) natural logs.
+    """g(z) = ln exposure on knots, from one channel's samples (codes of N pixels × P exposures).
 
     Debevec & Malik's objective Σ w² (g(z_ij) − ln E_i − ln t_j)² + λ² Σ (w D³g)², with every
     ln E_i eliminated in closed form (it is the weighted mean of g(z_ij) − ln t_j), so the

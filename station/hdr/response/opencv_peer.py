@@ -14,7 +14,7 @@ __all__ = ["OPENCV_CALIBRATORS", "opencv_response"]
 
 
 OPENCV_CALIBRATORS = {"debevec": "createCalibrateDebevec", "robertson": "createCalibrateRobertson"}
-"""OpenCV's own response recovery, kept beside ours as the peer that benchmarks and tests compare against."""
+"""Our method names → OpenCV's factory of the same method."""
 
 
 def opencv_response(bracket: Bracket, method: str = "debevec") -> InverseResponse:

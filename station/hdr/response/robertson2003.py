@@ -43,7 +43,8 @@ def robertson_2003(samples: ChannelSamples, options: RobertsonOptions | None = N
     Gaussian of ``smoothing`` knots (0 turns this off, as in the paper).
     """
     codes, log_t, max_code, black = samples.codes, samples.log_t, samples.max_code, samples.black
-    iterations, tolerance, smoothing = _unpack(options or RobertsonOptions())
+    options = options or RobertsonOptions()
+    iterations, tolerance, smoothing = options.iterations, options.tolerance, options.smoothing
     knots = knot_codes(max_code)
     k = len(knots)
     t = np.exp(log_t)
@@ -82,10 +83,6 @@ def robertson_2003(samples: ChannelSamples, options: RobertsonOptions | None = N
     constrained = constrained_knots(codes[used], weights[used], knots)
     log_x = np.where(constrained, np.log(np.maximum(x, 1e-300)), np.nan)
     return ChannelFit(on_codes(bridge(log_x), knots, max_code), residual)
-
-
-def _unpack(options: RobertsonOptions) -> tuple[int, float, float]:
-    return options.iterations, options.tolerance, options.smoothing
 
 
 def _smooth_in_log(x: np.ndarray, sigma: float) -> np.ndarray:

@@ -25,8 +25,8 @@ from station.subject.phong_opencl import OpenClPhong
 __all__ = ["PLASTIC", "Budget", "RelightTiming", "Rows", "Sweep", "Table", "errors", "sweep"]
 
 Rows = Iterator[dict]
-PLASTIC = Material(ks=0.05, shininess=20.0)
-"""The loop's default material: the sweeps' material unless one says otherwise."""
+PLASTIC = Material()
+"""The loop's default material (k_s = 0.05, n = 20): the sweeps' material unless one says otherwise."""
 
 
 @dataclass
