@@ -36,8 +36,7 @@ def main() -> None:
                 height=400,
                 distance_m=0.05 * d_over_r,
                 reflectance=0.6,
-                offset_x_px=offset,
-                offset_y_px=-offset / 2,
+                offset_px=(offset, -offset / 2),
                 latency=0,
             )
             truth = camera.truth

@@ -1,6 +1,7 @@
 """The tree stays easy to live in: small modules and functions, and tests that mirror the packages."""
 
 import ast
+import importlib.util
 
 import pytest
 
@@ -46,3 +47,14 @@ def test_the_wheel_takes_every_package_and_no_generic_top_level_one():
     }
     expected = {name if name.startswith("station") else f"station.{name}" for name in on_disk}
     assert found == expected and {"station.drivers", "station.kernels", "station.hdr.response"} <= found
+
+
+def test_every_benchmark_script_imports(monkeypatch):
+    """Benchmarks are not run in the tests, but an API they call that moved must fail here."""
+    monkeypatch.syspath_prepend(str(CHECKOUT / "bench"))
+    scripts = sorted((CHECKOUT / "bench").glob("*.py"))
+    for script in scripts:
+        spec = importlib.util.spec_from_file_location(f"bench_{script.stem}", script)
+        assert spec is not None and spec.loader is not None
+        spec.loader.exec_module(importlib.util.module_from_spec(spec))
+    assert len(scripts) > 5

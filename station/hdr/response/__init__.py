@@ -20,13 +20,14 @@ from station.hdr.response.consistency import cross_exposure_consistency
 from station.hdr.response.curves import ChannelFit, ChannelSamples
 from station.hdr.response.debevec1997 import DebevecOptions, debevec_1997
 from station.hdr.response.mitsunaga1999 import MitsunagaOptions, mitsunaga_nayar_1999
-from station.hdr.response.opencv_peer import opencv_response
+from station.hdr.response.opencv_peer import OPENCV_CALIBRATORS, opencv_response
 from station.hdr.response.recover import DEFAULT_METHOD, RESPONSE_METHODS, ResponseFit, recover_response
 from station.hdr.response.robertson2003 import RobertsonOptions, robertson_2003
 from station.hdr.response.samples import black_level, select_samples
 
 __all__ = [
     "DEFAULT_METHOD",
+    "OPENCV_CALIBRATORS",
     "RESPONSE_METHODS",
     "ChannelFit",
     "ChannelSamples",
