@@ -213,11 +213,8 @@ class FakeMirrorBallCamera(Camera):
         self.live = True
         self.exposure_latency = self.latency
         self._pipeline_depth = self.latency  # the true latency, whatever a driver is told
-        self._start(self.seed)
-
-    def _start(self, seed: int) -> None:
-        """The running state: noise generator, exposure in force and in flight, frame count."""
-        self._rng = np.random.default_rng(seed)
+        # The running state: noise generator, exposure in force and in flight, frame count.
+        self._rng = np.random.default_rng(self.seed)
         self._current_s = 1.0 / 60.0
         self._in_flight: deque[float] = deque()
         self._sequence = 0

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from station.core.products import Lighting
+from station.core.products import Lighting
 
 __all__ = ["Wall", "WallFrame"]
 

@@ -10,15 +10,12 @@ lighting, so the lighting thread only hands over a reference.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from station.core.errors import StationError
 from station.core.imageio import write_image
+from station.core.products import Lighting
 from station.walls.base import Wall, WallFrame
 from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
-
-if TYPE_CHECKING:
-    from station.core.products import Lighting
 
 __all__ = ["FacesWall"]
 

@@ -18,12 +18,13 @@ from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 
 from station.core.errors import StationError
+from station.core.products import Lighting
 from station.walls.base import Wall, WallFrame
 from station.walls.probe_view import (
     CUBE_FACES,
@@ -31,9 +32,6 @@ from station.walls.probe_view import (
     environment_with_lights,
     parse_wall_directions,
 )
-
-if TYPE_CHECKING:
-    from station.core.products import Lighting
 
 __all__ = ["HttpWall"]
 
