@@ -1,75 +1,95 @@
 """Ball outline fit: error against the fake's true silhouette, and the real photos' crop boxes.
 
-    .venv/bin/python bench/ball.py
+    .venv/bin/python bench/ball.py [--repeats 5]
 
 Fake: a 400² noisy 10-bit frame of a chrome ball (reflectance 0.6, 180-pixel radius) in the
 sky at d/R = 3, 8, 20, 100, centred and 60 px off axis (then a third of the rim is off the
-frame). Reported: the axis and d/R of the fitted silhouette cone against the truth, the
-centre and radius in pixels (centred only), and the time of one fit. Real: the photos of
-``../shared/data/mirrorball`` against the boxes their crop margins give.
+frame), and in rim decoys (``band:FROM,TO``: a dark ring just behind the ball, reflected a few
+pixels inside the rim; reflectance 1 leaves the rim no step at all). Reported: the axis and d/R
+of the fitted silhouette cone against the truth, the centre and radius in pixels (centred
+only), whether the fit says it is confident, and the median time of one fit over the repeats
+(this CPU). Real: the photos of ``../shared/data/mirrorball`` against the boxes their crop
+margins give (signed: + is inside the box on that side).
 """
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import numpy as np
+from common import arguments
 
 from station.core.checkout import SHARED_DATA
 from station.core.imageio import read_image
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.probe.ballfit import find_ball
+from station.probe.ballfit import BallOutline, find_ball
 from station.report.accuracy import crop_boxes
 
 PHOTOS = SHARED_DATA / "mirrorball"
+CASES = [(d, offset, "sky", 0.6) for d in (3, 8, 20, 100) for offset in (0.0, 60.0)] + [
+    (8, 0.0, "band:32,57", 0.6),
+    (3, 0.0, "band:50,80", 0.6),
+    (8, 0.0, "band:27,52", 0.6),
+    (8, 0.0, "band:32,57", 1.0),
+]
+
+
+def _timed(pixels: np.ndarray, repeats: int, max_code: int | None = None) -> tuple[BallOutline, float]:
+    """The outline and the median seconds of one fit."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        outline = find_ball(pixels, max_code=max_code)
+        times.append(time.perf_counter() - start)
+    return outline, statistics.median(times)
 
 
 def main() -> None:
+    repeats = arguments(__doc__, repeats=5).parse_args().repeats
     print(
-        f"{'d/R':>5s} {'offset':>7s} {'axis °':>8s} {'d/R err':>8s} "
-        f"{'centre px':>16s} {'r px':>7s} {'ms':>6s}"
+        f"{'env':>11s} {'refl':>4s} {'d/R':>4s} {'offset':>6s} {'axis °':>7s} {'d/R err':>8s} "
+        f"{'centre px':>12s} {'r px':>6s} {'sure':>5s} {'ms':>5s}"
     )
-    for d_over_r in (3, 8, 20, 100):
-        for offset in (0.0, 60.0):
-            camera = FakeMirrorBallCamera(
-                width=400,
-                height=400,
-                distance_m=0.05 * d_over_r,
-                reflectance=0.6,
-                offset_px=(offset, -offset / 2),
-                latency=0,
-            )
-            truth = camera.truth
-            pixels = camera.grab().pixels
-            start = time.perf_counter()
-            outline = find_ball(pixels, max_code=1023)
-            ms = (time.perf_counter() - start) * 1e3
-            ball = outline.geometry(truth.intrinsics, truth.ball.radius_m)
-            axis = np.degrees(np.arccos(np.clip(ball.axis @ truth.ball.axis, -1, 1)))
-            ratio = ball.distance_m / ball.radius_m / d_over_r - 1
-            centre = radius = ""
-            if offset == 0:
-                true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
-                dx, dy = np.subtract(outline.centre_px, (200, 200))
-                centre, radius = f"{dx:+.2f},{dy:+.2f}", f"{outline.radius_px - true_radius:+.2f}"
-            print(
-                f"{d_over_r:5d} {offset:7.0f} {axis:8.4f} {100 * ratio:+7.2f}% "
-                f"{centre:>16s} {radius:>7s} {ms:6.0f}"
-            )
+    for d_over_r, offset, env, reflectance in CASES:
+        camera = FakeMirrorBallCamera(
+            width=400,
+            height=400,
+            distance_m=0.05 * d_over_r,
+            reflectance=reflectance,
+            env=env,
+            offset_px=(offset, -offset / 2),
+            latency=0,
+        )
+        truth = camera.truth
+        outline, seconds = _timed(camera.grab().pixels, repeats, max_code=1023)
+        ball = outline.geometry(truth.intrinsics, truth.ball.radius_m)
+        axis = np.degrees(np.arccos(np.clip(ball.axis @ truth.ball.axis, -1, 1)))
+        ratio = ball.distance_m / ball.radius_m / d_over_r - 1
+        centre = radius = ""
+        if offset == 0:
+            true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
+            dx, dy = np.subtract(outline.centre_px, (truth.intrinsics.cx, truth.intrinsics.cy))
+            centre, radius = f"{dx:+.2f},{dy:+.2f}", f"{outline.radius_px - true_radius:+.2f}"
+        print(
+            f"{env:>11s} {reflectance:4.1f} {d_over_r:4d} {offset:6.0f} {axis:7.4f} {100 * ratio:+7.2f}% "
+            f"{centre:>12s} {radius:>6s} {outline.confident!s:>5s} {1e3 * seconds:5.0f}"
+        )
     if not PHOTOS.is_dir():
         print(f"real photos not present at {PHOTOS}")
         return
     for name, box in crop_boxes(PHOTOS).items():
-        pixels = read_image(PHOTOS / name)
-        start = time.perf_counter()
-        outline = find_ball(pixels)
-        seconds = time.perf_counter() - start
+        outline, seconds = _timed(read_image(PHOTOS / name), max(1, repeats // 2))
         (x, y), r = outline.centre_px, outline.radius_px
         print(
             f"{name}: circle x {x - r:.1f}..{x + r:.1f}, y {y - r:.1f}..{y + r:.1f} against the crop box "
-            f"x {box.left}..{box.right}, y {box.top}..{box.bottom}; "
-            f"rms {outline.rms_px:.2f} px, {seconds:.1f} s"
+            f"x {box.left}..{box.right}, y {box.top}..{box.bottom} (left {x - r - box.left:+.1f}, right "
+            f"{box.right - x - r:+.1f}, top {y - r - box.top:+.1f}, bottom {box.bottom - y - r:+.1f} px; "
+            f"r / half box {r / box.half_size:.4f}); rms {outline.rms_px:.2f} px, "
+            f"confident {outline.confident}, {seconds:.1f} s"
         )
+        for warning in outline.warnings:
+            print(f"  {warning}")
 
 
 if __name__ == "__main__":

@@ -7,11 +7,14 @@ The fake camera renders a 360-pixel ball (400² frame, sun 1e4×, exact ray trac
 per texel. Error: nRMSE of the irradiance at 2000 random normals from the texels outside
 the blind cone, against the same from the true environment. Time: median over repeats of
 one unwrap (cv2.remap and area averaging, this CPU). "auto" is the default k, and "sun"
-the angle between the true sun and the unwrapped one at that k.
+the angle between the true sun and the unwrapped one at that k. "slip" is the irradiance
+error and sun angle at the default k with the principal point half a pixel up and left: what
+OpenCV's intrinsics did while the station put pixel centres at +0.5.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 
@@ -34,7 +37,11 @@ def main() -> None:
     normals = unit_vectors(2000)
     sunless = FakeMirrorBallCamera(width=8, height=8, env_height=256, sun=0.0).truth.environment
     sky = sample_latlong(sunless, latlong_directions(360, 180))
-    print(f"{'d/R':>5s}" + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING) + f"{'auto':>10s} {'sun':>8s}")
+    print(
+        f"{'d/R':>5s}"
+        + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING)
+        + f"{'auto':>10s} {'sun':>8s} {'slip':>16s}"
+    )
     for d_over_r in DISTANCES:
         camera = FakeMirrorBallCamera(width=400, height=400, distance_m=0.05 * d_over_r, env_height=256)
         truth = camera.truth
@@ -60,7 +67,16 @@ def main() -> None:
             cells.append(f"{100 * error:7.2f}% {statistics.median(times):6.2f}ms")
         auto = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180))
         sun = sun_error_deg(auto(hdr).radiance, sky, SUN_DIRECTION)
-        print(f"{d_over_r:5d}" + "".join(f"{c:>18s}" for c in cells) + f"{f'k={auto.k}':>10s} {sun:7.3f}°")
+        k = truth.intrinsics
+        slipped = UnwrapStage(truth.ball, dataclasses.replace(k, cx=k.cx - 0.5, cy=k.cy - 0.5))(hdr)
+        seen = np.where(slipped.valid[..., None], slipped.radiance, 0.0)
+        slip = f"{100 * nrmse(exact_irradiance(seen, normals), reference):.2f}% "
+        slip += f"{sun_error_deg(slipped.radiance, sky, SUN_DIRECTION):.3f}°"
+        print(
+            f"{d_over_r:5d}"
+            + "".join(f"{c:>18s}" for c in cells)
+            + f"{f'k={auto.k}':>10s} {sun:7.3f}° {slip:>16s}"
+        )
 
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ Every map is a float32 lat-long array (H, 2H, 3) in the convention of
   (:data:`GREY_CARD_DEG`).
 - ``panels``: a dim grey room with four coloured emissive panels at known directions.
 - ``rainbow``: the paper's demo, hues sweeping once around the azimuth, brighter above.
+- ``band:FROM,TO``: a rim-confusing room (:func:`rim_band`): a dim grey room with a dark ring
+  FROM–TO degrees around the camera's forward axis. Just beyond the blind cone, the ball
+  reflects such a ring as a strong circle a few pixels inside its rim, while the rim itself
+  only steps by the ball's reflectance against the same grey (none at reflectance 1).
 - ``file:PATH``: any lat-long EXR or HDR image, read through OpenImageIO.
 """
 
@@ -32,6 +36,7 @@ __all__ = [
     "load_environment",
     "panels",
     "rainbow",
+    "rim_band",
     "sky",
 ]
 
@@ -134,6 +139,18 @@ def rainbow(height: int) -> np.ndarray:
     return (rgb * (1.0 + 4.0 * np.clip(up, 0.0, 1.0) ** 2)).astype(np.float32)
 
 
+def rim_band(height: int, from_deg: float, to_deg: float, contrast: float = 50.0) -> np.ndarray:
+    """A grey room (0.3, a little brighter above) with a ring ``contrast`` times darker at
+    ``from_deg``–``to_deg`` from −Z, the camera's forward axis: what lies just behind the ball."""
+    if not 0 <= from_deg < to_deg <= 180 or not contrast >= 1:
+        raise StationError(f"a rim band needs 0 ≤ from < to ≤ 180 degrees, not {from_deg}–{to_deg}")
+    dirs = latlong_directions(2 * height, height)
+    env = np.full(dirs.shape, 0.3) * (1.0 + 0.3 * dirs[..., 1:2])
+    angle = np.degrees(np.arccos(np.clip(-dirs[..., 2], -1.0, 1.0)))
+    env[(angle >= from_deg) & (angle <= to_deg)] /= contrast
+    return env.astype(np.float32)
+
+
 ENVIRONMENTS = {"sky": sky, "panels": panels, "rainbow": rainbow}
 """Procedural environments by name; each takes the map height in texels."""
 
@@ -150,7 +167,15 @@ def load_environment(spec: str, height: int = 256, sun: float = 1e4) -> np.ndarr
         return np.ascontiguousarray(env)
     if spec == "sky":
         return sky(height, sun)
+    if spec.startswith("band:"):
+        try:
+            from_deg, to_deg = (float(v) for v in spec[len("band:") :].split(","))
+        except ValueError:
+            raise StationError(
+                f"environment {spec!r} must be band:FROM,TO in degrees, like band:20,45"
+            ) from None
+        return rim_band(height, from_deg, to_deg)
     if spec not in ENVIRONMENTS:
-        names = ", ".join([*ENVIRONMENTS, "file:PATH"])
+        names = ", ".join([*ENVIRONMENTS, "band:FROM,TO", "file:PATH"])
         raise StationError(f"unknown environment {spec!r}; choose one of {names}")
     return ENVIRONMENTS[spec](height)

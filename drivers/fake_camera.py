@@ -130,10 +130,11 @@ def _lens_and_ball(
     offset_px: tuple[float, float],
 ) -> tuple[Intrinsics, BallGeometry]:
     """The camera's pinhole lens and the ball in front of it, ``offset_px`` off the axis; without
-    a focal length the ball fills 90% of the shorter side."""
+    a focal length the ball fills 90% of the shorter side. The principal point is the image's
+    centre in OpenCV's pixel convention (pixel centre i at x = i): ((width − 1) / 2, (height − 1) / 2)."""
     if focal_px is None:
         focal_px = 0.45 * min(width, height) / np.tan(np.arcsin(radius_m / distance_m))
-    intrinsics = Intrinsics(focal_px, focal_px, width / 2, height / 2, width, height)
+    intrinsics = Intrinsics(focal_px, focal_px, (width - 1) / 2, (height - 1) / 2, width, height)
     towards = np.array([offset_px[0] / focal_px, -offset_px[1] / focal_px, -1.0])
     ball = BallGeometry(tuple(distance_m * towards / np.linalg.norm(towards)), radius_m)
     return intrinsics, ball
@@ -145,7 +146,7 @@ class FakeMirrorBallCamera(Camera):
     the fields below, which ``fake://mirrorball?…`` takes as URI keys."""
 
     env: str = "sky"
-    """The environment: ``sky``, ``panels``, ``rainbow`` or ``file:PATH``."""
+    """The environment: ``sky``, ``panels``, ``rainbow``, ``band:FROM,TO`` (a rim decoy) or ``file:PATH``."""
     sun: float = 1e4
     """The sky's sun, times the zenith sky."""
     env_height: int = 256

@@ -7,7 +7,7 @@ import argparse
 
 import numpy as np
 
-from station.cli.arguments import LENS, numbers
+from station.cli.arguments import LENS_HELP, lens, numbers
 from station.core.calibration import Calibration
 from station.core.errors import StationError
 from station.core.formats import save_json
@@ -15,16 +15,32 @@ from station.core.frames import Intrinsics
 from station.core.imageio import read_image, write_image
 from station.core.mirrorball import BallGeometry
 from station.core.products import HdrImage
-from station.probe.ballfit import find_ball
+from station.probe.ballfit import find_ball, radius_prior_px
+from station.probe.overlay import write_overlay
 from station.probe.unwrap import EnvmapSettings, UnwrapStage
 
 __all__ = ["register"]
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    bal = commands.add_parser("ball", help="fit the mirror ball's outline in a probe image and derive d/R")
+    bal = commands.add_parser(
+        "ball",
+        help="fit the mirror ball's outline in a probe image and derive d/R",
+        description=(
+            "Fit the mirror ball's outline. Pixel coordinates follow OpenCV: the centre of pixel "
+            "(column i, row j) is at x = i, y = j, in what is printed and in ball.json."
+        ),
+    )
     bal.add_argument("image", help="probe image: EXR/HDR radiance or an 8/16-bit photo")
-    bal.add_argument("--intrinsics", type=numbers(4, LENS), help="lens: fx,fy,cx,cy in pixels")
+    bal.add_argument("--intrinsics", type=lens, help=LENS_HELP)
+    bal.add_argument(
+        "--size",
+        type=numbers(2, "radius_m,distance_m"),
+        metavar="RADIUS_M,DISTANCE_M",
+        help="the ball's radius and its rough distance from the camera in metres (needs --intrinsics): "
+        "the outline's radius in pixels is then kept within 5%% of what they give",
+    )
+    bal.add_argument("--overlay", help="PNG to write with the fitted outline drawn on the photo, to check it")
     bal.add_argument("--out", help="ball.json to write")
     bal.set_defaults(handler=ball_command)
     unw = commands.add_parser(
@@ -33,8 +49,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     unw.add_argument("probe", help="HDR probe image (EXR), the size the camera gives")
     unw.add_argument("--out", required=True, help="environment EXR to write")
     unw.add_argument("--calib", help="calib.json holding the ball geometry and intrinsics")
-    unw.add_argument("--ball", type=numbers(3, "cx,cy,r"), help="ball outline in pixels: cx,cy,r")
-    unw.add_argument("--intrinsics", type=numbers(4, LENS), help="camera intrinsics: fx,fy,cx,cy")
+    unw.add_argument(
+        "--ball",
+        type=numbers(3, "cx,cy,r"),
+        help="ball outline in pixels: cx,cy,r, OpenCV's convention (pixel (i, j) centred at (i, j))",
+    )
+    unw.add_argument("--intrinsics", type=lens, help=LENS_HELP)
     width = EnvmapSettings().width
     unw.add_argument("--width", type=int, default=width, help=f"map width (height is half; default {width})")
     unw.set_defaults(handler=unwrap_command)
@@ -42,18 +62,27 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def ball_command(args: argparse.Namespace) -> int:
     pixels = read_image(args.image)[..., :3]
-    outline = find_ball(pixels)
+    height, width = pixels.shape[:2]
+    intrinsics = None
+    if args.intrinsics:
+        fx, fy, lens_cx, lens_cy = args.intrinsics
+        intrinsics = Intrinsics(fx, fy, lens_cx, lens_cy, width, height)
+    prior = None
+    if args.size:
+        if intrinsics is None:
+            raise StationError("--size radius_m,distance_m needs --intrinsics to give a radius in pixels")
+        prior = radius_prior_px(intrinsics, *args.size)
+    outline = find_ball(pixels, radius_px=prior)
     (cx, cy), (a, b) = outline.centre_px, outline.axes_px
-    result = {"image": str(args.image), **outline.to_dict()}
+    result = {"image": str(args.image), "pixel_convention": "opencv", **outline.to_dict()}
     print(
         f"ball outline in {args.image}: centre ({cx:.2f}, {cy:.2f}) px, radius {outline.radius_px:.2f} px "
         f"(ellipse {a:.2f} × {b:.2f} px at {outline.angle_deg:.1f}°), edge rms {outline.rms_px:.3f} px "
-        f"over {outline.coverage:.0%} of the rim"
+        f"over {outline.coverage:.0%} of the rim; pixel (i, j) is centred at (i, j), as in OpenCV"
     )
-    if args.intrinsics:
-        height, width = pixels.shape[:2]
-        fx, fy, lens_cx, lens_cy = args.intrinsics
-        intrinsics = Intrinsics(fx, fy, lens_cx, lens_cy, width, height)
+    for warning in outline.warnings:
+        print(f"  warning: {warning}")
+    if intrinsics is not None:
         ball = outline.geometry(intrinsics)
         alpha = np.degrees(ball.blind_cone_half_angle_rad)
         result.update(
@@ -62,6 +91,9 @@ def ball_command(args: argparse.Namespace) -> int:
         print(f"  silhouette half-angle {alpha:.4f}°, so d/R = {result['d_over_r']:.4f} (sin α = R/d)")
     else:
         print("  give --intrinsics fx,fy,cx,cy for d/R")
+    if args.overlay:
+        write_overlay(args.overlay, pixels, outline)
+        print(f"wrote {args.overlay}")
     if args.out:
         save_json(args.out, result, indent=1)
         print(f"wrote {args.out}")

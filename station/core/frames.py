@@ -46,7 +46,13 @@ def parse_seconds(text: str) -> float:
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics in pixels, for an image of ``width`` × ``height``."""
+    """Pinhole intrinsics in pixels, for an image of ``width`` × ``height``.
+
+    Pixel coordinates follow OpenCV (DESIGN.md): the centre of pixel (column i, row j) is at
+    x = i, y = j, so the image spans [−0.5, width − 0.5] and a centred principal point is
+    ((width − 1) / 2, (height − 1) / 2). fx, fy, cx, cy mean what ``cv2.calibrateCamera`` and
+    ROS camera_info mean, so their intrinsics can be used as they are.
+    """
 
     fx: float
     fy: float
@@ -55,19 +61,20 @@ class Intrinsics:
     width: int
     height: int
 
+    def pixel_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """x and y of every pixel centre, each (H, W) float64: column i at x = i, row j at y = j."""
+        xs, ys = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
+        return xs, ys
+
     def view_rays(self) -> np.ndarray:
-        """Unit ray direction per pixel centre, shape (H, W, 3), float64, camera frame."""
-        u = np.arange(self.width) + 0.5
-        v = np.arange(self.height) + 0.5
-        uu, vv = np.meshgrid(u, v)
+        """Unit ray direction through each pixel centre, shape (H, W, 3), float64, camera frame."""
+        uu, vv = self.pixel_centres()
         rays = np.stack([(uu - self.cx) / self.fx, -(vv - self.cy) / self.fy, -np.ones_like(uu)], axis=-1)
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
 
     def back_project(self, depth_m: np.ndarray) -> np.ndarray:
         """Camera-frame points (H, W, 3) for a z-depth map (distance along the optical axis)."""
-        u = np.arange(self.width) + 0.5
-        v = np.arange(self.height) + 0.5
-        uu, vv = np.meshgrid(u, v)
+        uu, vv = self.pixel_centres()
         return np.stack(
             [(uu - self.cx) / self.fx * depth_m, -(vv - self.cy) / self.fy * depth_m, -depth_m],
             axis=-1,

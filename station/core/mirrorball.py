@@ -58,6 +58,9 @@ class BallGeometry:
     ) -> BallGeometry:
         """The ball whose outline is the circle (cx, cy, r) in the image of a pinhole camera.
 
+        Pixel coordinates follow OpenCV, as everywhere (:class:`~station.core.frames.Intrinsics`):
+        the centre of pixel (i, j) is at (i, j), so a circle from ``cv2.HoughCircles`` is used as is.
+
         The outline is the silhouette cone of half-angle α with sin α = R/d, so d/R follows
         from the outline alone (no distance measured on site). α is the angle between the
         rays through the circle's centre and through its edge; this is exact on the optical
@@ -104,7 +107,8 @@ class BallGeometry:
         return cls(_triple(distance * axis), radius_m)
 
     def outline_px(self, intrinsics: Intrinsics, count: int = 360) -> np.ndarray:
-        """Points (count, 2) on the ball's outline in the image: its silhouette cone projected."""
+        """Points (count, 2) on the ball's outline in the image (OpenCV's pixel convention): its
+        silhouette cone projected."""
         a = self.axis
         u = _any_perpendicular(a)
         v = np.cross(a, u)

@@ -9,8 +9,21 @@ chrome ball) makes at the rim has the same size in bright and dark surroundings:
    searched for its steepest step within a band around the current outline, to a tenth
    of a pixel (a parabola through the peak); a robust fit (circle first, then an
    ellipse) keeps the points within 3 robust σ of the model, and the band narrows;
-3. the candidate whose inliers cover the most of the outline with the strongest steps
-   wins.
+3. of the candidates that are not texture (an edge score at least :data:`WEAK_EDGE` of the
+   best), the outermost wins: near its rim a mirror ball reflects what lies just behind it,
+   so the rim may step little while a ring it reflects just inside steps a lot, but nothing
+   the ball shows lies outside its rim;
+4. at full resolution, a weaker step that runs consistently all around just outside the
+   chosen outline (:func:`~station.probe.edges.outer_steps`) is the rim, where the outline
+   was such a ring;
+5. other concentric outlines within :data:`RIVAL_RANGE` of the radius make the fit say it is
+   not confident, with a warning: a small rms cannot tell a rim from a reflected ring.
+
+A prior on the radius (:func:`radius_prior_px`, from the ball's size and distance and the
+lens) keeps the chosen outline within it; rivals outside it still lower the confidence.
+On the fake's rim decoys (``band:FROM,TO``, bench/ball.py) the rim is recovered where the
+ring lies 5 px or more inside a 180-px rim; nearer, or with no step at the rim, the fit
+lands on the ring and says it is not confident.
 
 Rays that leave the image (a ball cut by the frame) or touch clipped pixels (a saturated
 rim) are not used, so the outline is fitted from the rest of the arc. With intrinsics,
@@ -20,28 +33,47 @@ so d/R (see :meth:`station.core.mirrorball.BallGeometry.from_silhouette`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
-from station.core.colour import LUMINANCE32
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry
+from station.probe.conics import (
+    ellipse_or_circle,
+    radial_residual,
+    ransac_circle,
+    robust_inliers,
+)
+from station.probe.edges import Pyramid, edge_points, luminance, outer_steps
 
-__all__ = ["BallOutline", "find_ball"]
+__all__ = ["BallOutline", "find_ball", "radius_prior_px"]
 
 COARSE_SIZE = 512
 MIN_COVERAGE = 0.4
 """Fewer inlier rays than this fraction of the outline is not a ball."""
 MAX_RMS_PX, MAX_RMS_FRACTION = 0.75, 0.003
 """A rim scatters its edge points by less than this (pixels, or fraction of the radius)."""
+WEAK_EDGE = 0.08
+"""Outlines whose edge score is below this fraction of the best are not a rim but texture."""
+FINE_BANDS = (4.0, 2.5, 2.0)
+"""Search bands (± pixels) of the full-resolution refinement."""
+RIVAL_RANGE = (0.8, 1.25)
+"""Concentric outlines within this ratio of the chosen radius compete with it: a ring the
+ball reflects just inside its rim, or a mount's lip just outside."""
 
 
 @dataclass(frozen=True)
 class BallOutline:
-    """The fitted outline in pixels (pixel centres at +0.5), with the edge points it came from."""
+    """The fitted outline in pixels, with the edge points it came from.
+
+    Pixel coordinates follow OpenCV: the centre of pixel (column i, row j) is at x = i, y = j,
+    as in ``--ball``, ``ball.json`` and ``cv2.HoughCircles``. ``confident`` is False, with a
+    sentence in ``warnings``, when another concentric outline near the rim fitted as well: a
+    small rms does not tell the rim from a ring that the ball reflects just inside it.
+    """
 
     centre_px: tuple[float, float]
     axes_px: tuple[float, float]
@@ -49,6 +81,8 @@ class BallOutline:
     edge_px: np.ndarray
     rms_px: float
     coverage: float
+    confident: bool = True
+    warnings: tuple[str, ...] = ()
 
     @property
     def radius_px(self) -> float:
@@ -67,94 +101,143 @@ class BallOutline:
             "rms_px": round(self.rms_px, 4),
             "coverage": round(self.coverage, 4),
             "edge_points": len(self.edge_px),
+            "confident": self.confident,
+            "warnings": list(self.warnings),
         }
 
 
-def find_ball(image: np.ndarray, *, max_code: int | None = None) -> BallOutline:
+def radius_prior_px(
+    intrinsics: Intrinsics, radius_m: float, distance_m: float, tolerance: float = 0.05
+) -> tuple[float, float]:
+    """The range of outline radii (pixels) that a ball of ``radius_m`` at about ``distance_m`` from
+    a camera with these intrinsics can have: f·tan(asin(R/d)), ± ``tolerance``."""
+    if not (np.isfinite([radius_m, distance_m]).all() and 0 < radius_m < distance_m):
+        raise StationError(f"a ball of radius {radius_m} m at {distance_m} m needs 0 < radius < distance")
+    radius = 0.5 * (intrinsics.fx + intrinsics.fy) * np.tan(np.arcsin(radius_m / distance_m))
+    return float(radius * (1 - tolerance)), float(radius * (1 + tolerance))
+
+
+def find_ball(
+    image: np.ndarray, *, max_code: int | None = None, radius_px: tuple[float, float] | None = None
+) -> BallOutline:
     """The mirror ball's outline in an RGB or grey image (HDR float or integer codes).
 
     ``max_code`` marks clipped pixels in integer images (default: the dtype's maximum);
-    float images are taken as unclipped radiance.
+    float images are taken as unclipped radiance. ``radius_px`` (low, high), for example from
+    :func:`radius_prior_px`, limits the outline's radius.
     """
-    lum, clipped = _luminance(image, max_code)
+    lum, clipped = luminance(image, max_code)
     scale = min(1.0, COARSE_SIZE / max(lum.shape))
-    small = _Pyramid.level(lum, clipped, scale)
-    refined = [_refine(small, cx, cy, r, coarse=True) for cx, cy, r in _candidates(small.log)]
-    found = [(outline, score) for outline, score in refined if outline is not None and _tight(outline)]
+    small = Pyramid.level(lum, clipped, scale)
+    prior = None if radius_px is None else (radius_px[0] * scale, radius_px[1] * scale)
+    refined = [
+        _refine(small, ((cx, cy), (r, r), 0.0), (max(0.2 * r, 8.0), 4.0, 2.0, 2.0), first_peaks=3)
+        for cx, cy, r in _candidates(small.log, prior)
+    ]
+    tight = [(o, score) for o, score in refined if o is not None and _tight(o)]
+    found = [(o, score) for o, score in tight if _allowed(o, prior)]
     if not found:
-        raise StationError("could not find a mirror ball's outline in the image")
-    # Inside the ball the environment's own circles (a horizon, a lamp's ring) can be as
-    # sharp as the rim, but nothing outside the rim is the ball: of the outlines nearly as
-    # good as the best, the largest wins, and of its near copies the best scored.
-    best_score = max(score for _, score in found)
-    good = [(outline, score) for outline, score in found if score >= 0.5 * best_score]
-    largest, _ = max(good, key=lambda pair: pair[0].radius_px)
-    chosen = max((pair for pair in good if _same_circle(pair[0], largest)), key=lambda pair: pair[1])[0]
-    if scale == 1.0:
+        within = "" if radius_px is None else f" with a radius of {radius_px[0]:.0f}–{radius_px[1]:.0f} px"
+        raise StationError(f"could not find a mirror ball's outline{within} in the image")
+    chosen, rivals = _pick(found, tight)
+    level = small
+    if scale < 1.0:
+        level = Pyramid.level(lum, clipped, 1.0)
+        (cx, cy), (a, b) = chosen.centre_px, chosen.axes_px
+        start = ((cx / scale, cy / scale), (a / scale, b / scale), chosen.angle_deg)
+        fine, _ = _refine(level, start, FINE_BANDS)
+        if fine is None or not _tight(fine):
+            raise StationError("the mirror ball's outline did not hold at full resolution")
+        chosen = fine
+    rivals = [r / scale for r in rivals]
+    outer = _outer_rim(level, chosen)
+    if outer is not None and _allowed(outer, radius_px):
+        rivals.append(chosen.radius_px)
+        chosen = outer
+    if not rivals:
         return chosen
-    full = _Pyramid.level(lum, clipped, 1.0)
-    (cx, cy), (a, b) = chosen.centre_px, chosen.axes_px
-    outline, _ = _refine(full, cx / scale, cy / scale, np.sqrt(a * b) / scale, coarse=False)
-    if outline is None or not _tight(outline):
-        raise StationError("the mirror ball's outline did not hold at full resolution")
-    return outline
+    others = ", ".join(f"{r:.1f}" for r in sorted(rivals))
+    warning = (
+        f"low confidence: concentric outlines of radius {others} px fit nearly as well as the chosen "
+        f"{chosen.radius_px:.1f} px (the outermost); check the overlay, or give the ball's size and distance"
+    )
+    return replace(chosen, confident=False, warnings=(warning,))
+
+
+def _outer_rim(level: Pyramid, outline: BallOutline) -> BallOutline | None:
+    """A weaker but consistent outline just outside ``outline`` (see :func:`outer_steps`): the
+    rim, where ``outline`` is a ring that the ball reflects just inside it."""
+    (cx, cy), (a, b) = outline.centre_px, outline.axes_px
+    ellipse = ((cx, cy), (a, b), outline.angle_deg)
+    for offset in outer_steps(level, ellipse, max(6.0, 0.06 * outline.radius_px)):
+        found, _ = _refine(level, ((cx, cy), (a + offset, b + offset), outline.angle_deg), (2.5, 2.0, 2.0))
+        grown = found is not None and found.radius_px > outline.radius_px + 1.5
+        if grown and found is not None and _tight(found) and _concentric(found, outline):
+            return found
+    return None
+
+
+def _allowed(outline: BallOutline, prior: tuple[float, float] | None) -> bool:
+    return prior is None or prior[0] <= outline.radius_px <= prior[1]
+
+
+def _pick(
+    found: list[tuple[BallOutline, float]], tight: list[tuple[BallOutline, float]]
+) -> tuple[BallOutline, list[float]]:
+    """The outermost of the ``found`` outlines that is not texture, and the radii of its
+    concentric rivals among all ``tight`` ones (a radius prior does not make a rival go away).
+
+    Near its rim a mirror ball reflects what lies just behind it, so the rim can step little
+    while a reflected ring just inside it steps a lot: the strongest edge is not the rim, but
+    nothing the ball shows lies outside it. Of near copies of the outermost, the best scored
+    is kept.
+    """
+    best_score = max(score for _, score in tight)
+    rims = [(outline, score) for outline, score in found if score >= WEAK_EDGE * best_score]
+    if not rims:
+        rims = [max(found, key=lambda pair: pair[1])]
+    outermost, _ = max(rims, key=lambda pair: pair[0].radius_px)
+    chosen = max((pair for pair in rims if _same_circle(pair[0], outermost)), key=lambda pair: pair[1])[0]
+    rivals: list[float] = []
+    for outline, score in tight:
+        if score < WEAK_EDGE * best_score:
+            continue
+        ratio = outline.radius_px / chosen.radius_px
+        near = RIVAL_RANGE[0] <= ratio <= RIVAL_RANGE[1] and _concentric(outline, chosen)
+        if (
+            near
+            and not _same_circle(outline, chosen)
+            and not any(abs(outline.radius_px - r) < 1 for r in rivals)
+        ):
+            rivals.append(outline.radius_px)
+    return chosen, rivals
 
 
 def _tight(outline: BallOutline) -> bool:
     return outline.rms_px <= max(MAX_RMS_PX, MAX_RMS_FRACTION * outline.radius_px)
 
 
+def _concentric(a: BallOutline, b: BallOutline) -> bool:
+    apart = np.hypot(a.centre_px[0] - b.centre_px[0], a.centre_px[1] - b.centre_px[1])
+    return bool(apart < max(2.0, 0.03 * b.radius_px))
+
+
 def _same_circle(a: BallOutline, b: BallOutline) -> bool:
-    tolerance = max(2.0, 0.01 * b.radius_px)
+    tolerance = max(1.0, 0.005 * b.radius_px)
     apart = np.hypot(a.centre_px[0] - b.centre_px[0], a.centre_px[1] - b.centre_px[1])
     return bool(apart < tolerance and abs(a.radius_px - b.radius_px) < tolerance)
 
 
-@dataclass(frozen=True)
-class _Pyramid:
-    """One resolution of the image: smoothed log and linear luminance and the clipped mask."""
-
-    log: np.ndarray
-    linear: np.ndarray
-    clipped: np.ndarray
-
-    @classmethod
-    def level(cls, lum: np.ndarray, clipped: np.ndarray, scale: float) -> _Pyramid:
-        if scale < 1.0:
-            lum = cv2.resize(lum, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-            clipped = cv2.resize(clipped.astype(np.uint8), lum.shape[::-1], interpolation=cv2.INTER_AREA) > 0
-        sigma = max(1.0, min(lum.shape) / 1000.0)
-        log = np.log(lum + max(float(np.percentile(lum, 99)) * 1e-3, 1e-12))
-        return cls(cv2.GaussianBlur(log, (0, 0), sigma), cv2.GaussianBlur(lum, (0, 0), sigma), clipped)
-
-
-def _luminance(image: np.ndarray, max_code: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """Linear luminance (float32, 1 = the largest code) and the mask of clipped pixels, grown by 2."""
-    values = np.asarray(image)
-    if values.ndim == 2:
-        values = values[..., None]
-    if values.ndim != 3 or values.shape[2] not in (1, 3) or min(values.shape[:2]) < 16:
-        raise StationError(f"a probe image must be at least 16×16 grey or RGB, not {values.shape}")
-    if np.issubdtype(values.dtype, np.integer):
-        top = np.iinfo(values.dtype).max if max_code is None else max_code
-        clipped = np.any(values >= top, axis=2)
-        scaled = values.astype(np.float32) / top
-    else:
-        scaled = values.astype(np.float32)
-        if not np.all(np.isfinite(scaled)):
-            raise StationError("the probe image holds NaN or inf")
-        clipped = np.zeros(scaled.shape[:2], bool)
-    lum = scaled[..., 0] if scaled.shape[2] == 1 else scaled @ LUMINANCE32
-    clipped = cv2.dilate(clipped.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    return np.maximum(lum, 0.0).astype(np.float32), clipped
-
-
-def _candidates(grey: np.ndarray, count: int = 4) -> list[tuple[float, float, float]]:
-    """Up to ``count`` Hough circles (cx, cy, r), and the circular edges concentric with each."""
+def _candidates(
+    grey: np.ndarray, prior: tuple[float, float] | None, count: int = 4
+) -> list[tuple[float, float, float]]:
+    """Up to ``count`` Hough circles (cx, cy, r), and the circular edges concentric with each,
+    within the ``prior`` range of radii where one is given."""
     lo, hi = np.percentile(grey, [1, 99])
     codes = np.clip((grey - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
     codes = cv2.GaussianBlur(codes, (0, 0), 1.5)
     side = min(grey.shape)
+    low, high = prior or (side * 0.08, max(grey.shape) * 0.6)
     circles = cv2.HoughCircles(
         codes,
         cv2.HOUGH_GRADIENT,
@@ -162,27 +245,35 @@ def _candidates(grey: np.ndarray, count: int = 4) -> list[tuple[float, float, fl
         minDist=side / 8,
         param1=60,
         param2=20,
-        minRadius=int(side * 0.08),
-        maxRadius=int(max(grey.shape) * 0.6),
+        minRadius=int(low),
+        maxRadius=int(np.ceil(high)),
     )
     if circles is None:
         return []
     found = []
-    for x, y, r in circles[0][:count]:
-        found += [(x, y, radius) for radius in {r, *_concentric_radii(codes, x, y, side * 0.08)}]
-    # OpenCV's pixel centres are integers; ours sit at +0.5.
-    return [(x + 0.5, y + 0.5, r) for x, y, r in found]
+    for rank, (x, y, r) in enumerate(circles[0][:count]):
+        radii: list[float] = []
+        for radius in sorted(
+            {float(r), *_concentric_radii(codes, x, y, low, high, outermost=2 if rank == 0 else 0)}
+        ):
+            if not radii or radius - radii[-1] > 2.0:  # nearer than that, refining finds the same edge
+                radii.append(radius)
+        found += [(float(x), float(y), radius) for radius in radii]
+    return found
 
 
-def _concentric_radii(codes: np.ndarray, cx: float, cy: float, min_radius: float) -> list[float]:
+def _concentric_radii(
+    codes: np.ndarray, cx: float, cy: float, low: float, high: float, outermost: int
+) -> list[float]:
     """Radii of circular edges around (cx, cy): peaks of the mean radial slope over 180 rays.
 
     The Hough transform keeps one circle per centre, and the strongest circle around the
-    ball's centre is not always its rim.
+    ball's centre is not always its rim: the three strongest peaks are kept, and the
+    ``outermost`` of those at least :data:`WEAK_EDGE` of the strongest (the rim can step little).
     """
     height, width = codes.shape
     reach = float(np.hypot(max(cx, width - cx), max(cy, height - cy)))
-    radii = np.arange(min_radius, reach, 1.0)
+    radii = np.arange(low, min(reach, high + 4.0), 1.0)
     angles = np.arange(180) * (2 * np.pi / 180)
     xs = cx + radii[None, :] * np.cos(angles)[:, None]
     ys = cy + radii[None, :] * np.sin(angles)[:, None]
@@ -195,40 +286,39 @@ def _concentric_radii(codes: np.ndarray, cx: float, cy: float, min_radius: float
     peaks = [
         k
         for k in range(3, len(radii) - 3)
-        if coherence[k] == coherence[k - 3 : k + 4].max() and coherence[k] >= 0.5 * coherence.max()
+        if coherence[k] == coherence[k - 3 : k + 4].max() and coherence[k] >= WEAK_EDGE * coherence.max()
     ]
     strongest = sorted(peaks, key=lambda k: -coherence[k])[:3]
-    return [float(radii[k]) for k in strongest]
+    return [float(radii[k]) for k in {*strongest, *peaks[len(peaks) - outermost :]}]
 
 
 def _refine(
-    level: _Pyramid, cx: float, cy: float, r: float, *, coarse: bool
+    level: Pyramid, ellipse, bands: tuple[float, ...], first_peaks: int = 1
 ) -> tuple[BallOutline | None, float]:
-    """Fit the outline near the circle (cx, cy, r) with narrowing search bands.
+    """Fit the outline near ``ellipse`` with the narrowing search bands (± pixels).
 
     The coarse pass starts with a wide band and three steps per ray, of which RANSAC finds
     the consistent circle; later passes keep the steepest step within a few pixels.
     """
-    ellipse = ((cx, cy), (r, r), 0.0)
+    r = float(np.sqrt(ellipse[1][0] * ellipse[1][1]))
     rays = int(np.clip(2 * np.pi * r / 4, 90, 720))
     angles = np.arange(rays) * (2 * np.pi / rays)
-    bands = (max(0.2 * r, 8.0), 4.0, 2.0, 2.0) if coarse else (4.0, 2.5, 2.0)
     outline = None
     score = 0.0
     for k, band in enumerate(bands):
-        peaks = 3 if coarse and k == 0 else 1
-        points, strength, ray = _edge_points(level, ellipse, angles, band, peaks)
+        peaks = first_peaks if k == 0 else 1
+        points, strength, ray = edge_points(level, ellipse, angles, band, peaks)
         if len(np.unique(ray)) < MIN_COVERAGE * rays:
             return None, 0.0
-        keep = _ransac_circle(points, tolerance=1.0) if peaks > 1 else _robust_inliers(points, ellipse)
+        keep = ransac_circle(points, tolerance=1.0) if peaks > 1 else robust_inliers(points, ellipse)
         covered = len(np.unique(ray[keep]))
         if covered < max(MIN_COVERAGE * rays, 6):
             return None, 0.0
-        fitted = _ellipse_or_circle(points[keep])
+        fitted = ellipse_or_circle(points[keep])
         if fitted is None:
             return None, 0.0
         ellipse = fitted
-        residual = _radial_residual(points[keep], ellipse)
+        residual = radial_residual(points[keep], ellipse)
         score = covered / rays * float(np.median(strength[keep]))
         outline = BallOutline(
             centre_px=(float(ellipse[0][0]), float(ellipse[0][1])),
@@ -239,116 +329,3 @@ def _refine(
             coverage=covered / rays,
         )
     return outline, score
-
-
-def _ransac_circle(points: np.ndarray, tolerance: float, tries: int = 400) -> np.ndarray:
-    """Inliers of the circle, through three of the points, that the most points lie on."""
-    rng = np.random.default_rng(0)
-    a, b, c = (points[rng.integers(0, len(points), tries)] for _ in range(3))
-    d = 2.0 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
-    sa, sb, sc = (np.sum(p * p, axis=1) for p in (a, b, c))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
-        uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
-    r = np.hypot(a[:, 0] - ux, a[:, 1] - uy)
-    usable = np.isfinite(r) & (np.abs(d) > 1e-9)
-    ux, uy, r = ux[usable], uy[usable], r[usable]
-    distance = np.hypot(points[None, :, 0] - ux[:, None], points[None, :, 1] - uy[:, None])
-    inliers = np.abs(distance - r[:, None]) < tolerance
-    return inliers[int(np.argmax(inliers.sum(axis=1)))] if len(r) else np.zeros(len(points), bool)
-
-
-def _ellipse_radius(ellipse, angles: np.ndarray) -> np.ndarray:
-    """Distance from the ellipse's centre to its edge along each image angle."""
-    _, (a, b), theta = ellipse
-    t = angles - np.radians(theta)
-    return a * b / np.sqrt((b * np.cos(t)) ** 2 + (a * np.sin(t)) ** 2)
-
-
-def _radial_residual(points: np.ndarray, ellipse) -> np.ndarray:
-    (ex, ey), _, _ = ellipse
-    dx, dy = points[:, 0] - ex, points[:, 1] - ey
-    return np.hypot(dx, dy) - _ellipse_radius(ellipse, np.arctan2(dy, dx))
-
-
-def _edge_points(
-    level: _Pyramid, ellipse, angles: np.ndarray, half_band_px: float, peaks: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The ``peaks`` steepest radial steps within ±half_band_px of the outline along each ray.
-
-    Returns the points (sub-pixel), their step sizes and the index of their ray. A step is
-    found on log luminance (its size does not depend on the brightness) and placed on
-    linear luminance: a blurred step is steepest at its edge in linear terms, whereas its
-    log is steepest on the dark side (a quarter-pixel bias measured here).
-    """
-    (ex, ey), _, _ = ellipse
-    height, width = level.clipped.shape
-    rho = _ellipse_radius(ellipse, angles)
-    step = 0.5
-    offsets = np.arange(-half_band_px, half_band_px + step, step)
-    radii = rho[:, None] + offsets[None, :]
-    xs = ex + radii * np.cos(angles)[:, None]
-    ys = ey + radii * np.sin(angles)[:, None]
-    map_x, map_y = (xs - 0.5).astype(np.float32), (ys - 0.5).astype(np.float32)
-    log_profile, profile = (
-        cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        for image in (level.log, level.linear)
-    )
-    # Samples off the image or on clipped pixels, and 2 samples around them, hold no edge.
-    outside = ~((xs >= 1) & (xs <= width - 1) & (ys >= 1) & (ys <= height - 1))
-    hot = cv2.remap(level.clipped.astype(np.uint8), map_x, map_y, cv2.INTER_NEAREST)
-    bad = cv2.dilate((outside | (hot > 0)).astype(np.uint8), np.ones((1, 5), np.uint8)).astype(bool)
-    bad[:, :2] = bad[:, -2:] = True
-    log_slope = np.where(bad, 0.0, np.abs(np.gradient(log_profile, step, axis=1)))
-    local_max = log_slope >= np.maximum(np.roll(log_slope, 1, axis=1), np.roll(log_slope, -1, axis=1))
-    ranked = np.argsort(-np.where(local_max, log_slope, 0.0), axis=1)[:, :peaks]
-    ray, first = np.repeat(np.arange(len(angles)), peaks), ranked.reshape(-1)
-    strength = log_slope[ray, first]
-    keep = strength > 0
-    ray, first, strength = ray[keep], first[keep], strength[keep]
-    linear_slope = np.where(bad, 0.0, np.abs(np.gradient(profile, step, axis=1)))
-    window = np.clip(first[:, None] + np.arange(-4, 5)[None, :], 1, len(offsets) - 2)
-    peak = window[np.arange(len(ray)), np.argmax(linear_slope[ray[:, None], window], axis=1)]
-    left, centre, right = (linear_slope[ray, peak + k] for k in (-1, 0, 1))
-    curvature = left - 2 * centre + right
-    shift = np.where(curvature < 0, 0.5 * (left - right) / np.where(curvature < 0, curvature, -1.0), 0.0)
-    radius = rho[ray] + offsets[0] + (peak + np.clip(shift, -0.5, 0.5)) * step
-    points = np.stack([ex + radius * np.cos(angles[ray]), ey + radius * np.sin(angles[ray])], axis=1)
-    return points, strength, ray
-
-
-def _robust_inliers(points: np.ndarray, ellipse) -> np.ndarray:
-    """Points within 3 robust σ (and at least half a pixel) of the ellipse fitted to them."""
-    keep = np.ones(len(points), bool)
-    model = ellipse
-    for _ in range(4):
-        if keep.sum() < 6:
-            break
-        model = _ellipse_or_circle(points[keep]) or model
-        residual = np.abs(_radial_residual(points, model))
-        sigma = 1.4826 * np.median(residual[keep])
-        keep = residual <= max(3.0 * sigma, 0.5)
-    return keep
-
-
-def _circle_fit(points: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares circle x² + y² + D x + E y + F = 0 (Kåsa), centred for conditioning."""
-    mean = points.mean(axis=0)
-    x, y = (points - mean).T
-    design = np.stack([x, y, np.ones_like(x)], axis=1)
-    (d, e, f), *_ = np.linalg.lstsq(design, -(x * x + y * y), rcond=None)
-    cx, cy = -d / 2, -e / 2
-    return float(cx + mean[0]), float(cy + mean[1]), float(np.sqrt(max(cx * cx + cy * cy - f, 0.0)))
-
-
-def _ellipse_or_circle(points: np.ndarray):
-    """An ellipse ((cx, cy), (a, b) semi-axes, angle°) through the points; a circle when too few
-    or when the ellipse fit degenerates (a short arc)."""
-    if len(points) >= 20:
-        (ex, ey), (a, b), theta = cv2.fitEllipseDirect(points.astype(np.float32))
-        if np.isfinite([ex, ey, a, b]).all() and 2 < 0.5 * max(a, b) < min(a, b):
-            return ((ex, ey), (a / 2, b / 2), theta)
-    if len(points) < 3:
-        return None
-    cx, cy, r = _circle_fit(points)
-    return ((cx, cy), (r, r), 0.0) if r > 1 else None

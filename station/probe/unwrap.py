@@ -66,16 +66,17 @@ class UnwrapStage:
         # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.
         points, visible = ball_points_for_directions(latlong_directions(k * width, k * height), ball)
         pixels = intrinsics.project(points)
+        # Pixel centres sit at integers (OpenCV's convention), so the image spans −0.5 to size − 0.5
+        # and the projected points are cv2.remap's maps as they are.
         inside = (
-            (pixels[..., 0] >= 0)
-            & (pixels[..., 0] <= intrinsics.width)
-            & (pixels[..., 1] >= 0)
-            & (pixels[..., 1] <= intrinsics.height)
+            (pixels[..., 0] >= -0.5)
+            & (pixels[..., 0] <= intrinsics.width - 0.5)
+            & (pixels[..., 1] >= -0.5)
+            & (pixels[..., 1] <= intrinsics.height - 0.5)
         )
         sub_valid = visible & inside
-        # OpenCV addresses pixel centres at integers; ours sit at +0.5.
-        self.map_x = (pixels[..., 0] - 0.5).astype(np.float32)
-        self.map_y = (pixels[..., 1] - 0.5).astype(np.float32)
+        self.map_x = pixels[..., 0].astype(np.float32)
+        self.map_y = pixels[..., 1].astype(np.float32)
         # Each sub-sample counts by its solid angle; invalid ones not at all.
         sub_weight = (latlong_solid_angles(k * width, k * height) * sub_valid).astype(np.float32)
         self.sub_weight = np.ascontiguousarray(np.repeat(sub_weight[..., None], 3, axis=2))

@@ -38,8 +38,8 @@ def test_inverse_map_finds_the_pixel_again(d_over_r):
     assert visible.all()
     jj, ii = np.nonzero(hit)
     pixels = k.project(points)
-    np.testing.assert_allclose(pixels[:, 0], ii + 0.5, atol=1e-4)
-    np.testing.assert_allclose(pixels[:, 1], jj + 0.5, atol=1e-4)
+    np.testing.assert_allclose(pixels[:, 0], ii, atol=1e-4)  # pixel centres at integers (OpenCV)
+    np.testing.assert_allclose(pixels[:, 1], jj, atol=1e-4)
 
 
 def test_blind_cone_is_behind_the_ball():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from station.core.envmap import directions_to_latlong, latlong_solid_angles
+from station.core.envmap import directions_to_latlong, latlong_directions, latlong_solid_angles
 from station.core.errors import StationError
 from station.core.imageio import write_image
 from station.drivers.environments import PANELS, SUN_DIRECTION, SUN_RADIUS_RAD, load_environment
@@ -57,3 +57,15 @@ def test_real_probes_load_with_their_suns(shared_data):
     env = load_environment(f"file:{shared_data / 'probes' / 'sunset.exr'}")
     assert env.shape == (512, 1024, 3)
     assert env.max() / np.median(env) > 100
+
+
+def test_rim_band_darkens_a_ring_around_the_forward_axis():
+    env = load_environment("band:20,45", 90)
+    dirs = latlong_directions(180, 90)
+    angle = np.degrees(np.arccos(-dirs[..., 2]))
+    ring, around = (angle > 21) & (angle < 44), (angle < 19) | (angle > 46)
+    assert env[ring].max() * 25 < env[around].min()  # 50 times darker, less the room's gradient
+    with pytest.raises(StationError, match="band:FROM,TO"):
+        load_environment("band:20", 90)
+    with pytest.raises(StationError, match="0 ≤ from < to ≤ 180"):
+        load_environment("band:45,20", 90)

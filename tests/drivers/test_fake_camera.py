@@ -21,6 +21,20 @@ def test_response_curves_are_monotonic_distinct_and_invertible():
     np.testing.assert_allclose(response.inverse(y), x, atol=1e-5)
 
 
+def test_a_centred_ball_is_drawn_symmetric_about_the_opencv_image_centre():
+    """Pixel (i, j) is centred at (i, j), so the principal point of a centred lens is ((w − 1)/2,
+    (h − 1)/2) and a ball on the axis covers pixels i and w − 1 − i alike; its outline, projected
+    with the truth, passes where the mask ends."""
+    cam = FakeMirrorBallCamera(**{**SMALL, "width": 96, "height": 80})
+    k, mask = cam.truth.intrinsics, cam.truth.ball_mask
+    assert (k.cx, k.cy) == (47.5, 39.5)
+    np.testing.assert_array_equal(mask, mask[::-1, ::-1])
+    radius = np.hypot(*(cam.truth.ball.outline_px(k) - (k.cx, k.cy)).T).mean()
+    columns = np.flatnonzero(mask[40])
+    assert columns[0] - 0.5 <= k.cx - radius <= columns[0] + 0.5
+    assert columns[-1] - 0.5 <= k.cx + radius <= columns[-1] + 0.5
+
+
 def test_truth_radiance_is_the_environment_along_the_exact_reflection():
     cam = FakeMirrorBallCamera(**SMALL, env="rainbow")
     t = cam.truth

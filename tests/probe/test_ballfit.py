@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ from station.core.frames import Intrinsics
 from station.core.imageio import read_image, write_image
 from station.core.mirrorball import BallGeometry
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.probe.ballfit import find_ball
+from station.probe.ballfit import find_ball, radius_prior_px
+from station.probe.overlay import draw_outline
 from station.report.accuracy import crop_boxes
 from tests.conftest import run_station
 
@@ -50,10 +52,73 @@ def test_outline_gives_the_true_ball_on_and_off_axis(d_over_r, offset_px):
         true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
         # The sky's gradient next to the rim shifts the steepest step by up to 0.4 px here
         # (on a uniform environment the error is under 0.01 px).
-        assert outline.centre_px == pytest.approx((200.0, 200.0), abs=0.5)
+        # OpenCV's convention: the centre of the 400² image is (199.5, 199.5).
+        assert outline.centre_px == pytest.approx((199.5, 199.5), abs=0.5)
+        assert outline.confident and not outline.warnings
         assert outline.radius_px == pytest.approx(true_radius, abs=0.5)
     else:
         assert 0.5 < outline.coverage < 0.8
+
+
+def _fits(outline, truth) -> bool:
+    """Centre within 1 px and radius within 0.3% of the fake's true silhouette (on axis)."""
+    true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
+    apart = np.hypot(outline.centre_px[0] - truth.intrinsics.cx, outline.centre_px[1] - truth.intrinsics.cy)
+    return bool(apart < 1.0 and abs(outline.radius_px / true_radius - 1) < 0.003)
+
+
+# A dark ring just behind the ball (degrees from the camera's axis), which the ball reflects
+# 2–30 px inside its 180-px rim; at reflectance 1 the rim has no step at all (the background
+# matches it), at 0.8 a small one.
+DECOYS = [
+    (8, 0.6, "band:32,57"),
+    (3, 0.6, "band:50,80"),
+    (20, 0.6, "band:30,55"),
+    (8, 0.6, "band:27,52"),
+    (8, 0.8, "band:32,57"),
+    (8, 1.0, "band:32,57"),
+    (100, 1.0, "band:20,45"),
+]
+
+
+@pytest.mark.parametrize(("d_over_r", "reflectance", "env"), DECOYS)
+def test_a_ring_reflected_inside_the_rim_is_never_a_confident_wrong_fit(d_over_r, reflectance, env):
+    camera = FakeMirrorBallCamera(
+        width=400, height=400, distance_m=0.05 * d_over_r, reflectance=reflectance, env=env, latency=0
+    )
+    outline = find_ball(camera.grab().pixels, max_code=1023)
+    assert _fits(outline, camera.truth) or (not outline.confident and "low confidence" in outline.warnings[0])
+    if reflectance == 0.6 and env != "band:27,52":
+        # The rim steps 5 px or more outside the ring: the outermost consistent outline is the rim.
+        assert _fits(outline, camera.truth)
+
+
+def test_a_radius_prior_from_the_ball_size_and_lens_holds_or_refuses():
+    camera = _fake(8)
+    truth = camera.truth
+    prior = radius_prior_px(truth.intrinsics, truth.ball.radius_m, truth.ball.distance_m)
+    true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
+    assert prior[0] < true_radius < prior[1] and prior[1] / prior[0] == pytest.approx(1.05 / 0.95)
+    pixels = camera.grab().pixels
+    outline = find_ball(pixels, max_code=1023, radius_px=prior)
+    assert _fits(outline, truth) and outline.confident
+    with pytest.raises(StationError, match="radius of 90–100 px"):
+        find_ball(pixels, max_code=1023, radius_px=(90.0, 100.0))
+    with pytest.raises(StationError, match=r"radius 0\.5 m at 0\.2 m"):
+        radius_prior_px(truth.intrinsics, 0.5, 0.2)
+
+
+def test_overlay_draws_the_outline_in_the_colour_of_its_confidence():
+    camera = _fake(8)
+    pixels = camera.grab().pixels
+    outline = find_ball(pixels, max_code=1023)
+    canvas = draw_outline(pixels, outline)
+    assert canvas.shape == pixels.shape and canvas.dtype == np.uint8
+    (cx, cy), r = outline.centre_px, outline.radius_px
+    on_rim = canvas[round(cy), round(cx + r) - 1 : round(cx + r) + 2]
+    assert np.any((on_rim[:, 1] > 200) & (on_rim[:, 0] < 50))  # green: confident
+    doubtful = draw_outline(camera.truth.radiance, replace(outline, confident=False))  # HDR radiance too
+    assert np.any(doubtful[round(cy), round(cx + r) - 1 : round(cx + r) + 2, 0] > 200)  # red
 
 
 def test_outline_from_hdr_radiance_and_with_a_clipped_rim():
@@ -94,6 +159,8 @@ def test_real_ball_lies_in_its_crop_box(shared_data):
     assert x - r > box.left - 2 and x + r < box.right + 2
     assert y - r > box.top - 2 and y + r < box.bottom + 2
     assert r > 0.997 * box.half_size and outline.rms_px < 1.0
+    # Against the box: left +3.2, right −7.9, top +0.4, bottom −13.8 px (the cap); r = 0.9971 × half.
+    assert outline.confident and not outline.warnings
 
 
 def test_real_dome_mirror_is_found_at_its_lip(shared_data):
@@ -105,6 +172,8 @@ def test_real_dome_mirror_is_found_at_its_lip(shared_data):
     box = crop_boxes(shared_data / "mirrorball")["store.jpg"]
     assert outline.centre_px == pytest.approx(box.centre, abs=0.01 * box.half_size)
     assert 1.0 < outline.radius_px / box.half_size < 1.06
+    # The lip's inner edge is a concentric rival, so the fit says it is not sure.
+    assert not outline.confident and "low confidence" in outline.warnings[0]
 
 
 def test_station_ball_prints_and_writes_d_over_r(tmp_path):
@@ -113,13 +182,19 @@ def test_station_ball_prints_and_writes_d_over_r(tmp_path):
     write_image(image, (camera.grab().pixels >> 2).astype(np.uint8))
     k = camera.truth.intrinsics
     out = tmp_path / "ball.json"
-    result = run_station(
-        ["ball", str(image), "--intrinsics", f"{k.fx},{k.fy},{k.cx},{k.cy}", "--out", str(out)]
-    )
+    lens = [
+        "--intrinsics",
+        f"{k.fx},{k.fy},{k.cx},{k.cy}",
+        "--size",
+        f"{camera.radius_m},{camera.distance_m}",
+    ]
+    result = run_station(["ball", str(image), *lens, "--out", str(out), "--overlay", str(tmp_path / "o.png")])
     assert result.returncode == 0, result.stderr
     assert "d/R = " in result.stdout
     data = json.loads(out.read_text())
     assert data["d_over_r"] == pytest.approx(20, rel=0.005) and data["coverage"] > 0.8
+    assert data["confident"] and data["pixel_convention"] == "opencv"
+    assert read_image(tmp_path / "o.png").shape == (400, 400, 3)
     flat = tmp_path / "flat.png"
     write_image(flat, np.full((64, 64, 3), 100, np.uint8))
     result = run_station(["ball", str(flat)])
