@@ -7,8 +7,12 @@ over the subject's interior (:func:`station.report.accuracy.subject_interior`), 
 time of one call: the numpy stage (the float64 reference), the OpenCL stage (the errors
 are its), and the OpenCL kernel call alone (upload, kernel, download; the stage adds the
 host's masking and points). OpenCV's RgbdNormals (window 5) runs on float32 points.
-Real person frames (``../shared/data/person``, when present): the median angle between
-each of ours and OpenCV's FALS, over the pixels both give.
+Real person frames (``../shared/data/person``, when present, with their masks and camera.xml):
+the median angle between each of ours and the 15 px integral-image reference normal map
+(:func:`station.subject.depth_noise.reference_normals`) and OpenCV's FALS, over the pixels both
+give; then the noise of the real frames beside the fake's: σ / z² from 7×7 plane-fit
+residuals, σ by depth (the fake at its 1.3 m, and seen as the Kinect saw the person: 640×480,
+525 px, 0.9 m), and the fraction of the outline that borders a hole.
 """
 
 from __future__ import annotations
@@ -21,13 +25,16 @@ import numpy as np
 from common import arguments
 
 from station.core.checkout import SHARED_DATA
-from station.core.frames import Intrinsics, SubjectFrame
+from station.core.frames import SubjectFrame
 from station.core.imageio import read_image
+from station.core.lens_file import read_lens_file
 from station.core.timing import median_ms
+from station.drivers.depth_image import read_depth_frame
 from station.drivers.fake_subject import FakeSubject
 from station.kernels.normals import NormalsKernel
 from station.kernels.runtime import runtime
 from station.report.accuracy import angle_deg, subject_interior
+from station.subject.depth_noise import reference_normals, sigma_by_depth, sigma_over_z2, silhouette_holes
 from station.subject.normals import ADAPTIVE_CURVATURE, NORMAL_METHODS, NormalsSettings, NormalsStage
 
 PERSON = SHARED_DATA / "person"
@@ -43,9 +50,9 @@ def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]
     k = frame.intrinsics
     height, width = frame.depth_m.shape
     z = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
-    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    u, v = np.meshgrid(np.arange(width), np.arange(height))  # OpenCV's convention, as ours
     points = np.dstack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, np.zeros_like(z)]).astype(np.float32)
-    matrix = np.array([[k.fx, 0, k.cx - 0.5], [0, k.fy, k.cy - 0.5], [0, 0, 1]])
+    matrix = np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]])
     estimator = cv2.RgbdNormals_create(height, width, cv2.CV_32F, matrix, 5, 0, method)
     estimator.cache()
     start = time.perf_counter()
@@ -88,23 +95,68 @@ def main() -> None:
             inner = subject_interior(frame.mask, truth.part) & np.all(np.isfinite(normals), axis=-1)
             errors.append(angle_deg(normals[inner], truth.normals[inner]).mean())
         print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {statistics.median(times):7.1f}")
-    depths = sorted(PERSON.glob("*_depth.png")) if PERSON.is_dir() else []
-    if not depths:
+    real_frames(read[True][0], read[True][1].normals)
+
+
+def _person() -> list[tuple[SubjectFrame, np.ndarray]]:
+    """The person frames: millimetre depth on the person (their masks), through their camera.xml,
+    and where the sensor gave no reading (a stored 0)."""
+    frames = []
+    for path in sorted(PERSON.glob("*_depth.png")):
+        stem = str(path)[: -len("_depth.png")]
+        lens = read_lens_file(f"{stem}_camera.xml")
+        frame = read_depth_frame(str(path), 0.001, lens, mask=f"{stem}_mask.jpg")
+        frames.append((frame, read_image(path)[..., 0] == 0))
+    return frames
+
+
+def real_frames(fake: SubjectFrame, fake_normals: np.ndarray) -> None:
+    """The methods on the real frames, and the real frames' noise beside the fake's."""
+    if not PERSON.is_dir():
         print(f"person frames not present at {PERSON}")
         return
-    print(f"\n{len(depths)} real Kinect frames: median angle to OpenCV FALS")
-    k = Intrinsics(525.0, 525.0, 320.5, 240.5, 640, 480)  # the files' OpenCV K, centres at +0.5
+    frames, no_reading = zip(*_person(), strict=True)
+    print(f"\n{len(frames)} real Kinect frames: median angle to the reference, to OpenCV FALS")
+    references = [reference_normals(frame.depth_m, frame.intrinsics) for frame in frames]
+    fals = [opencv_normals(frame, OPENCV["cv2 FALS"])[0] for frame in frames]
     for name in NORMAL_METHODS:
-        medians = []
-        for path in depths:
-            millimetres = read_image(path)[..., 0].astype(np.float64)
-            depth = np.where(millimetres > 0, millimetres / 1000.0, np.nan)
-            frame = SubjectFrame(depth, np.ones((480, 640, 3), np.float32), k, 0.0, 0, "person")
-            ours = NormalsStage(NormalsSettings(name, backend="numpy"))(frame)
-            theirs, _ = opencv_normals(frame, OPENCV["cv2 FALS"])
-            both = ours.valid & np.all(np.isfinite(theirs), axis=-1)
-            medians.append(np.median(angle_deg(ours.normals[both], theirs[both])))
-        print(f"  {name:10s} {np.median(medians):6.2f}° (frames {min(medians):.2f}–{max(medians):.2f}°)")
+        stage = NormalsStage(NormalsSettings(name, backend="numpy"))
+        to_reference, to_fals = [], []
+        for frame, reference, theirs in zip(frames, references, fals, strict=True):
+            ours = stage(frame)
+            for truth, medians in ((reference, to_reference), (theirs, to_fals)):
+                both = ours.valid & np.all(np.isfinite(truth), axis=-1)
+                medians.append(np.median(angle_deg(ours.normals[both], truth[both])))
+        print(
+            f"  {name:10s} {np.median(to_reference):6.2f}° (frames {min(to_reference):.2f}–"
+            f"{max(to_reference):.2f}°)  {np.median(to_fals):6.2f}°"
+        )
+    ks = [sigma_over_z2(frame.depth_m) for frame in frames]
+    holes = [silhouette_holes(frame.mask, hole) for frame, hole in zip(frames, no_reading, strict=True)]
+    fake_depth = fake.depth_m.astype(np.float64)
+    on_body = np.all(np.isfinite(fake_normals), axis=-1)
+    print("\nnoise: σ/z² from 7×7 plane fits (per metre), outline bordering a hole")
+    print(f"  real  {np.median(ks):.3e} (frames {min(ks):.3e}–{max(ks):.3e})  {np.median(holes):.3f}")
+    fake_holes = silhouette_holes(np.isfinite(fake_depth), on_body & np.isnan(fake_depth))
+    print(f"  fake  {sigma_over_z2(fake_depth):.3e}  {fake_holes:.3f}")
+    edges = np.round(np.arange(0.75, 1.5, 0.05), 2)
+    by_frame = np.array([sigma_by_depth(frame.depth_m, edges)[0] for frame in frames])
+    real_sigma = np.array(
+        [np.median(b[np.isfinite(b)]) if np.isfinite(b).any() else np.nan for b in by_frame.T]
+    )
+    kinect_view = FakeSubject(width=640, height=480, focal_px=525.0, distance_m=0.9, noise=True, motion=False)
+    fake_sigma = np.fmin(  # the two views' depths do not overlap: each bin has one of them or neither
+        sigma_by_depth(fake_depth, edges)[0],
+        sigma_by_depth(kinect_view.read().depth_m.astype(np.float64), edges)[0],
+    )
+    print(
+        "  σ(z) mm by depth bin: "
+        + ", ".join(
+            f"{lo:.2f}–{hi:.2f} m real {r * 1e3:.2f} fake {f * 1e3:.2f}"
+            for lo, hi, r, f in zip(edges[:-1], edges[1:], real_sigma, fake_sigma, strict=True)
+            if np.isfinite(r) or np.isfinite(f)
+        )
+    )
 
 
 if __name__ == "__main__":

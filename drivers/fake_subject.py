@@ -3,9 +3,15 @@
 Each frame ray-casts a 512×512 pinhole camera (looking down −Z) into a body made of
 ellipsoids (torso, neck, head, nose), so depth, normals and the mask are exact. The
 body sways slowly (yaw about the torso's vertical axis, and a head nod) so frames
-change over time. Optional sensor-like noise follows a Kinect: Gaussian depth noise
-σ = ``noise_scale`` · z² and holes where the surface grazes the view (|n·v| < 0.2) at
-random. The texture is linear RGB: skin on the head, a striped shirt on the torso.
+change over time. Optional sensor-like noise follows a Kinect (v1, structured light), held to
+the real frames of ``../shared/data/person`` by ``tests/drivers/test_fake_subject.py``:
+Gaussian depth noise σ = ``noise_scale`` · z², then the sensor's disparity steps (1/z rounded
+to multiples of ``DISPARITY_STEP``: 2 mm steps at 0.85 m, as the real frames have), and no
+reading wherever the surface grazes the view (|n·v| < ``GRAZING_COSINE``), so the outline is
+ringed by holes as a real Kinect's is. Measured with 7×7 plane fits, σ/z² is 1.29e-3 /m here
+against 1.24e-3 /m on the real frames, and seen as they were (640×480, a 525 px lens,
+``distance_m=0.9``) σ is 0.80, 0.86, 1.00 mm at 0.75–0.9 m against their 0.74, 0.87, 0.92 mm.
+The texture is linear RGB: skin on the head, a striped shirt on the torso.
 """
 
 from __future__ import annotations
@@ -40,8 +46,12 @@ BODY = (
     Ellipsoid("nose", (0.0, 0.19, 0.1), (0.015, 0.03, 0.022), (0.70, 0.45, 0.36), True),
 )
 BODY_CENTRE_M = np.array([0.0, 0.0, -1.3])
-"""Where the body origin sits in the camera frame."""
+"""Where the body origin sits in the camera frame by default (``distance_m`` moves it along −Z)."""
 HEAD_PIVOT = np.array([0.0, 0.05, 0.0])
+DISPARITY_STEP = 2.8e-3
+"""The sensor's depth step as 1/z (per metre): a step of 2.8e-3 · z² metres, 2 mm at 0.85 m."""
+GRAZING_COSINE = 0.3
+"""|n·v| under which the sensor gets no reading (beyond about 73° from the view)."""
 
 
 @dataclass(frozen=True)
@@ -61,8 +71,9 @@ class FakeSubject(DepthSource):
         width: int = 512,
         height: int = 512,
         focal_px: float | None = None,
+        distance_m: float = float(-BODY_CENTRE_M[2]),
         noise: bool = False,
-        noise_scale: float = 1.5e-3,
+        noise_scale: float = 1.0e-3,
         motion: bool = True,
         fps: float = 30.0,
         seed: int = 0,
@@ -70,10 +81,13 @@ class FakeSubject(DepthSource):
     ) -> None:
         if width < 8 or height < 8:
             raise StationError(f"a subject image of {width}×{height} is too small; use at least 8×8")
+        if not distance_m > 0.5:
+            raise StationError(f"a subject {distance_m} m away would reach the camera; use over 0.5 m")
         if not fps > 0:
             raise StationError(f"fps={fps} must be positive")
         focal = focal_px if focal_px is not None else 1.6 * max(width, height)
-        self.intrinsics = Intrinsics(focal, focal, width / 2, height / 2, width, height)
+        self.intrinsics = Intrinsics(focal, focal, (width - 1) / 2, (height - 1) / 2, width, height)
+        self.centre_m = np.array([0.0, 0.0, -distance_m])
         self.noise = noise
         self.noise_scale = noise_scale
         self.motion = motion
@@ -125,7 +139,7 @@ class FakeSubject(DepthSource):
         for k, piece in enumerate(BODY):
             rot = head_rot if piece.moves_with_head else body_rot
             pivot = HEAD_PIVOT if piece.moves_with_head else np.zeros(3)
-            centre = BODY_CENTRE_M + body_rot @ pivot + rot @ (np.asarray(piece.centre) - pivot)
+            centre = self.centre_m + body_rot @ pivot + rot @ (np.asarray(piece.centre) - pivot)
             window = self._window(centre, max(piece.radii))
             rays = self._rays[window]
             radii = np.asarray(piece.radii)
@@ -161,21 +175,19 @@ class FakeSubject(DepthSource):
         torso = part == 0
         rows = np.nonzero(torso)[0]
         k = self.intrinsics
-        height_m = -(rows + 0.5 - k.cy) / k.fy * depth[torso].astype(np.float64)
+        height_m = -(rows - k.cy) / k.fy * depth[torso].astype(np.float64)
         stripes = np.floor(height_m / 0.04) % 2 == 0
         albedo[torso] *= np.where(stripes, np.float32(1.8), np.float32(1.0))[:, None]
         return albedo
 
     def _add_sensor_noise(self, depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Gaussian noise σ = ``noise_scale`` · z², the disparity steps, and holes at grazing angles."""
         noisy = depth.copy()
         present = np.isfinite(depth)
-        z = depth[present]
-        sigma = np.float32(self.noise_scale) * z * z
-        noisy[present] = z + sigma * self._rng.standard_normal(z.size, np.float32)
-        grazing = present & (np.abs(np.sum(normals * self._rays, axis=-1)) < 0.2)
-        holes = np.zeros_like(present)
-        holes[grazing] = self._rng.random(int(grazing.sum())) < 0.5
-        noisy[holes] = np.nan
+        z = depth[present].astype(np.float64)
+        z = z + self.noise_scale * z * z * self._rng.standard_normal(z.size)
+        noisy[present] = 1.0 / (np.round(1.0 / (z * DISPARITY_STEP)) * DISPARITY_STEP)
+        noisy[present & (np.abs(np.sum(normals * self._rays, axis=-1)) < GRAZING_COSINE)] = np.nan
         return noisy
 
 

@@ -4,8 +4,8 @@
 // depth is metres, NaN where there is none, in a buffer padded by the host: row y of the
 // image starts at (y + 1) * PITCH + 1, and the border and the tail of each row are NaN, so
 // every neighbour load is in bounds and off-image neighbours are simply missing.
-// A pixel back-projects to P = ((x + 0.5 - cx) / fx · z, -(y + 0.5 - cy) / fy · z, -z)
-// (the subject camera looks down -Z, +Y up). A neighbour is usable when it has depth and
+// A pixel back-projects to P = ((x - cx) / fx · z, -(y - cy) / fy · z, -z): OpenCV's convention,
+// pixel (x, y)'s centre at (x, y) (the subject camera looks down -Z, +Y up). A neighbour is usable when it has depth and
 // |z_n - z| <= EDGE · z. METHOD (a build option) is 0 = four, 1 = eight, 2 = adaptive:
 // four  - cross product of the central differences, one-sided where a side is missing;
 // eight - the sum of the 8 triangles' normals over consecutive usable neighbours;
@@ -84,8 +84,8 @@ __kernel void normals(__global const float *depth, const float fx, const float f
         vstore8((uchar8)(0), 0, valid + o);
         return;
     }
-    const v8 ax = ((v8)(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f) + (float)x0 - cx) / fx;
-    const float ay = -((float)y + 0.5f - cy) / fy;
+    const v8 ax = ((v8)(0.0f, 1.0f, 2.0f, 3.0f, 4.0f, 5.0f, 6.0f, 7.0f) + (float)x0 - cx) / fx;
+    const float ay = -((float)y - cy) / fy;
     const v8 limit = EDGE * z;
     p8 p;
     p.x = ax * z;

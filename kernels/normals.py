@@ -58,7 +58,7 @@ class NormalsKernel:
         self, depth_m: np.ndarray, lens: tuple[float, float, float, float]
     ) -> tuple[np.ndarray, np.ndarray]:
         """Unit normals (H, W, 3) float32, NaN where none, and the validity mask, for z-depth seen
-        through a pinhole ``lens`` (fx, fy, cx, cy in pixels)."""
+        through a pinhole ``lens`` (fx, fy, cx, cy in pixels, OpenCV's convention: pixel (i, j) at (i, j))."""
         if self._shape != depth_m.shape:
             self._allocate(depth_m.shape)
         height, width = depth_m.shape

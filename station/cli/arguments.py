@@ -10,9 +10,10 @@ from typing import NoReturn
 
 from station.core.errors import StationError
 from station.core.frames import parse_seconds
+from station.core.lens_file import read_lens_file
 from station.core.registry import Registry
 
-__all__ = ["LENS", "Parser", "add_method", "exposures", "grey_patch", "numbers"]
+__all__ = ["LENS", "LENS_HELP", "Parser", "add_method", "exposures", "grey_patch", "lens", "numbers"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -29,6 +30,11 @@ def exposures(text: str) -> list[float]:
 
 LENS = "fx,fy,cx,cy"
 """How a lens is written on the command line: pinhole focal lengths and principal point, in pixels."""
+LENS_HELP = (
+    "fx,fy,cx,cy in pixels, or an OpenCV FileStorage file (camera.xml) holding the camera matrix; "
+    "OpenCV's pixel convention: the principal point in pixels, the centre of pixel (i, j) at (i, j)"
+)
+"""The help of every ``--intrinsics`` option."""
 
 
 def grey_patch(text: str) -> tuple[int, int, int, int]:
@@ -38,6 +44,14 @@ def grey_patch(text: str) -> tuple[int, int, int, int]:
     except ValueError:
         raise StationError(f"--grey {text!r} is not x,y,w,h in whole pixels") from None
     return x, y, w, h
+
+
+def lens(text: str) -> tuple[float, float, float, float]:
+    """``--intrinsics``: ``fx,fy,cx,cy``, or the path of an OpenCV FileStorage file with the camera matrix."""
+    if "," not in text:
+        return read_lens_file(text)
+    fx, fy, cx, cy = numbers(4, LENS)(text)
+    return fx, fy, cx, cy
 
 
 def numbers(count: int, form: str) -> Callable[[str], tuple[float, ...]]:

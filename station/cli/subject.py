@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from station.cli.arguments import LENS, add_method, numbers
+from station.cli.arguments import LENS_HELP, add_method, lens, numbers
 from station.core.errors import StationError
 from station.core.imageio import write_image
 from station.core.lightset import LightSet
@@ -26,8 +26,12 @@ from station.subject.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["register"]
 
-DEPTH_SCALE = 1.0
-"""Metres per stored depth unit unless told: depth stored in metres (an EXR)."""
+DEPTH_SCALE_HELP = (
+    "metres per stored depth unit (0.001 for millimetres); needed for an integer (PNG) depth image, "
+    "and a float (EXR) one is metres without it"
+)
+PREVIEWS = (".png", ".jpg", ".jpeg")
+"""--out suffixes that get the tone-mapped sRGB image (8-bit) rather than linear data."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -38,13 +42,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     nor.add_argument(
         "--depth", required=True, help="depth image: EXR in metres, or a uint16 PNG with --depth-scale"
     )
-    nor.add_argument("--intrinsics", required=True, type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
-    nor.add_argument(
-        "--depth-scale",
-        type=float,
-        default=DEPTH_SCALE,
-        help="metres per stored unit (0.001 for millimetres)",
-    )
+    nor.add_argument("--intrinsics", required=True, type=lens, help=f"depth camera: {LENS_HELP}")
+    nor.add_argument("--depth-scale", type=float, help=DEPTH_SCALE_HELP)
+    nor.add_argument("--mask", help="mask image of the subject (white, above half range, = subject)")
     add_method(nor, "--method", "normal method", NORMAL_METHODS, normals.method)
     nor.add_argument(
         "--edge-threshold",
@@ -63,8 +63,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     rel.add_argument("--subject", help="subject URI (its first frame), e.g. fake://subject")
     rel.add_argument("--depth", help="depth image instead of --subject (with --intrinsics)")
     rel.add_argument("--texture", help="texture image for --depth (float: linear; 8/16-bit: sRGB)")
-    rel.add_argument("--intrinsics", type=numbers(4, LENS), help="depth camera: fx,fy,cx,cy")
-    rel.add_argument("--depth-scale", type=float, default=DEPTH_SCALE, help="metres per stored depth unit")
+    rel.add_argument("--intrinsics", type=lens, help=f"depth camera for --depth: {LENS_HELP}")
+    rel.add_argument("--depth-scale", type=float, help=DEPTH_SCALE_HELP)
+    rel.add_argument("--mask", help="mask image for --depth (white, above half range, = subject)")
     rel.add_argument("--lights", required=True, help="lights.json from station lights")
     rel.add_argument("--env", help="the environment EXR the lights came from (for the prefiltered specular)")
     rel.add_argument(
@@ -83,12 +84,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     rel.add_argument(
         "--view", choices=VIEW_MODELS, default=relight.view, help="V per pixel, or along the axis"
     )
-    rel.add_argument("--out", required=True, help="linear EXR to write; a tone-mapped PNG goes beside it")
+    rel.add_argument(
+        "--out",
+        required=True,
+        help="EXR: linear, with a tone-mapped PNG beside it; PNG or JPEG: the tone-mapped sRGB image only",
+    )
     rel.set_defaults(handler=relight_command)
 
 
 def normals_command(args: argparse.Namespace) -> int:
-    frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics)
+    if Path(args.out).suffix.lower() != ".exr":
+        raise StationError(f"--out {args.out} must be an EXR: a normal map is float X, Y, Z and valid")
+    frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, mask=args.mask)
     height, width = frame.depth_m.shape
     stage = NormalsStage(NormalsSettings(args.method, args.edge_threshold, args.backend))
     start = time.perf_counter()
@@ -108,6 +115,11 @@ def relight_command(args: argparse.Namespace) -> int:
         raise StationError(
             "station relight needs --subject URI or --depth FILE (with --intrinsics), not both"
         )
+    suffix = Path(args.out).suffix.lower()
+    if suffix not in (".exr", *PREVIEWS):
+        raise StationError(f"--out {args.out} must be an EXR (linear) or a PNG or JPEG (tone-mapped sRGB)")
+    if args.subject and (args.mask or args.texture):
+        raise StationError("--mask and --texture go with --depth; a --subject source brings its own")
     if args.specular == "prefiltered" and not args.env:
         raise StationError("--specular prefiltered needs --env env.exr, the map the lights came from")
     if args.subject:
@@ -115,8 +127,8 @@ def relight_command(args: argparse.Namespace) -> int:
             frame = source.read()
     else:
         if not args.intrinsics:
-            raise StationError("--depth needs --intrinsics fx,fy,cx,cy")
-        frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, args.texture)
+            raise StationError("--depth needs --intrinsics fx,fy,cx,cy or camera.xml")
+        frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, args.texture, args.mask)
     lights = LightSet.load(args.lights)
     kd, ks, shininess = args.material
     material = Material(kd=kd, ks=ks, shininess=shininess)
@@ -130,11 +142,17 @@ def relight_command(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     relit = stage(frame, normals, lights, specular)
     elapsed_ms = (time.perf_counter() - start) * 1e3
-    write_image(args.out, relit.linear_rgb)
-    preview = Path(args.out).with_suffix(".png")
-    write_image(preview, tonemap_srgb8(relit.linear_rgb, auto_exposure(relit.linear_rgb, relit.mask)))
+    tonemapped = tonemap_srgb8(relit.linear_rgb, auto_exposure(relit.linear_rgb, relit.mask))
+    if suffix in PREVIEWS:
+        write_image(args.out, tonemapped)
+        wrote = f"{args.out} (tone-mapped sRGB)"
+    else:
+        preview = Path(args.out).with_suffix(".png")
+        write_image(args.out, relit.linear_rgb)
+        write_image(preview, tonemapped)
+        wrote = f"{args.out} (linear) and {preview} (tone-mapped sRGB)"
     print(
         f"relit {int(relit.mask.sum())} pixels with {lights.count} lights ({args.specular} specular, "
-        f"{args.backend}) in {elapsed_ms:.1f} ms; wrote {args.out} and {preview}"
+        f"{args.backend}) in {elapsed_ms:.1f} ms; wrote {wrote}"
     )
     return 0

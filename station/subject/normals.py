@@ -16,6 +16,10 @@ Methods (``NORMAL_METHODS``), each with its float64 numpy reference here:
   ``eight`` elsewhere and wherever a neighbour is missing;
 - ``smoothed``: a bilateral filter on depth (edge-aware: its range σ is a fraction of
   the depth, so it does not blur across a silhouette) before ``eight``, for sensor noise.
+  It is the default: real depth is noisy, and on real Kinect frames the 3×3 stencils are
+  18–22° off (``tests/subject/test_depth_noise.py``).
+
+Pixel coordinates follow OpenCV: pixel (column i, row j) back-projects through (i, j).
 """
 
 from __future__ import annotations
@@ -198,8 +202,10 @@ NORMAL_METHODS: Registry[Callable[[np.ndarray, np.ndarray, float], np.ndarray]] 
 class NormalsSettings:
     """``[normals]``: the stencil, where a depth jump cuts it, and where it runs."""
 
-    method: str = "four"
-    """One of :data:`NORMAL_METHODS`."""
+    method: str = SMOOTHED
+    """One of :data:`NORMAL_METHODS`. ``smoothed`` by default, since real depth is noisy: on the
+    Kinect frames of ``../shared/data/person`` it is 5.1° (median) from the reference normal map
+    against 19–22° for the 3×3 stencils, and 0.03–0.3° from the truth on clean fake depth."""
     edge_threshold: float = 0.05
     """A neighbour whose depth differs by more than this fraction of the pixel's is not used."""
     backend: str = "opencl"
@@ -250,6 +256,6 @@ class NormalsStage:
 def _points32(z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Camera-frame points (H, W, 3) float32 for float32 depth, as :meth:`Intrinsics.back_project`."""
     height, width = z.shape
-    ax = ((np.arange(width) + 0.5 - intrinsics.cx) / intrinsics.fx).astype(np.float32)
-    ay = (-(np.arange(height) + 0.5 - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+    ax = ((np.arange(width) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    ay = (-(np.arange(height) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
     return cv2.merge([z * ax[None, :], z * ay[:, None], -z])

@@ -2,8 +2,8 @@
 
 Errors are means over the subject's interior: off the silhouette ring and off the creases
 where two ellipsoids meet (there the true normal jumps, and any stencil straddles it).
-Measured (this machine): clean four 0.034°, eight 0.045°, adaptive 0.034°; on the fake
-Kinect noise four 42°, eight 29°, smoothed 2.9°.
+Measured (this machine): clean four 0.036°, eight 0.047°, adaptive 0.036°, smoothed 1.09°; on
+the fake Kinect noise four 36.9°, eight 26.6°, adaptive 27.2°, smoothed 2.77° (bench/normals.py).
 """
 
 import numpy as np
@@ -71,7 +71,7 @@ def test_millimetres_give_the_same_normals_as_metres(method):
 def test_a_ninety_degree_fold_keeps_each_face_and_stays_finite(method):
     """Two planes meeting at 90° (a roof ridge along the image's vertical), 1 m away."""
     k = Intrinsics(100.0, 100.0, 20.0, 20.0, 40, 40)
-    x = (np.arange(40) + 0.5 - 20.0) / 100.0  # ray slope per column
+    x = (np.arange(40) - 20.0) / 100.0  # ray slope per column (OpenCV: pixel centres at integers)
     # The faces z = -(1 - |X|) meet at X = 0: depth d with X = x d gives d = 1 / (1 + |x|).
     depth = np.repeat((1.0 / (1.0 + np.abs(x)))[None, :], 40, axis=0)
     normals = NormalsStage(NormalsSettings(method, backend="numpy"))(
@@ -141,7 +141,7 @@ def test_station_normals_reads_millimetre_png_and_writes_the_map(tmp_path):
 def test_four_neighbour_normals_match_the_analytic_ones():
     subject = FakeSubject()
     frame = subject.read()
-    normals = NormalsStage(NormalsSettings(backend="numpy"))(frame)
+    normals = NormalsStage(NormalsSettings("four", backend="numpy"))(frame)
     assert np.array_equal(normals.valid, frame.mask)  # silhouette pixels get a normal too
     error = angle_deg(normals.normals[frame.mask], subject.truth.normals[frame.mask])
     assert np.median(error) < 0.1
@@ -153,7 +153,7 @@ def test_a_depth_step_does_not_tilt_the_normals_on_either_side():
     depth = np.full((32, 32), 1.0, np.float32)
     depth[:, 16:] = 2.0  # a 1 m step between two fronto-parallel planes
     frame = SubjectFrame(depth, np.ones((32, 32, 3), np.float32), k, 0.0, 0, "test")
-    normals = NormalsStage(NormalsSettings(edge_threshold=0.05, backend="numpy"))(frame)
+    normals = NormalsStage(NormalsSettings("four", edge_threshold=0.05, backend="numpy"))(frame)
     assert normals.valid.all()
     # plane normals face the camera: +Z in the camera frame, everywhere, step included
     np.testing.assert_allclose(normals.normals[..., 2], 1.0, atol=1e-6)
@@ -164,4 +164,5 @@ def test_isolated_pixels_have_no_normal():
     depth = np.full((8, 8), np.nan, np.float32)
     depth[4, 4] = 1.0
     frame = SubjectFrame(depth, np.ones((8, 8, 3), np.float32), k, 0.0, 0, "test")
-    assert not NormalsStage(NormalsSettings(backend="numpy"))(frame).valid.any()
+    for method in NORMAL_METHODS:
+        assert not NormalsStage(NormalsSettings(method, backend="numpy"))(frame).valid.any()

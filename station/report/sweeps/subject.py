@@ -6,28 +6,37 @@ from functools import partial
 
 import numpy as np
 
+from station.core.checkout import SHARED_DATA
+from station.core.lens_file import read_lens_file
 from station.core.timing import median_ms
+from station.drivers.depth_image import read_depth_frame
 from station.drivers.fake_subject import FakeSubject
 from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.specular import PhongPrefilter
 from station.report.accuracy import angle_deg, nrmse, subject_interior
 from station.report.scene import Scene
 from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, sweep
+from station.subject.depth_noise import reference_normals
 from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage
 from station.subject.phong import phong
 from station.subject.phong_opencl import OpenClPhong
 
 __all__ = ["normals_sweep", "precision_sweep"]
 
+PERSON = SHARED_DATA / "person"
+
 
 @sweep(
     "normals",
-    "Normals: stencil and smoothing, clean and noisy depth",
+    "Normals: stencil and smoothing, clean and noisy fake depth, and real Kinect depth",
     plot=("opencl_ms", "error_deg", "depth"),
 )
 def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
-    """Mean angle (°) to the fake subject's analytic normals over its interior; ms per 512² frame,
-    numpy (float64 reference) and OpenCL stage."""
+    """Fake subject (512², clean and with its Kinect noise): mean angle (°) to the analytic normals
+    over its interior. Real Kinect frames (../shared/data/person, 640×480, with their masks and
+    camera.xml; not in the quick report or where absent): median angle to a 15 px integral-image
+    normal map (:func:`station.subject.depth_noise.reference_normals`), median over frames 0, 4, 8.
+    ms per frame: numpy (float64 reference) and OpenCL stage."""
     for noise in (False, True):
         source = FakeSubject(noise=noise, motion=False)
         frame = source.read()
@@ -44,6 +53,29 @@ def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
                 "numpy_ms": median_ms(partial(numpy_stage, frame), max(2, budget.repeats // 2)),
                 "opencl_ms": median_ms(partial(opencl_stage, frame), budget.repeats),
             }
+    if budget.quick or not PERSON.is_dir():
+        return
+    frames = []
+    for index in (0, 4, 8):
+        stem = PERSON / f"{index:010d}"
+        lens = read_lens_file(f"{stem}_camera.xml")
+        frames.append(read_depth_frame(f"{stem}_depth.png", 0.001, lens, mask=f"{stem}_mask.jpg"))
+    references = [reference_normals(f.depth_m, f.intrinsics) for f in frames]
+    for method in NORMAL_METHODS:
+        numpy_stage = NormalsStage(NormalsSettings(method, backend="numpy"))
+        opencl_stage = NormalsStage(NormalsSettings(method, backend="opencl"))
+        errors = []
+        for frame, reference in zip(frames, references, strict=True):
+            normals = opencl_stage(frame)
+            both = normals.valid & np.all(np.isfinite(reference), axis=-1)
+            errors.append(float(np.median(angle_deg(normals.normals[both], reference[both]))))
+        yield {
+            "depth": "kinect",
+            "method": method,
+            "error_deg": float(np.median(errors)),
+            "numpy_ms": median_ms(partial(numpy_stage, frames[0]), 2),
+            "opencl_ms": median_ms(partial(opencl_stage, frames[0]), max(2, budget.repeats // 2)),
+        }
 
 
 @sweep("precision", "Precision: the float32 OpenCL kernel against the float64 reference")
