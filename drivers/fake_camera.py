@@ -4,12 +4,17 @@ It renders a perspective photo of a mirror ball (radius R, centre at distance d,
 off the principal point) reflecting an HDR environment, by exact ray–sphere reflection
 with supersampling. Each frame then goes through a sensor model:
 
-    x = sensitivity · exposure_s · radiance                (1.0 = full well)
+    x = sensitivity · balance · exposure_s · radiance      (1.0 = full well)
     electrons = x · full_well + N(0, x · full_well) + N(0, read_noise²)   (shot + read noise)
     code = round(response(clip(gain · electrons / full_well, 0, 1)) · (2**bits − 1))
 
 ``response`` is a filmic curve with a different gamma and shoulder per channel, so a
-pixel is saturated exactly when gain · x ≥ 1. Exposure changes reach the frames
+pixel is saturated exactly when gain · x ≥ 1. ``balance`` is the camera's white balance, a
+gain per channel that makes equal codes at mid grey mean equal radiance (the
+convention ``station calibrate`` keeps, :func:`~station.core.calibration.reference_exposure`):
+with the default curves blue gets 0.19 of green's
+gain, so blue clips at ~5× the radiance green does and, as in real warm interiors, in few
+pixels of a scene. Exposure changes reach the frames
 ``latency`` frames late. The rendering is done once at open; a frame costs only the
 sensor model, which is what lets the fake drive the live loop.
 
@@ -26,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from station.core.calibration import Calibration, InverseResponse, NoiseModel
+from station.core.calibration import Calibration, InverseResponse, NoiseModel, reference_exposure
 from station.core.envmap import sample_latlong
 from station.core.errors import CameraDisconnected, StationError
 from station.core.frames import Frame, Intrinsics
@@ -64,10 +69,17 @@ class FilmicResponse:
         s = y * a / (1.0 + a - y)
         return np.power(s, g)
 
-    def inverse_table(self, bit_depth: int) -> np.ndarray:
-        """Relative exposure of every code, shape (2**bit_depth, 3): the ideal calibration."""
+    def balance(self, bit_depth: int) -> np.ndarray:
+        """Per-channel gain (3,) that gives equal codes at mid grey for equal radiance."""
         codes = np.arange(1 << bit_depth, dtype=np.float64) / ((1 << bit_depth) - 1)
-        return self.inverse(np.repeat(codes[:, None], 3, axis=1))
+        at_mid = reference_exposure(self.inverse(np.repeat(codes[:, None], 3, axis=1)))
+        return at_mid / at_mid[1]
+
+    def inverse_table(self, bit_depth: int) -> np.ndarray:
+        """Radiance × seconds per unit sensitivity of every code, shape (2**bit_depth, 3): the
+        ideal calibration, with the channels equal at the reference code."""
+        codes = np.arange(1 << bit_depth, dtype=np.float64) / ((1 << bit_depth) - 1)
+        return self.inverse(np.repeat(codes[:, None], 3, axis=1)) / self.balance(bit_depth)
 
 
 @dataclass(frozen=True)
@@ -84,6 +96,12 @@ class MirrorBallTruth:
     sensitivity: float
     full_well: float
     read_noise: float
+    balance: np.ndarray
+    """The camera's white balance: per-channel gain (3,), see :meth:`FilmicResponse.balance`."""
+
+    def exposure_fraction(self, exposure_s: float) -> np.ndarray:
+        """Noise-free sensor exposure per pixel (H, W, 3) for ``exposure_s``: 1.0 is the full well."""
+        return (self.sensitivity * exposure_s) * self.radiance * self.balance.astype(np.float32)
 
 
 def _check_camera(
@@ -200,16 +218,18 @@ class FakeMirrorBallCamera(Camera):
         )
         environment = load_environment(self.env, self.env_height, self.sun)
         radiance, ball_mask = _render(environment, intrinsics, ball, self.supersample, self.reflectance)
+        response = self.response or FilmicResponse()
         self.truth = MirrorBallTruth(
             radiance=radiance,
             ball_mask=ball_mask,
             environment=environment,
-            response=self.response or FilmicResponse(),
+            response=response,
             ball=ball,
             intrinsics=intrinsics,
             sensitivity=self.sensitivity,
             full_well=self.full_well,
             read_noise=self.read_noise,
+            balance=response.balance(self.bits),
         )
         self.live = True
         self.exposure_latency = self.latency
@@ -291,7 +311,7 @@ class FakeMirrorBallCamera(Camera):
     def expose(self, exposure_s: float) -> np.ndarray:
         """Integer codes for one exposure of the scene through the sensor model."""
         t = self.truth
-        x = (t.sensitivity * exposure_s) * t.radiance
+        x = t.exposure_fraction(exposure_s)
         if self.noise:
             electrons = x * t.full_well
             shot = np.sqrt(np.maximum(electrons, 0.0))

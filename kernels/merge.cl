@@ -2,11 +2,14 @@
 //
 // For frame f, code z and channel c the host has tabulated, interleaved as
 //   table[((f * NCODES + z) * 3 + c) * 3 + {0, 1, 2}] = { w · estimate, w, w² · variance }
-// (w = the weight of that code at that exposure), so the merged radiance is Σ w·L / Σ w and
-// its variance Σ w²σ² / (Σ w)². A channel with no weight in any frame gets a bound and a
-// flag: 1 = saturated in every frame (lower bound from the shortest), 2 = dark in every
-// frame (upper bound from the longest). FRAMES, NCODES, CODE_T and SATURATION_CODE are
-// build options, so the loops unroll and the tables' strides are constants.
+// (w = the weight of that code at that exposure, 0 where censored), so the merged radiance
+// is Σ w·L / Σ w and its variance Σ w²σ² / (Σ w)². The sums run twice: over every frame,
+// and over the frames where all three channels carry weight; the joint sums are used when
+// every channel has some, so a pixel's channels come from the same frames. A channel with no
+// weight in any frame gets a bound and a flag: 1 = saturated in every frame (lower bound
+// from the shortest), 2 = dark in every frame (upper bound from the longest). FRAMES,
+// NCODES, CODE_T and SATURATION_CODE are build options, so the loops unroll and the tables'
+// strides are constants. The float64 twin is station.hdr.merge.merge_reference.
 
 __kernel void merge(__global const CODE_T *codes,   // [FRAMES][pixels * 3]
                     __global const float *table,    // [FRAMES][NCODES][3][3]
@@ -20,19 +23,36 @@ __kernel void merge(__global const CODE_T *codes,   // [FRAMES][pixels * 3]
     if (p >= pixels)
         return;
     const int count = pixels * 3;
+    float num[3] = {0.0f, 0.0f, 0.0f}, den[3] = {0.0f, 0.0f, 0.0f}, spr[3] = {0.0f, 0.0f, 0.0f};
+    float jnum[3] = {0.0f, 0.0f, 0.0f}, jden[3] = {0.0f, 0.0f, 0.0f}, jspr[3] = {0.0f, 0.0f, 0.0f};
+#pragma unroll
+    for (int f = 0; f < FRAMES; ++f) {
+        float v[3], w[3], s[3];
+        for (int c = 0; c < 3; ++c) {
+            const int k = ((f * NCODES + (int)codes[f * count + p * 3 + c]) * 3 + c) * 3;
+            v[c] = table[k];
+            w[c] = table[k + 1];
+            s[c] = table[k + 2];
+            num[c] += v[c];
+            den[c] += w[c];
+            spr[c] += s[c];
+        }
+        const float joint = (w[0] > 0.0f && w[1] > 0.0f && w[2] > 0.0f) ? 1.0f : 0.0f;
+        for (int c = 0; c < 3; ++c) {
+            jnum[c] += joint * v[c];
+            jden[c] += joint * w[c];
+            jspr[c] += joint * s[c];
+        }
+    }
+    const int together = jden[0] > 0.0f && jden[1] > 0.0f && jden[2] > 0.0f;
     for (int c = 0; c < 3; ++c) {
         const int i = p * 3 + c;
-        float num = 0.0f, den = 0.0f, spr = 0.0f;
-#pragma unroll
-        for (int f = 0; f < FRAMES; ++f) {
-            const int k = ((f * NCODES + (int)codes[f * count + i]) * 3 + c) * 3;
-            num += table[k];
-            den += table[k + 1];
-            spr += table[k + 2];
-        }
-        if (den > 0.0f) {
-            radiance[i] = num / den;
-            variance[i] = spr / (den * den);
+        const float n = together ? jnum[c] : num[c];
+        const float d = together ? jden[c] : den[c];
+        const float sp = together ? jspr[c] : spr[c];
+        if (d > 0.0f) {
+            radiance[i] = n / d;
+            variance[i] = sp / (d * d);
             flags[i] = 0;
         } else {
             const int saturated = (int)codes[i] >= SATURATION_CODE;

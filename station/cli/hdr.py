@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from station.cli.arguments import LENS, add_method, exposures, grey_patch, numbers
+from station.cli.arguments import LENS_HELP, add_method, exposures, grey_patch, lens, numbers
 from station.core.calibration import Calibration, InverseResponse
 from station.core.errors import StationError
 from station.core.imageio import write_image
 from station.drivers.sources import open_camera
-from station.hdr.merge import WEIGHTINGS, MergeSettings, MergeStage
+from station.hdr.merge import AUTO, WEIGHTINGS, MergeSettings, MergeStage
 from station.hdr.response import DEFAULT_METHOD, RESPONSE_METHODS
 from station.loop.calibrate import calibrate
 
@@ -29,14 +29,20 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_method(cal, "--method", "response method", RESPONSE_METHODS, DEFAULT_METHOD)
     cal.add_argument("--grey", type=grey_patch, help="neutral patch x,y,w,h in pixels, for white balance")
     cal.add_argument("--exposures", type=exposures, help="sweep times, e.g. 1/1000,1/250,1/60")
-    cal.add_argument("--intrinsics", type=numbers(4, LENS), help="lens: fx,fy,cx,cy in pixels")
+    cal.add_argument("--intrinsics", type=lens, help=LENS_HELP)
     cal.add_argument("--ball", type=numbers(3, "cx,cy,r"), help="ball outline by hand: cx,cy,r in pixels")
     cal.set_defaults(handler=calibrate_command)
     mer = commands.add_parser("merge", help="merge one bracket into linear HDR radiance (EXR)")
     mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
     mer.add_argument("--calib", required=True, help="calib.json, or 'linear' for RAW/linear data")
     mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
-    add_method(mer, "--weights", "weighting", WEIGHTINGS, MergeSettings().weighting)
+    mer.add_argument(
+        "--weights",
+        choices=(AUTO, *WEIGHTINGS.names),
+        default=MergeSettings().weighting,
+        help=f"{AUTO}: noise where calib.json measured the noise, else hat; "
+        + "; ".join(f"{name} ({WEIGHTINGS[name].reference})" for name in WEIGHTINGS),
+    )
     mer.add_argument("--exposures", type=exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     mer.set_defaults(handler=merge_command)
 
@@ -64,12 +70,18 @@ def calibrate_command(args: argparse.Namespace) -> int:
         )
     latency = "not measured" if calibration.latency_frames is None else f"{calibration.latency_frames} frames"
     print(f"  white balance: {fit.white}; exposure latency: {latency}")
+    print(f"  noise: {calibration.quality['noise']}")
     ball = calibration.quality.get("ball")
     if ball:
         print(
             f"  ball ({ball['how']}): centre {ball['centre_px']} px, "
-            f"radius {ball['radius_px']} px, d/R {ball['d_over_r']}"
+            f"radius {ball['radius_px']} px, d/R {ball['d_over_r']} (pixel centres at integers, as OpenCV)"
         )
+        for warning in ball.get("warnings", []):
+            print(f"  warning: {warning}")
+        overlay = Path(args.out).with_name(Path(args.out).stem + "_ball.png")
+        if overlay.is_file():
+            print(f"  outline drawn on the probe for checking: {overlay}")
     else:
         print("  ball: not located (give --intrinsics to store its geometry)")
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.png')}")
@@ -93,7 +105,7 @@ def merge_command(args: argparse.Namespace) -> int:
     measured = ~(hdr.saturated | hdr.dark)
     span = hdr.radiance[measured]
     print(
-        f"merged {len(bracket.frames)} exposures into {args.out}: "
+        f"merged {len(bracket.frames)} exposures into {args.out} with {stage.weighting} weights: "
         f"{hdr.saturated.mean():.2%} saturated, {hdr.dark.mean():.2%} dark, "
         f"measured radiance {span.min():.4g} to {span.max():.4g}"
         if span.size

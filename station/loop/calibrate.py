@@ -3,9 +3,10 @@
 Steps: on a live camera, a step test measures the exposure latency (frames that still
 show the old exposure after a change) and two brackets at the same exposures give a
 photon-transfer estimate of the noise (full well and read noise); then a bracket sweep
-is captured (or loaded, for ``files://`` and ``replay://``), the inverse response is
-fitted with the chosen method, the channels are balanced (grey patch or camera), and
-``calib.json`` is written together with a PNG plot of the curves. Where the lens's
+is captured (or loaded, for ``files://`` and ``replay://``, whose noise is then measured
+per code from the bracket itself, :mod:`station.hdr.noise`), the inverse response is
+fitted with the chosen method, the channels are balanced (grey patch or camera's own
+balance at mid grey), and ``calib.json`` is written together with a plot of the curves. Where the lens's
 intrinsics are known, the ball's outline is fitted on the merged HDR probe (or given by
 hand) and its geometry stored too, so the loop can unwrap without a measured distance.
 """
@@ -16,10 +17,10 @@ import datetime as dt
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
+import matplotlib
 import numpy as np
 
-from station.core.calibration import Calibration, InverseResponse, NoiseModel
+from station.core.calibration import REFERENCE_BAND, Calibration, InverseResponse, Noise, NoiseModel
 from station.core.errors import StationError
 from station.core.frames import Bracket, Intrinsics, check_exposures
 from station.core.imageio import write_image
@@ -27,8 +28,13 @@ from station.core.mirrorball import BallGeometry
 from station.core.progress import Progress
 from station.drivers.camera import Camera
 from station.hdr.merge import merge_reference
+from station.hdr.noise import noise_from_bracket
 from station.hdr.response import DEFAULT_METHOD, ResponseFit, cross_exposure_consistency, recover_response
 from station.probe.ballfit import find_ball
+from station.probe.overlay import write_overlay
+
+matplotlib.use("Agg")  # files only: no display on a capture station
+import matplotlib.pyplot as plt
 
 __all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
 
@@ -63,13 +69,15 @@ def estimate_noise(first: Bracket, second: Bracket, response: InverseResponse) -
 
     For each exposure the difference of the two frames in exposure units has variance
     2 σ²(x) = 2 (a x + b), which a weighted line through binned (x, var) pairs gives;
-    then full well = x_sat / a and read noise = √b / a, in electrons.
+    with x in fractions of each channel's top exposure (white-balanced channels clip at
+    different exposures), full well = 1 / a and read noise = √b / a, in electrons.
     """
     channel = np.arange(3)
+    table = response.table / response.table[-1]  # each channel in fractions of its full well
     xs, vs = [], []
     for a, b in zip(first.frames, second.frames, strict=True):
-        xa = response.table[a.pixels.reshape(-1, 3), channel]
-        xb = response.table[b.pixels.reshape(-1, 3), channel]
+        xa = table[a.pixels.reshape(-1, 3), channel]
+        xb = table[b.pixels.reshape(-1, 3), channel]
         usable = (a.pixels.reshape(-1, 3) > 0) & (a.pixels.reshape(-1, 3) < 0.95 * a.max_code)
         mean = 0.5 * (xa + xb)[usable]
         diff = (xa - xb)[usable]
@@ -85,46 +93,37 @@ def estimate_noise(first: Bracket, second: Bracket, response: InverseResponse) -
     slope, intercept = np.polyfit(np.asarray(xs), np.asarray(vs), 1)
     if not slope > 0:
         raise StationError("the noise did not grow with signal; the scene or the camera is not still")
-    x_sat = float(response.table[-1].mean())
-    return NoiseModel(full_well_e=x_sat / slope, read_noise_e=float(np.sqrt(max(intercept, 0.0))) / slope)
+    return NoiseModel(full_well_e=1.0 / slope, read_noise_e=float(np.sqrt(max(intercept, 0.0))) / slope)
 
 
-def plot_curves(path: str | Path, fit: ResponseFit, size: tuple[int, int] = (640, 400)) -> None:
-    """log2 exposure against code per channel; the data-constrained span drawn bold."""
-    width, height = size
-    image = np.full((height, width, 3), 255, np.uint8)
+def plot_curves(path: str | Path, fit: ResponseFit) -> None:
+    """The recovered inverse response of every channel over all its codes, log scale, with axes.
+
+    Each channel's full curve is drawn, the span its data constrained bold; nothing is
+    clipped, so a channel scaled far from the others (a colour cast) shows as an offset
+    curve. The dotted line is the mid-grey band where the channels are put on one scale.
+    """
     table = fit.response.table
-    max_code = len(table) - 1
-    logs = np.log2(np.maximum(table, 1e-12))
-    lo_y = float(np.min(logs[max(1, max_code // 50) :]))
-    margin = 40
-
-    def to_px(code: np.ndarray, value: np.ndarray) -> np.ndarray:
-        x = margin + code / max_code * (width - 2 * margin)
-        y = height - margin - (value - lo_y) / (0.0 - lo_y) * (height - 2 * margin)
-        return np.stack([x, y], axis=-1).round().astype(np.int32)
-
-    cv2.rectangle(image, (margin, margin), (width - margin, height - margin), (0, 0, 0), 1)
-    colours = ((220, 40, 40), (40, 160, 40), (40, 40, 220))
-    codes = np.arange(1, max_code + 1)
-    for c, colour in enumerate(colours):
-        points = to_px(codes, np.clip(logs[1:, c], lo_y, 0.0))
-        cv2.polylines(image, [points], False, colour, 1, cv2.LINE_AA)
+    codes = np.arange(len(table))
+    figure, axes = plt.subplots(figsize=(7, 4.5), dpi=110)
+    for c, (name, colour) in enumerate(zip("RGB", ("tab:red", "tab:green", "tab:blue"), strict=True)):
+        shown = table[:, c] > 0
+        axes.plot(codes[shown], table[shown, c], color=colour, lw=1, label=f"{name} (full curve)")
         lo, hi = fit.constrained_codes[c]
-        cv2.polylines(image, [points[max(lo - 1, 0) : hi]], False, colour, 3, cv2.LINE_AA)
-    label = f"{fit.method}: log2 exposure vs code (bold: constrained by data)"
-    cv2.putText(image, label, (margin, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(
-        image,
-        f"0..{max_code}",
-        (width - margin - 60, height - 15),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.4,
-        (0, 0, 0),
-        1,
-        cv2.LINE_AA,
-    )
-    write_image(path, image)
+        axes.plot(codes[lo : hi + 1], table[lo : hi + 1, c], color=colour, lw=3, alpha=0.7)
+    lo_band, hi_band = (f * (len(table) - 1) for f in REFERENCE_BAND)
+    axes.axvspan(lo_band, hi_band, color="grey", alpha=0.15, label="mid grey: channels balanced here")
+    axes.set_yscale("log")
+    axes.set_xlim(0, len(table) - 1)
+    axes.set_xlabel(f"code (0–{len(table) - 1})")
+    axes.set_ylabel("exposure per code (relative radiance × s, log)")
+    axes.set_title(f"{fit.method} inverse response (bold: constrained by data); white: {fit.white}", size=9)
+    axes.grid(True, which="both", alpha=0.3)
+    axes.legend(fontsize=8, loc="upper left")
+    figure.tight_layout()
+    figure.canvas.draw()
+    write_image(path, np.asarray(figure.canvas.buffer_rgba())[..., :3].copy())  # type: ignore[attr-defined]
+    plt.close(figure)
 
 
 def calibrate(
@@ -144,7 +143,7 @@ def calibrate(
     """
     live = camera.live
     intrinsics = camera.nominal_intrinsics()
-    with Progress((5 if live else 3) + (lens is not None or intrinsics is not None), "calibrate") as bar:
+    with Progress((5 if live else 4) + (lens is not None or intrinsics is not None), "calibrate") as bar:
         latency = None
         sweep = _sweep(camera.default_exposures() if exposures_s is None else exposures_s)
         if live:
@@ -155,18 +154,21 @@ def calibrate(
         bar.step(f"captured {len(bracket.frames)} exposures")
         fit = recover_response(bracket, method, grey=grey)
         bar.step(f"fitted {method}")
-        noise = NoiseModel()
-        if live:
-            noise = estimate_noise(bracket, camera.capture_bracket(sweep), fit.response)
-            bar.step(f"noise: full well {noise.full_well_e:.0f} e-, read {noise.read_noise_e:.1f} e-")
+        noise, how = _measure_noise(camera, bracket, fit.response)
+        bar.step("noise measured")
         consistency = cross_exposure_consistency(bracket, fit.response)
-        quality = {**fit.quality(), "cross_exposure_rms_stops": [round(v, 5) for v in consistency]}
+        quality = {
+            **fit.quality(),
+            "cross_exposure_rms_stops": [round(v, 5) for v in consistency],
+            "noise": how,
+        }
         ball = None
         if lens is not None:
             height, width = bracket.frames[0].pixels.shape[:2]
             intrinsics = Intrinsics(*lens, width, height)
         if intrinsics is not None:
-            ball, quality["ball"] = locate_ball(bracket, fit, noise, intrinsics, ball_circle)
+            overlay = Path(out).with_name(Path(out).stem + "_ball.png")
+            ball, quality["ball"] = locate_ball(bracket, fit, noise, intrinsics, ball_circle, overlay)
             bar.step(f"ball at d/R = {quality['ball']['d_over_r']:.4g}")
         calibration = Calibration(
             response=fit.response,
@@ -186,6 +188,16 @@ def calibrate(
     return calibration, fit, consistency
 
 
+def _measure_noise(camera: Camera, bracket: Bracket, response: InverseResponse) -> tuple[Noise, str]:
+    """The camera's noise and how it was found: photon transfer on a live camera (a second
+    bracket at the same exposures), else per code from the bracket's own frames."""
+    if camera.live:
+        model = estimate_noise(bracket, camera.capture_bracket(bracket.exposures_s), response)
+        how = f"photon transfer: full well {model.full_well_e:.0f} e-, read {model.read_noise_e:.1f} e-"
+        return model, how
+    return noise_from_bracket(bracket, response), "per code, from how its consecutive frames disagree"
+
+
 def _sweep(exposures_s: Sequence[float]) -> tuple[float, ...]:
     """The calibration's exposures, shortest first: at least two, none twice."""
     sweep = tuple(sorted(check_exposures(exposures_s)))
@@ -199,12 +211,14 @@ def _sweep(exposures_s: Sequence[float]) -> tuple[float, ...]:
 def locate_ball(
     bracket: Bracket,
     fit: ResponseFit,
-    noise: NoiseModel,
+    noise: Noise,
     intrinsics: Intrinsics,
     circle: tuple[float, float, float] | None = None,
+    overlay: Path | None = None,
 ) -> tuple[BallGeometry, dict]:
     """The ball's geometry from its outline in the merged probe, or from a given circle, and a
-    record of how it was found for ``calib.json``'s quality section."""
+    record of how it was found for ``calib.json``'s quality section; a fitted outline is drawn
+    on the probe at ``overlay`` for a person to check."""
     height, width = bracket.frames[0].pixels.shape[:2]
     if (intrinsics.width, intrinsics.height) != (width, height):
         raise StationError(
@@ -215,7 +229,10 @@ def locate_ball(
         ball = BallGeometry.from_image_circle(*circle, intrinsics)
         record = {"how": "given", "centre_px": list(circle[:2]), "radius_px": circle[2]}
     else:
-        outline = find_ball(merge_reference(bracket, fit.response, noise).radiance)
+        probe = merge_reference(bracket, fit.response, noise).radiance
+        outline = find_ball(probe)
+        if overlay is not None:
+            write_overlay(overlay, probe, outline)
         ball = outline.geometry(intrinsics)
         record = {"how": "fitted", **outline.to_dict()}
     return ball, {**record, "d_over_r": round(ball.distance_m / ball.radius_m, 5)}

@@ -1,7 +1,7 @@
 """``station report --out DIR [--quick]``: error against run time for every approximation knob.
 
 It runs the sweeps of :mod:`station.report.sweeps` on the fakes (whose truth is known) and
-writes ``DIR/report.md``, one CSV per sweep and, with matplotlib, one error-against-time
+writes ``DIR/report.md``, one CSV per sweep and one error-against-time
 plot per sweep. ``report.md`` also names the preset ``station run`` uses and why, checks
 the paper's "nearly half the work" claim for the 4-neighbour normals, and lists the
 stability suite's cases (``tests/stability`` and the tests marked ``stability``, in a
@@ -59,11 +59,7 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     by_name = {table.name: table for table in tables}
     text = "\n".join(
         [
-            _header(
-                quick,
-                time.perf_counter() - start,
-                any(t.plot for t in tables) and not list(folder.glob("*.png")),
-            ),
+            _header(quick, time.perf_counter() - start),
             _default_preset(by_name["presets"]),
             _half_the_work(by_name["normals"]),
             *sections,
@@ -75,7 +71,7 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     return path
 
 
-def _header(quick: bool, seconds: float, plots_missing: bool) -> str:
+def _header(quick: bool, seconds: float) -> str:
     device = runtime().device.describe()
     lines = [
         "# Station: error against run time",
@@ -85,8 +81,6 @@ def _header(quick: bool, seconds: float, plots_missing: bool) -> str:
         "numpy times on the same CPU. Times are medians of repeats on a shared machine: compare "
         "rows of one report, not across runs.",
     ]
-    if plots_missing:
-        lines += ["", "Plots skipped: matplotlib is not installed (`pip install '.[report]'`)."]
     return "\n".join(lines) + "\n"
 
 

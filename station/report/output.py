@@ -1,13 +1,14 @@
-"""Writing the report: one CSV per sweep, markdown tables, and error-against-time plots.
-
-Plots need matplotlib (the ``report`` extra); without it the report says so and keeps the
-tables and CSVs.
-"""
+"""Writing the report: one CSV per sweep, markdown tables, and error-against-time plots."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on a capture station
+import matplotlib.pyplot as plt
 
 from station.report.sweeps.common import Table
 
@@ -38,15 +39,8 @@ def write_csv(folder: Path, table: Table) -> Path:
 
 def write_plot(folder: Path, table: Table) -> Path | None:
     """``DIR/NAME.png``: error against time, one series per value of the table's series column,
-    log-log; None when matplotlib is not installed or the table wants no plot."""
+    log-log; None when the table wants no plot."""
     if table.plot is None or not table.rows:
-        return None
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
         return None
     x, y, series = table.plot
     figure, axes = plt.subplots(figsize=(6, 4), dpi=110)

@@ -66,7 +66,7 @@ def test_noise_free_code_brackets_the_true_exposure(bits):
     assert frame.pixels.dtype == (np.uint8 if bits == 8 else np.uint16)
     max_code = (1 << bits) - 1
     assert frame.pixels.max() <= max_code
-    x = t.sensitivity * exposure_s * t.radiance.astype(np.float64)
+    x = t.exposure_fraction(exposure_s).astype(np.float64)
     unsaturated = x < 0.999
     lo = t.response.inverse(np.clip((frame.pixels - 0.5) / max_code, 0, 1))
     hi = t.response.inverse(np.clip((frame.pixels + 0.5) / max_code, 0, 1))
@@ -79,7 +79,7 @@ def test_saturation_clips_at_the_full_well():
     t = cam.truth
     exposure_s = cam.set_exposure(1 / 30)
     frame = [cam.grab() for _ in range(cam.exposure_latency + 1)][-1]
-    x = t.sensitivity * exposure_s * t.radiance
+    x = t.exposure_fraction(exposure_s)
     assert (x >= 1).any() and (x < 1).any()
     assert np.all(frame.pixels[x >= 1] == 1023)
     assert np.all(frame.pixels[x < 0.99] < 1023)
@@ -90,7 +90,7 @@ def test_noise_matches_the_stated_shot_and_read_model():
     t = cam.truth
     exposure_s = cam.set_exposure(1 / 60)
     frame = [cam.grab() for _ in range(cam.exposure_latency + 1)][-1]
-    x = t.sensitivity * exposure_s * t.radiance.astype(np.float64)
+    x = t.exposure_fraction(exposure_s).astype(np.float64)
     measured = t.response.inverse(frame.pixels / 65535.0)
     use = (x > 0.01) & (x < 0.8)
     electrons = x * t.full_well

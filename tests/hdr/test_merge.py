@@ -5,7 +5,8 @@ import pytest
 
 from station.core.errors import StationError
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import MergeStage
+from station.hdr.merge import WEIGHTINGS, MergeStage, merge_reference
+from station.hdr.noise import noise_from_bracket
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)  # the issue's calibration bracket: 3 exposures, 2 stops apart
@@ -13,18 +14,46 @@ TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)  # the issue's calibration bracket: 3 exposu
 
 @pytest.mark.parametrize("noise, median_tol", [(False, 0.005), (True, 0.025)])
 def test_merge_recovers_true_radiance_with_honest_variance(noise, median_tol):
-    """Noise-free the error is 10-bit quantisation; with noise it is shot noise, and the variance says so."""
+    """Noise-free the error is 10-bit quantisation; with noise it is shot noise, and the variance says so.
+
+    The dark ground's blue (0.19 of green's gain) is under the noise floor in every frame:
+    it is flagged dark with an upper bound instead of measured.
+    """
     camera = FakeMirrorBallCamera(**PROBE, noise=noise, bits=10)
     calibration = camera.factory_calibration()
     hdr = MergeStage(calibration.response, calibration.noise)(camera.capture_bracket(TWO_STOPS))
     truth = camera.truth.radiance
     measured = ~(hdr.saturated | hdr.dark)
-    assert measured.mean() > 0.98
+    assert measured[..., :2].mean() > 0.98 and measured.mean() > 0.9
+    assert np.mean(hdr.radiance[hdr.dark] >= truth[hdr.dark]) > 0.97  # the dark bound is an upper bound
     relative = np.abs(hdr.radiance - truth)[measured] / truth[measured]
     assert np.median(relative) < median_tol
     if noise:
         z = (hdr.radiance - truth)[measured] / np.sqrt(hdr.variance[measured])
         assert 0.85 < z.std() < 1.2
+
+
+def test_dark_regions_are_unbiased_and_bounded_or_flagged():
+    """The demo fixture's camera (8-bit, its default bracket) on its dark ground, truth < 0.05.
+
+    Codes under the noise floor once put the 99th percentile at 6.2× the truth and the worst
+    at 14 000× (and hat weights the median at 8.7×). Measured pixels now have a median ratio
+    within 5% of 1 and a 99th percentile under 2×; the rest are flagged dark, with a bound
+    above the truth for ≥ 97% of them.
+    """
+    camera = FakeMirrorBallCamera(bits=8, width=360, height=360)
+    calibration = camera.factory_calibration()
+    bracket = camera.capture_bracket(camera.default_exposures())
+    truth = camera.truth.radiance
+    dim = (truth > 0) & (truth < 0.05)
+    for weighting in WEIGHTINGS:
+        hdr = merge_reference(bracket, calibration.response, calibration.noise, weighting)
+        ratio = hdr.radiance[dim] / truth[dim]
+        flagged = hdr.dark[dim]
+        assert abs(np.median(ratio[~flagged]) - 1) <= 0.05, weighting
+        assert np.percentile(ratio[~flagged], 99) <= 2.0, weighting
+        assert np.mean(ratio[flagged] >= 1) >= 0.97, weighting
+        assert not hdr.dark[truth > 0.2].any(), weighting  # what has signal is measured
 
 
 def test_merge_flags_a_sun_saturated_in_every_exposure_with_a_lower_bound():
@@ -41,3 +70,19 @@ def test_merge_refuses_a_bracket_of_the_wrong_bit_depth():
     stage = MergeStage(FakeMirrorBallCamera(**PROBE, bits=10).factory_calibration().response)
     with pytest.raises(StationError, match="12-bit codes but the calibration is for 10-bit"):
         stage(camera.capture_bracket((1 / 100,)))
+
+
+def test_noise_read_off_a_bracket_matches_the_fakes_sensor():
+    """Per-code noise from the frames' disagreement against the fake's true shot + read + rounding
+    variance, over codes 20–90% of full scale: R and G within 25% at the median (measured
+    0.84–1.0 above 20%), blue within a factor 3 (0.2–0.4: at 0.19 of green's gain it sees
+    little light, where read noise and censoring hide its shot noise)."""
+    camera = FakeMirrorBallCamera(**PROBE, bits=10)
+    calibration = camera.factory_calibration()
+    bracket = camera.capture_bracket((1 / 256, 1 / 64, 1 / 16, 1 / 4))
+    measured = noise_from_bracket(bracket, calibration.response).exposure_variance(calibration.response)
+    truth = calibration.noise.exposure_variance(calibration.response)
+    ratio = measured[205:921] / truth[205:921]
+    assert np.all(np.isfinite(ratio))
+    median = np.median(ratio, axis=0)
+    assert np.all(np.abs(median[:2] - 1) < 0.25) and 1 / 3 < median[2] < 2, median

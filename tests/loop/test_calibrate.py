@@ -50,7 +50,7 @@ def test_calibrate_a_live_fake_writes_everything(tmp_path, capsys):
     )
     assert code == 0
     data = json.loads(out.read_text())
-    assert data["format"] == "station-calibration" and data["version"] == 1
+    assert data["format"] == "station-calibration" and data["version"] == 2
     assert (
         data["method"] == "debevec" and data["latency_frames"] == 2 and data["camera_id"] == "fake-mirrorball"
     )
@@ -62,8 +62,11 @@ def test_calibrate_a_live_fake_writes_everything(tmp_path, capsys):
     assert Calibration.load(out).ball is not None
     assert data["noise"]["full_well_e"] > 1000
     assert read_image(tmp_path / "calib.png").shape[2] == 3
+    overlay = read_image(tmp_path / "calib_ball.png")  # the fitted outline, drawn for a person to check
+    assert overlay.shape[:2] == (200, 200) and overlay.shape[2] == 3
     printed = capsys.readouterr().out
     assert "R: residual" in printed and "exposure latency: 2 frames" in printed
+    assert "photon transfer" in printed and "calib_ball.png" in printed
 
 
 def test_calibrate_and_merge_memorial(shared_data, tmp_path):

@@ -42,6 +42,5 @@ def test_the_report_lists_the_stability_cases(report):
     assert "`test_debevec_lambda_sweep_stays_finite_and_monotonic`" in text
 
 
-def test_plots_are_drawn_where_matplotlib_is_installed(report):
-    pytest.importorskip("matplotlib", reason="matplotlib (the report extra) is not installed")
+def test_plots_are_drawn(report):
     assert (report / "presets.png").is_file() and (report / "lights.png").is_file()

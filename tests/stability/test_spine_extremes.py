@@ -9,7 +9,7 @@ from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.products import HdrImage
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import MergeStage
+from station.hdr.merge import MergeSettings, MergeStage
 from station.probe.unwrap import EnvmapSettings, UnwrapStage
 from station.subject.normals import NormalsSettings, NormalsStage
 from station.subject.relight import RelightSettings, RelightStage
@@ -41,6 +41,18 @@ def test_all_black_bracket_gives_a_flagged_finite_upper_bound(merge):
     hdr = merge(_bracket_of([0, 0, 0], [1e-4, 1e-3, 1e-2]))
     assert hdr.dark.all() and not hdr.saturated.any()
     assert np.all(np.isfinite(hdr.radiance)) and np.all(hdr.radiance > 0)
+
+
+@pytest.mark.parametrize("code", [1, 2, 3, 5])
+def test_codes_under_the_noise_floor_are_flagged_dark_not_divided(code):
+    """Codes 1–5 of a real 10-bit camera are read noise and rounding: flagged dark with a finite
+    upper bound above what such a code's exposure could be, never a speckle from their ratio."""
+    calibration = FakeMirrorBallCamera(**SMALL).factory_calibration()
+    stage = MergeStage(calibration.response, calibration.noise, MergeSettings(backend="numpy"))
+    hdr = stage(_bracket_of([code, code, code], [1e-4, 1e-3, 1e-2]))
+    assert hdr.dark.all()
+    bound = hdr.radiance[0, 0]
+    assert np.all(np.isfinite(bound)) and np.all(bound >= calibration.response.table[code] / 1e-2)
 
 
 def test_single_exposure_merges_to_the_inverse_response(merge):

@@ -5,17 +5,15 @@ balance, or a grey patch).
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
-from station.core.calibration import InverseResponse, NoiseModel, saturation_code
+from station.core.calibration import InverseResponse, NoiseModel, reference_exposure
 from station.core.errors import StationError
 from station.core.frames import Bracket
 from station.hdr.merge import merge_reference
 from station.hdr.response.curves import bridge
 
-__all__ = ["balance_on_patch", "complete", "saturation_exposure"]
+__all__ = ["balance_at_reference", "balance_on_patch", "complete"]
 
 
 def complete(
@@ -48,31 +46,15 @@ def complete(
     return out, was_monotonic, (lo, hi)
 
 
-def saturation_exposure(bracket: Bracket, table: np.ndarray) -> np.ndarray:
-    """Per channel, the exposure at which the sensor clips, measured rather than extrapolated.
+def balance_at_reference(table: np.ndarray) -> np.ndarray:
+    """Scale channels to equal exposure at mid grey (:func:`reference_exposure`), keeping green's scale.
 
-    A pixel clipped in a longer frame but measured in the shorter one before it had at
-    least x(z_short) · t_long / t_short of exposure in the longer one; the lowest such
-    values (5th percentile) mark where clipping starts. Putting every channel's clipping
-    point at 1 is the camera's own balance when its channels have equal full wells. A
-    channel that never clips in the bracket falls back to its (extrapolated) top code.
+    This keeps the camera's own white balance: a neutral surface read at equal codes stays
+    neutral. Balancing at each channel's clipping point instead made Memorial violet (blue
+    scaled ~50×): a channel that clips in few pixels has an extrapolated, not measured, top.
     """
-    clip = saturation_code(bracket.bit_depth)
-    max_code = bracket.frames[0].max_code
-    channel = np.arange(3)
-    found: list[list[np.ndarray]] = [[], [], []]
-    for short, long in itertools.pairwise(bracket.frames):
-        zs, zl = short.pixels.reshape(-1, 3), long.pixels.reshape(-1, 3)
-        exposure = table[zs, channel] * (long.exposure_s * long.gain) / (short.exposure_s * short.gain)
-        clipped = (zl >= clip) & (zs > 0.10 * max_code) & (zs < clip) & (exposure > 0)
-        for c in range(3):
-            found[c].append(exposure[clipped[:, c], c])
-    out = table[-1].copy()
-    for c in range(3):
-        values = np.concatenate(found[c])
-        if values.size >= 20 and np.percentile(values, 5) > 0:
-            out[c] = np.percentile(values, 5)
-    return out
+    reference = reference_exposure(table)
+    return table * (reference[1] / reference)
 
 
 def balance_on_patch(bracket: Bracket, table: np.ndarray, grey: tuple[int, int, int, int]) -> np.ndarray:

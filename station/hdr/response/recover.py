@@ -5,7 +5,8 @@
 with the black level it measured, and completes the curves
 (:mod:`station.hdr.response.completion`): codes the data did not constrain are filled, the
 curves made monotonic (reporting whether that was needed) and the channels put on one
-scale, by a grey patch when given, else by the camera's own balance.
+scale, by a grey patch when given, else by the camera's own balance (equal exposure at the
+mid codes, :func:`~station.core.calibration.reference_exposure`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from station.core.calibration import InverseResponse
 from station.core.errors import StationError
 from station.core.frames import Bracket
 from station.core.registry import Method, Registry
-from station.hdr.response.completion import balance_on_patch, complete, saturation_exposure
+from station.hdr.response.completion import balance_at_reference, balance_on_patch, complete
 from station.hdr.response.curves import ChannelFit, ChannelSamples
 from station.hdr.response.debevec1997 import DebevecOptions, debevec_1997
 from station.hdr.response.mitsunaga1999 import MitsunagaOptions, mitsunaga_nayar_1999
@@ -110,8 +111,8 @@ def recover_response(
     ]
     completed = [complete(fit.log_exposure, max_code, black) for fit, black in zip(fits, blacks, strict=True)]
     table = np.stack([table for table, _, _ in completed], axis=1)
-    table = table / saturation_exposure(bracket, table)  # the camera's balance: equal full wells
-    white = "camera"
+    table = balance_at_reference(table)
+    white = "camera (equal exposure at mid grey)"
     if grey is not None:
         table = balance_on_patch(bracket, table, grey)
         white = f"grey patch {list(grey)}"
