@@ -10,7 +10,9 @@ the stage keeps its buffers between calls, as in the loop),
 beside the exact all-pixel integral's time for the same 2000 normals (the reference).
 Then SH9 (nine coefficients, no lights), and culling for three materials: lights kept of
 128 median-cut and lat-long lights, and the irradiance error with the dropped power in
-the ambient term.
+the ambient term. Last, every diffuse path on every map (the irradiance map, SH9, 128
+lights of each sampler: :func:`station.report.sweeps.lighting.diffuse_paths`, the table of
+``station report``'s ``real_probes`` sweep), with the default path's worst case.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.sampling import SAMPLERS
 from station.lighting.sh9 import sh9_coefficients, sh9_irradiance
 from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
+from station.report.sweeps.lighting import diffuse_paths
 
 COUNTS = (16, 32, 64, 128, 256)
 THRESHOLDS = (0.0, 0.001, 0.003, 0.01, 0.03)
@@ -85,6 +88,12 @@ def main() -> None:
                     errors.append(nrmse(irradiance(culled, normals), references[name]))
                 cells.append(f"{np.median(kept):5.0f} {100 * np.median(errors):6.2f}%")
             print(f"  {method:11s} {label:22s}" + "".join(f"{c:>17s}" for c in cells))
+    print("\ndiffuse paths per map: irradiance nRMSE, ms of one lighting update (median), exact reference ms")
+    for row in diffuse_paths(maps, repeats):
+        print(
+            f"  {row['map']:10s} {row['path']:26s} {100 * row['error_diffuse']:7.3f}% "
+            f"{row['update_ms']:7.2f} ms {row['exact_ms']:7.0f} ms"
+        )
 
 
 if __name__ == "__main__":

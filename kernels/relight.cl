@@ -12,7 +12,8 @@
 //   radiance = albedo · (ambient + diffuse term + specular term)
 //
 // Build options leave out what the scene does not use:
-//   DIFFUSE  0 none, 1 point lights, 2 SH9 (coefficients already × k_d / k, probe frame)
+//   DIFFUSE  0 none, 1 point lights, 2 SH9 (coefficients already × k_d / k, probe frame),
+//            3 the irradiance map along n (IRR_H rows, probe frame; × KD / k as IRRADIANCE_SCALE)
 //   SPECULAR 0 none, 1 point lights (R·V)^n, 2 the prefiltered map along v reflected about n
 //   EXPONENT the Phong n as an integer (square and multiply), or -1 for a general powr
 //   TEXTURE  0 to leave out the albedo (white)
@@ -45,7 +46,7 @@ inline vecf lobe_power(vecf x)
 inline vecf lobe_power(vecf x) { return select((vecf)(0.0f), powr(x, (vecf)(SHININESS)), isgreater(x, (vecf)(0.0f))); }
 #endif
 
-#if SPECULAR == 2
+#if SPECULAR == 2 || DIFFUSE == 3
 // atan2 for all lanes by a polynomial (max error 1.7e-6 rad, a ten-thousandth of a 1°
 // texel): the library's scalar atan2 and asin made the lookup cost more than the lights.
 inline vecf atan2_v(vecf y, vecf x)
@@ -59,18 +60,20 @@ inline vecf atan2_v(vecf y, vecf x)
     return select(r, -r, isless(y, (vecf)(0.0f)));
 }
 
-// Texel coordinates and bilinear lookup of a lat-long map (MAP_H rows of 2·MAP_H texels,
-// RGB) along unit directions, in the convention of station/core/envmap.py (sample_latlong).
-inline void sample_map(__global const float *map, vecf dx, vecf dy, vecf dz, vecf *r, vecf *g, vecf *b)
+// Texel coordinates and bilinear lookup of a lat-long map (rows of 2·rows texels, RGB; rows
+// a build constant at every call) along unit directions, in the convention of
+// station/core/envmap.py (sample_latlong).
+inline void sample_map(__global const float *map, const int rows, vecf dx, vecf dy, vecf dz, vecf *r, vecf *g,
+                       vecf *b)
 {
     const float pi = 3.14159265358979f;
-    const int width = 2 * MAP_H;
+    const int width = 2 * rows;
     const vecf cy = clamp(dy, -1.0f, 1.0f);
     const vecf phi = atan2_v(dx, -dz);
     const vecf theta = atan2_v(cy, sqrt(fmax(1.0f - cy * cy, 0.0f)));
     const vecf x = (phi / (2.0f * pi) + 0.5f) * width - 0.5f;
-    const vecf y = clamp((0.5f - theta / pi) * MAP_H - 0.5f, 0.0f, MAP_H - 1.0f);
-    const vecf x0 = floor(x), y0 = clamp(floor(y), 0.0f, MAP_H - 2.0f);
+    const vecf y = clamp((0.5f - theta / pi) * rows - 0.5f, 0.0f, rows - 1.0f);
+    const vecf x0 = floor(x), y0 = clamp(floor(y), 0.0f, rows - 2.0f);
     const vecf fx = x - x0, fy = y - y0;
     float lx[LANES], ly[LANES], lfx[LANES], lfy[LANES], sr[LANES], sg[LANES], sb[LANES];
     VSTORE(x0, 0, lx);
@@ -101,6 +104,7 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of L
                       const int light_count,
                       __global const float *extra,   // ambient rgb; SH9 (9 × 3); rotation (3 × 3)
                       __global const float *map,     // the prefiltered specular map (SPECULAR 2)
+                      __global const float *irr,     // the irradiance map (DIFFUSE 3)
                       __global float *out)           // planes r g b, COUNT each
 {
     const int o = get_global_id(0) * LANES;
@@ -150,7 +154,7 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of L
     }
 #endif
 
-#if DIFFUSE == 2 || SPECULAR == 2
+#if DIFFUSE >= 2 || SPECULAR == 2
     __global const float *rot = extra + 3 + 27;  // rotation, row-major: subject = rot · probe
 #endif
 #if DIFFUSE == 2
@@ -171,10 +175,20 @@ __kernel void relight(const int COUNT,                // pixels, a multiple of L
         }
     }
 #endif
+#if DIFFUSE == 3
+    {
+        vecf er, eg, eb;  // E(n) with n in the probe's frame (n_probe = rotᵀ n)
+        sample_map(irr, IRR_H, rot[0] * nx + rot[3] * ny + rot[6] * nz, rot[1] * nx + rot[4] * ny + rot[7] * nz,
+                   rot[2] * nx + rot[5] * ny + rot[8] * nz, &er, &eg, &eb);
+        r += er * (vecf)(IRRADIANCE_SCALE);
+        g += eg * (vecf)(IRRADIANCE_SCALE);
+        b += eb * (vecf)(IRRADIANCE_SCALE);
+    }
+#endif
 #if SPECULAR == 2
     {
         vecf sr, sg, sb;
-        sample_map(map, rot[0] * rvx + rot[3] * rvy + rot[6] * rvz, rot[1] * rvx + rot[4] * rvy + rot[7] * rvz,
+        sample_map(map, MAP_H, rot[0] * rvx + rot[3] * rvy + rot[6] * rvz, rot[1] * rvx + rot[4] * rvy + rot[7] * rvz,
                    rot[2] * rvx + rot[5] * rvy + rot[8] * rvz, &sr, &sg, &sb);
         // The map holds (n + 1)/2π · the lobe integral; SPECULAR_SCALE = k_s · 2π/(n + 1) / k.
         r += sr * (vecf)(SPECULAR_SCALE);

@@ -18,7 +18,7 @@ from station.kernels.runtime import Runtime
 
 __all__ = ["CONSTANTS", "DIFFUSE_TERMS", "LIGHT_FIELDS", "SPECULAR_TERMS", "RelightBuild", "RelightKernel"]
 
-DIFFUSE_TERMS = {"none": 0, "lights": 1, "sh9": 2}
+DIFFUSE_TERMS = {"none": 0, "lights": 1, "sh9": 2, "irradiance": 3}
 """The diffuse term by name, as relight.cl's ``DIFFUSE`` build option."""
 SPECULAR_TERMS = {"none": 0, "lights": 1, "prefiltered": 2}
 """The specular term by name, as relight.cl's ``SPECULAR`` build option."""
@@ -46,6 +46,10 @@ class RelightBuild:
     texture: bool
     per_pixel_view: bool
     map_height: int
+    irradiance_height: int = 0
+    """Rows of the irradiance map (the ``irradiance`` diffuse term; 0 without it)."""
+    irradiance_scale: float = 0.0
+    """k_d / k: the irradiance map's value to radiance."""
 
     def options(self, lanes: int) -> tuple[str, ...]:
         n = self.shininess
@@ -58,6 +62,8 @@ class RelightBuild:
             f"-DTEXTURE={int(self.texture)}",
             f"-DVIEW={int(self.per_pixel_view)}",
             f"-DMAP_H={max(self.map_height, 2)}",
+            f"-DIRR_H={max(self.irradiance_height, 2)}",
+            f"-DIRRADIANCE_SCALE={self.irradiance_scale!r}f",
             f"-DKD={self.kd!r}f",
             f"-DKS={self.ks!r}f",
             f"-DSPECULAR_SCALE={self.specular_scale!r}f",
@@ -69,8 +75,9 @@ class RelightBuild:
 
 
 class RelightKernel:
-    """Eq. 4 at compacted pixels for one :class:`RelightBuild`; lights and the specular map stay
-    on the device until :meth:`set_lights` or :meth:`set_map` replaces them."""
+    """Eq. 4 at compacted pixels for one :class:`RelightBuild`; lights and the specular and
+    irradiance maps stay on the device until :meth:`set_lights`, :meth:`set_map` or
+    :meth:`set_irradiance` replaces them."""
 
     def __init__(self, rt: Runtime, build: RelightBuild, *, lanes: int | None = None) -> None:
         self.rt = rt
@@ -81,6 +88,8 @@ class RelightKernel:
         self.kernel = cl.Kernel(rt.program("relight.cl", self.options), "relight")
         self._map_buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY, 16)
         self._map_set = False
+        self._irr_buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY, 16)
+        self._irr_set = False
         self._lights_buf: cl.Buffer | None = None
         self._constants_buf: cl.Buffer | None = None
         self._light_count = 0
@@ -102,14 +111,19 @@ class RelightKernel:
 
     def set_map(self, radiance: np.ndarray) -> None:
         """Upload the prefiltered specular map (MAP_H, 2·MAP_H, 3); its height is compiled in."""
-        rows = radiance.shape[0]
-        if rows != self.build.map_height:
-            raise ValueError(f"this kernel was built for a {self.build.map_height}-row map, not {rows}")
-        data = np.ascontiguousarray(radiance, np.float32)
-        self._map_buf = cl.Buffer(
-            self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=data
-        )
+        self._map_buf = self._upload_map(radiance, self.build.map_height)
         self._map_set = True
+
+    def set_irradiance(self, irradiance: np.ndarray) -> None:
+        """Upload the irradiance map (IRR_H, 2·IRR_H, 3); its height is compiled in."""
+        self._irr_buf = self._upload_map(irradiance, self.build.irradiance_height)
+        self._irr_set = True
+
+    def _upload_map(self, image: np.ndarray, rows: int) -> cl.Buffer:
+        if image.shape[0] != rows:
+            raise ValueError(f"this kernel was built for a {rows}-row map, not {image.shape[0]}")
+        data = np.ascontiguousarray(image, np.float32)
+        return cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=data)
 
     def __call__(
         self, normals: np.ndarray, views: np.ndarray | None, albedo: np.ndarray | None
@@ -123,6 +137,8 @@ class RelightKernel:
             raise ValueError("set_lights comes before the first call")
         if self.build.specular == "prefiltered" and not self._map_set:
             raise ValueError("the prefiltered specular path needs a specular map")
+        if self.build.diffuse == "irradiance" and not self._irr_set:
+            raise ValueError("the irradiance diffuse path needs an irradiance map")
         count = len(normals)
         padded = -(-count // self.lanes) * self.lanes
         if padded == 0:
@@ -141,6 +157,7 @@ class RelightKernel:
             np.int32(self._light_count),
             self._constants_buf,
             self._map_buf,
+            self._irr_buf,
             out_buf,
         )
         cl.enqueue_copy(q, out, out_buf)

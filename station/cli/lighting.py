@@ -46,6 +46,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     lig.add_argument(
         "--sh9", action="store_true", help="store the map's SH9 coefficients for the SH9 diffuse path"
     )
+    lig.add_argument(
+        "--no-irradiance",
+        dest="irradiance",
+        action="store_false",
+        help="leave out the irradiance map that the default (irradiance) diffuse path of relight reads",
+    )
     lig.set_defaults(handler=lights_command)
 
 
@@ -62,7 +68,9 @@ def lights_command(args: argparse.Namespace) -> int:
     height, width = radiance.shape[:2]
     solid = latlong_solid_angles(width, height)
     env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
-    stage = LightsStage(settings, material, sh9=args.sh9, point_specular=args.point_specular)
+    stage = LightsStage(
+        settings, material, sh9=args.sh9, point_specular=args.point_specular, irradiance=args.irradiance
+    )
     start = time.perf_counter()
     lights = stage(env)
     elapsed_ms = (time.perf_counter() - start) * 1e3
@@ -74,8 +82,12 @@ def lights_command(args: argparse.Namespace) -> int:
     if material is not None:
         ambient = 4.0 * np.pi * lights.ambient_rgb.sum() / max(total.sum(), 1e-300)
         culled = f" (culled from {lights.sampled}; {ambient:.2%} of the power now ambient)"
+    extra = ""
+    if lights.irradiance is not None:
+        rows = lights.irradiance.shape[0]
+        extra = f" and its {2 * rows}×{rows} irradiance map"
     print(
         f"{lights.count} lights{culled} by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
-        f"energy error {energy_error:.2e}; wrote {args.out}"
+        f"energy error {energy_error:.2e}; wrote {args.out}{extra}"
     )
     return 0

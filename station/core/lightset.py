@@ -2,7 +2,9 @@
 
 A light is a unit direction (world frame), an RGB power ∫ L dΩ over its region and the
 region's solid angle. Irradiance from a light set is E(n) = Σ power · max(0, n·d), plus
-π · ambient. A set is saved as JSON with a ``format`` name and ``version``.
+π · ambient. A set may also carry the map's SH9 coefficients and its irradiance map (the
+diffuse paths that read the whole map rather than the lights). A set is saved as JSON with
+a ``format`` name and ``version``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ class LightSet:
     """How many lights the sampler made before culling (0: not culled)."""
     sh9: np.ndarray | None = None
     """The map's nine SH coefficients (9, 3) for the SH9 diffuse path, when asked for."""
+    irradiance: np.ndarray | None = None
+    """The map's irradiance E(ω) as a lat-long map (h, 2h, 3) float32, for the irradiance
+    diffuse path (:mod:`station.lighting.irradiance`), when asked for."""
 
     @property
     def count(self) -> int:
@@ -54,6 +59,8 @@ class LightSet:
         }
         if self.sh9 is not None:
             data["sh9"] = self.sh9.tolist()
+        if self.irradiance is not None:
+            data["irradiance"] = self.irradiance.tolist()
         save_versioned(path, FORMAT, VERSION, data)
 
     @classmethod
@@ -63,6 +70,9 @@ class LightSet:
             sh9 = np.asarray(data["sh9"], float) if "sh9" in data else None
             if sh9 is not None and sh9.shape != (9, 3):
                 raise ValueError("sh9")
+            irr = np.asarray(data["irradiance"], np.float32) if "irradiance" in data else None
+            if irr is not None and not _is_latlong(irr):
+                raise ValueError("irradiance")
             return cls(
                 np.asarray(data["directions"], float),
                 np.asarray(data["power_rgb"], float),
@@ -70,9 +80,21 @@ class LightSet:
                 np.asarray(data["ambient_rgb"], float),
                 sampled=int(data.get("sampled", 0)),
                 sh9=sh9,
+                irradiance=irr,
             )
         except (KeyError, TypeError, ValueError, AttributeError):
             raise StationError(f"light set {path} is not valid") from None
+
+
+def _is_latlong(image: np.ndarray) -> bool:
+    """Whether an array is a finite RGB lat-long map (h ≥ 2, 2h, 3)."""
+    shape = image.shape
+    return (
+        len(shape) == 3
+        and shape[0] >= 2
+        and shape[1:] == (2 * shape[0], 3)
+        and bool(np.isfinite(image).all())
+    )
 
 
 def irradiance(lights: LightSet, normals: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.products import EnvironmentMap
 from station.lighting.culling import CULL_THRESHOLD, check_cull_threshold, cull_lights
+from station.lighting.irradiance import IrradiancePrefilter
 from station.lighting.sampling import SAMPLERS, Workspace
 from station.lighting.sh9 import sh9_coefficients
 
@@ -32,7 +33,10 @@ class LightsSettings:
 
     method: str = "median-cut"
     """One of :data:`~station.lighting.sampling.SAMPLERS`: 128 median-cut lights gave 0.35%
-    irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (bench/lights.py)."""
+    irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (bench/lights.py).
+    The default diffuse path no longer sums them (the irradiance map, see
+    :class:`~station.subject.relight.RelightSettings`): they light the point-light paths,
+    the culling and the walls' view of the lights."""
     count: int = 128
     cull_threshold: float = CULL_THRESHOLD
     """A light whose largest contribution is under this share of the mean total folds into the
@@ -51,8 +55,10 @@ class LightsSettings:
 
 class LightsStage:
     """EnvironmentMap → :class:`LightSet` by the settings' sampler, optionally with the map's
-    SH9 coefficients (``sh9``) and culled for a material (:func:`station.lighting.culling.cull_lights`;
-    ``point_specular`` when the lights also carry the specular term)."""
+    SH9 coefficients (``sh9``) and its irradiance map (``irradiance``), and culled for a material
+    (:func:`station.lighting.culling.cull_lights`; ``point_specular`` when the lights also carry
+    the specular term). It makes exactly the settings' count of lights, or refuses (a map
+    with fewer texels than lights) with a sentence saying why."""
 
     name = "lights"
 
@@ -63,12 +69,15 @@ class LightsStage:
         *,
         sh9: bool = False,
         point_specular: bool = False,
+        irradiance: bool = False,
     ) -> None:
         self.settings = settings or LightsSettings()
         self.material = material
         self.sh9 = sh9
         self.point_specular = point_specular
+        self.irradiance = irradiance
         self.workspace: Workspace | None = None
+        self._prefilter: IrradiancePrefilter | None = None
 
     def __call__(self, env: EnvironmentMap) -> LightSet:
         if not np.all(np.isfinite(env.radiance)):
@@ -77,11 +86,32 @@ class LightsStage:
         if self.workspace is None or self.workspace.shape != (height, width):
             self.workspace = Workspace(width, height)
         s = self.settings
+        if s.count > height * width:
+            raise StationError(
+                f"{s.count} lights cannot come from a {width}×{height} map: each light is a region "
+                f"of at least one texel, so at most {height * width}"
+            )
         directions, power, solid = SAMPLERS.call(
             s.method, env.radiance, env.solid_angle_sr, s.count, workspace=self.workspace
         )
+        if len(directions) != s.count:
+            raise StationError(
+                f"{s.method} made {len(directions)} lights, not {s.count}: some of its regions hold no "
+                f"texel of the {width}×{height} map; ask for fewer lights or a larger map"
+            )
         sh9 = sh9_coefficients(env.radiance, env.solid_angle_sr) if self.sh9 else None
-        lights = LightSet(directions, power, solid, sequence=env.sequence, sh9=sh9)
+        lights = LightSet(
+            directions, power, solid, sequence=env.sequence, sh9=sh9, irradiance=self._irradiance(env)
+        )
         if self.material is None:
             return lights
         return cull_lights(lights, self.material, s.cull_threshold, point_specular=self.point_specular)
+
+    def _irradiance(self, env: EnvironmentMap) -> np.ndarray | None:
+        """The map's irradiance map when asked for; the prefilter is kept per map size."""
+        if not self.irradiance:
+            return None
+        height, width = env.solid_angle_sr.shape
+        if self._prefilter is None or self._prefilter.env_shape != (height, width):
+            self._prefilter = IrradiancePrefilter(width, height)
+        return self._prefilter(env.radiance)

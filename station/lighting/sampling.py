@@ -5,13 +5,16 @@ light count N, and returns ``(directions, power_rgb, solid_angle_sr)``: one unit
 one RGB power ∫ L dΩ and one solid angle per region. The regions partition the map, so
 the total power equals the map's integral; sums run in float64, in summed-area tables
 where a sampler needs them (a float32 table loses a sun of 1e5× the sky). A region's
-direction is its luminance-weighted mean direction (its centre when it is black).
+direction is its luminance-weighted mean direction (its centre when it is black). Each
+returns exactly N regions when the map has the texels for them (a region that would hold no
+texel is left out, and :class:`~station.lighting.lights.LightsStage` then says so).
 
-- :func:`latlong_grid`: the paper's method (b), a latitude–longitude grid of about N cells
-  (rows = round(√(N/2)), cols = round(N / rows)); even in front, crowded at the poles.
+- :func:`latlong_grid`: the paper's method (b), a latitude–longitude grid of N cells
+  (rows = round(√(N/2)), N split evenly across them); even in front, crowded at the poles.
 - :func:`rings`: the paper's method (c), concentric rings on the ball's image around the
   direction back towards the probe camera (+Z), equal steps in image radius sin(θ/2), each
-  ring cut into sectors in proportion to its circumference; even at the rim, sparse in front.
+  ring cut into sectors in proportion to its circumference (N in all); even at the rim, sparse
+  in front.
 - :func:`median_cut`: P. Debevec (2005), "A Median Cut Algorithm for Light Probe Sampling":
   every region is cut across its longer side (width scaled by cos latitude) into two
   halves of equal luminous power, round after round, until there are N.
@@ -79,14 +82,26 @@ def _collect(radiance: np.ndarray, solid: np.ndarray, labels: np.ndarray, count:
 
 
 def latlong_grid(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
-    """The paper's method (b): one light per cell of a latitude–longitude grid."""
+    """The paper's method (b): one light per cell of a latitude–longitude grid, exactly N cells."""
     height, width = solid.shape
-    rows = int(min(max(round(np.sqrt(count / 2.0)), 1), height))
-    cols = int(min(max(round(count / rows), 1), width))
+    rows = int(np.clip(round(np.sqrt(count / 2.0)), max(1, -(-count // width)), min(count, height)))
+    cols = np.diff((count * np.arange(rows + 1)) // rows)  # N split as evenly as rows allow
     row_of = np.minimum((np.arange(height) * rows) // height, rows - 1)
-    col_of = np.minimum((np.arange(width) * cols) // width, cols - 1)
-    labels = row_of[:, None] * cols + col_of[None, :]
-    return _collect(radiance, solid, labels, rows * cols)
+    cols_of = cols[row_of][:, None]
+    col_of = np.minimum((np.arange(width)[None, :] * cols_of) // width, cols_of - 1)
+    labels = np.concatenate([[0], np.cumsum(cols)])[row_of][:, None] + col_of
+    return _collect(radiance, solid, labels, count)
+
+
+def _apportion(count: int, shares: np.ndarray) -> np.ndarray:
+    """``count`` split in proportion to ``shares``, at least 1 each, summing exactly to ``count``
+    (largest remainders; ``count`` ≥ len(shares))."""
+    quota = count * shares / shares.sum()
+    parts = np.maximum(np.floor(quota).astype(int), 1)
+    while parts.sum() > count:  # the floor of 1 took too many: take back from the largest
+        parts[np.argmax(parts - quota)] -= 1
+    parts[np.argsort(parts - quota, kind="stable")[: count - parts.sum()]] += 1
+    return parts
 
 
 def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
@@ -95,14 +110,14 @@ def rings(radiance: np.ndarray, solid: np.ndarray, count: int) -> Regions:
     dirs = latlong_directions(width, height)
     theta = np.arccos(np.clip(dirs[..., 2], -1.0, 1.0))  # angle from +Z, towards the camera
     radius = np.sin(theta / 2.0)  # the ball-image radius (orthographic), 0 at the centre, 1 at the rim
-    n_rings = max(1, round(np.sqrt(count / np.pi)))
-    sectors = np.maximum(1, np.round((2 * np.arange(n_rings) + 1) * count / n_rings**2).astype(int))
+    n_rings = int(np.clip(round(np.sqrt(count / np.pi)), 1, count))
+    sectors = _apportion(count, 2 * np.arange(n_rings) + 1.0)
     ring = np.minimum((radius * n_rings).astype(int), n_rings - 1)
     azimuth = (np.arctan2(dirs[..., 1], dirs[..., 0]) + np.pi) / (2 * np.pi)  # 0..1 around +Z
     offsets = np.concatenate([[0], np.cumsum(sectors)])
     sector = np.minimum((azimuth * sectors[ring]).astype(int), sectors[ring] - 1)
     labels = offsets[ring] + sector
-    return _collect(radiance, solid, labels, int(offsets[-1]))
+    return _collect(radiance, solid, labels, count)
 
 
 class Workspace:

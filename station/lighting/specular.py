@@ -40,7 +40,11 @@ MIN_HEIGHT = 32
 class PhongPrefilter:
     """Convolves environments of one size with the Phong lobe of one exponent."""
 
-    def __init__(self, shininess: float, env_width: int = 360, env_height: int = 180) -> None:
+    def __init__(
+        self, shininess: float, env_width: int = 360, env_height: int = 180, *, height: int | None = None
+    ) -> None:
+        """``height``: the output's rows, any number ≥ 2 (the irradiance map fixes its own,
+        :mod:`station.lighting.irradiance`); None picks them from the lobe's width as above."""
         if not (np.isfinite(shininess) and shininess >= 0):
             raise StationError(f"Phong exponent {shininess} must be finite and not negative")
         if env_width != 2 * env_height:
@@ -51,6 +55,10 @@ class PhongPrefilter:
         self.mirror = lobe_width < 0.5 * np.pi / env_height
         wanted = np.ceil(TEXELS_PER_LOBE * np.pi / lobe_width)
         self.height = env_height if self.mirror else int(np.clip(wanted, MIN_HEIGHT, env_height))
+        if height is not None:
+            if height < 2:
+                raise StationError(f"a prefiltered map of {height} rows is too small; it needs 2 or more")
+            self.mirror, self.height = False, int(height)
         if not self.mirror:
             self.spectrum = _lobe_spectrum(self.shininess, self.height, env_height)
             # Output texel centres sit half an output texel past −π, input ones half an input texel.
@@ -69,9 +77,13 @@ class PhongPrefilter:
         if self.mirror:
             return SpecularMap(np.asarray(radiance, np.float32), self.shininess, sequence)
         bands = self.spectrum.shape[0]
-        rows = np.fft.rfft(radiance.astype(np.float64), axis=1)[:, :bands]  # (H, f, 3)
-        # Per frequency f: out[f] = K[f] @ rows[:, f], a batch of (h × H) · (H × 3) products.
-        out = np.matmul(self.spectrum, rows.transpose(1, 0, 2)) * self.phase  # (f, h, 3)
+        # Each row's FFT along a contiguous axis (a third faster than along the strided one).
+        rows = np.fft.rfft(radiance.transpose(0, 2, 1).astype(np.float64), axis=2)[:, :, :bands]  # (H, 3, f)
+        # Per frequency f: out[f] = K[f] @ rows[:, f], a batch of (h × H) · (H × 3) products. K is
+        # real, so the real and imaginary parts go through one real product (H × 6).
+        parts = np.concatenate([rows.real, rows.imag], axis=1).transpose(2, 0, 1)  # (f, H, 6)
+        both = np.matmul(self.spectrum, parts)  # (f, h, 6)
+        out = (both[..., :3] + 1j * both[..., 3:]) * self.phase  # (f, h, 3)
         width = 2 * self.height
         filtered = np.fft.irfft(out.transpose(1, 0, 2), n=width, axis=1)
         filtered *= (width / self.env_shape[1]) * ((self.shininess + 1.0) / (2.0 * np.pi))
@@ -79,7 +91,7 @@ class PhongPrefilter:
 
 
 def _lobe_spectrum(shininess: float, out_height: int, in_height: int) -> np.ndarray:
-    """The lobe's azimuthal spectrum between every output and input row: (f, h_out, h_in) complex.
+    """The lobe's azimuthal spectrum between every output and input row: (f, h_out, h_in), real.
 
     K[i, j, m] = max(0, d_i(0) · d_j(m))^n Ω_j, with the output direction at azimuth 0 and
     the input texel m steps of the input grid away; the output on the input's azimuth grid is
@@ -101,4 +113,5 @@ def _lobe_spectrum(shininess: float, out_height: int, in_height: int) -> np.ndar
     lobe = np.where(cosine > 0, np.exp(shininess * np.log(np.maximum(cosine, 1e-300))), 0.0)
     lobe *= latlong_solid_angles(in_width, in_height)[:, 0][None, :, None]
     bands = min(out_height, in_height) + 1
-    return np.fft.rfft(lobe, axis=2)[:, :, :bands].transpose(2, 0, 1).copy()
+    # The lobe is even in azimuth (it depends on cos δ), so its spectrum is real.
+    return np.fft.rfft(lobe, axis=2)[:, :, :bands].real.transpose(2, 0, 1).copy()

@@ -1,7 +1,9 @@
 """The stages wired in one direction, with per-stage timing.
 
-Lighting: Bracket → merge → unwrap → lights (culled for the material, with SH9 when the
-diffuse path wants it) → prefiltered specular map. Subject: SubjectFrame → normals → relight.
+Lighting: Bracket → merge → unwrap → lights (culled for the material, with the irradiance
+map or SH9 when the diffuse path wants it) → prefiltered specular map. Every lighting update
+that is not a reuse makes a new irradiance map (1.5 ms at 360×180, bench/lights.py).
+Subject: SubjectFrame → normals → relight.
 
 Temporal reuse: when the new environment differs from the one the current lights and
 specular map came from by less than ``reuse_threshold`` (:func:`probe_change`), those are
@@ -70,6 +72,7 @@ class Pipeline:
             s.material,
             sh9=s.relight.diffuse == "sh9",
             point_specular=s.relight.specular == "lights",
+            irradiance=s.relight.diffuse == "irradiance" and s.material.kd > 0,
         )
         prefiltered = s.relight.specular == "prefiltered" and s.material.ks > 0
         self.prefilter = (

@@ -11,9 +11,13 @@ frame by ``rotation``.
 
 Each term has its paths, a registry each:
 
-- :data:`DIFFUSE_PATHS`: ``lights`` sums the point lights and adds the ambient; ``sh9``
-  takes Σ_i P_i max(0, L_i·N) + π·ambient from the light set's nine SH coefficients (the
-  whole map, so the ambient that culling folded is not added again);
+- :data:`DIFFUSE_PATHS`: ``irradiance`` (the default) looks E(N) up in the light set's
+  irradiance map (:mod:`station.lighting.irradiance`, the whole map at any light count; a
+  set without one, made by hand or loaded from an older lights.json, takes the ``lights``
+  path instead: :func:`diffuse_path`); ``lights`` sums the point lights and adds the
+  ambient; ``sh9`` takes Σ_i P_i max(0, L_i·N) + π·ambient from the light set's nine SH
+  coefficients. The map paths read the whole environment, so the ambient that culling
+  folded is not added again;
 - :data:`SPECULAR_PATHS`: ``prefiltered`` looks the lobe integral up in a
   :class:`~station.core.products.SpecularMap` along V reflected about N, which holds sharp
   lobes that a hundred point lights cannot (DESIGN.md: 17% at n = 50); ``lights`` sums
@@ -28,6 +32,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from station.core.envmap import sample_latlong
 from station.core.errors import StationError
 from station.core.lightset import LightSet
 from station.core.material import Material
@@ -35,7 +40,15 @@ from station.core.products import SpecularMap
 from station.core.registry import Method, Registry
 from station.lighting.sh9 import sh9_irradiance
 
-__all__ = ["DIFFUSE_PATHS", "ORTHOGRAPHIC_VIEW", "SPECULAR_PATHS", "VIEW_MODELS", "phong", "sh9_of"]
+__all__ = [
+    "DIFFUSE_PATHS",
+    "ORTHOGRAPHIC_VIEW",
+    "SPECULAR_PATHS",
+    "VIEW_MODELS",
+    "diffuse_path",
+    "phong",
+    "sh9_of",
+]
 
 VIEW_MODELS = ("perspective", "orthographic")
 """V per pixel towards the camera, or one V along the optical axis (cheaper, and close when
@@ -63,6 +76,20 @@ def diffuse_from_sh9(
 ) -> np.ndarray:
     """k_d E(N) from the light set's SH9 coefficients (Ramamoorthi and Hanrahan 2001)."""
     return material.kd * sh9_irradiance(sh9_of(lights), normals @ rotation)
+
+
+def diffuse_path(name: str, lights: LightSet) -> str:
+    """The diffuse path that runs for a light set: ``irradiance`` needs the set's irradiance
+    map and is ``lights`` without one; the others are themselves."""
+    return "lights" if name == "irradiance" and lights.irradiance is None else name
+
+
+def diffuse_from_irradiance(
+    normals: np.ndarray, lights: LightSet, material: Material, rotation: np.ndarray
+) -> np.ndarray:
+    """k_d E(N), E looked up (bilinear) in the light set's irradiance map along N in the probe's frame."""
+    assert lights.irradiance is not None  # diffuse_path sends a set without one to the lights
+    return material.kd * sample_latlong(lights.irradiance.astype(np.float64), normals @ rotation)
 
 
 def specular_from_map(
@@ -96,6 +123,11 @@ def specular_from_lights(
 
 DIFFUSE_PATHS: Registry[Callable[..., np.ndarray]] = Registry(
     "diffuse path",
+    Method(
+        "irradiance",
+        diffuse_from_irradiance,
+        "an irradiance map, the cosine lobe prefiltered like the Phong map, looked up along N",
+    ),
     Method("lights", diffuse_from_lights, "eq. 4's sum over the point lights, plus the ambient term"),
     Method(
         "sh9",
@@ -138,7 +170,7 @@ def phong(
         "rotation": rotation,
         "specular_map": specular_map,
     }
-    light = DIFFUSE_PATHS.call(diffuse, **terms)
+    light = DIFFUSE_PATHS.call(diffuse_path(diffuse, lights), **terms)
     if material.ks > 0:
         terms["cos_nv"] = np.sum(normals * view, axis=-1, keepdims=True)
         light = light + SPECULAR_PATHS.call("prefiltered" if specular_map is not None else "lights", **terms)

@@ -4,7 +4,8 @@ The kernel layer (:mod:`station.kernels.relight`) takes arrays and build options
 module turns a scene into them: the build options from the material and the paths (a term
 the material cannot show is compiled out), the lights rotated into the subject camera's
 frame with their powers divided by k, and the ambient, SH9 and rotation constants. The
-packed lights stay on the device until the light set changes. Its float64 twin is
+packed lights (and the light set's irradiance map) stay on the device until the light set
+changes. Its float64 twin is
 :func:`station.subject.phong.phong`.
 """
 
@@ -17,6 +18,7 @@ from station.core.material import Material
 from station.core.products import SpecularMap
 from station.kernels.relight import CONSTANTS, LIGHT_FIELDS, RelightBuild, RelightKernel
 from station.kernels.runtime import runtime
+from station.lighting.irradiance import IRRADIANCE_ROWS
 from station.lighting.sh9 import COSINE_LOBE
 
 __all__ = ["OpenClPhong"]
@@ -48,6 +50,8 @@ class OpenClPhong:
             texture=True,
             per_pixel_view=per_pixel_view,
             map_height=map_height,
+            irradiance_height=IRRADIANCE_ROWS,
+            irradiance_scale=m.kd / m.attenuation_k,
         )
         self.kernel = RelightKernel(runtime(device), build)
         self.uses_view = self.kernel.uses_view
@@ -75,6 +79,10 @@ class OpenClPhong:
             self.kernel.set_lights(
                 self._light_table(lights, rotation), lights.count, self._constants(lights, rotation)
             )
+            if self.kernel.build.diffuse == "irradiance":
+                if lights.irradiance is None:
+                    raise ValueError("the irradiance diffuse path needs a light set with an irradiance map")
+                self.kernel.set_irradiance(lights.irradiance)
             self._lights_key, self._lights = key, lights  # the reference keeps id() unique while held
         if self.kernel.build.specular == "prefiltered":
             if specular_map is None:
@@ -93,7 +101,7 @@ class OpenClPhong:
     def _constants(self, lights: LightSet, rotation: np.ndarray) -> np.ndarray:
         m = self.material
         constants = np.zeros(CONSTANTS, np.float32)
-        if self.kernel.build.diffuse != "sh9":
+        if self.kernel.build.diffuse not in ("sh9", "irradiance"):  # those read the whole map
             constants[0:3] = m.ka * np.pi * lights.ambient_rgb
         elif lights.sh9 is not None:
             constants[3:30] = (lights.sh9 * COSINE_LOBE[:, None] * (m.kd / m.attenuation_k)).reshape(-1)

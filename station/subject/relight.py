@@ -17,7 +17,15 @@ from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.products import NormalMap, RelitFrame, SpecularMap
 from station.core.registry import BACKENDS, check_choice
-from station.subject.phong import DIFFUSE_PATHS, ORTHOGRAPHIC_VIEW, SPECULAR_PATHS, VIEW_MODELS, phong, sh9_of
+from station.subject.phong import (
+    DIFFUSE_PATHS,
+    ORTHOGRAPHIC_VIEW,
+    SPECULAR_PATHS,
+    VIEW_MODELS,
+    diffuse_path,
+    phong,
+    sh9_of,
+)
 from station.subject.phong_opencl import OpenClPhong
 
 __all__ = ["RelightSettings", "RelightStage"]
@@ -30,8 +38,12 @@ class RelightSettings:
     backend: str = "opencl"
     view: str = "perspective"
     """One of :data:`~station.subject.phong.VIEW_MODELS`."""
-    diffuse: str = "lights"
-    """One of :data:`~station.subject.phong.DIFFUSE_PATHS`."""
+    diffuse: str = "irradiance"
+    """One of :data:`~station.subject.phong.DIFFUSE_PATHS`: the irradiance map (the loop makes
+    one per probe) was 0.04–0.16% off on the 8 real probes and the fakes in 1.1–1.7 ms, where
+    128 median-cut lights were 0.24–1.31% and variance minimisation 0.07–0.30% in ~17 ms
+    (``station report``'s ``real_probes`` sweep, bench/lights.py). A light set without a map
+    takes the lights (:func:`~station.subject.phong.diffuse_path`)."""
     specular: str = "prefiltered"
     """One of :data:`~station.subject.phong.SPECULAR_PATHS`: the loop builds a prefiltered map
     per probe for ``prefiltered``, and culls the lights knowing they carry the specular for ``lights``."""
@@ -65,7 +77,7 @@ class RelightStage:
         ):
             raise StationError("the probe-to-subject rotation must be a 3×3 rotation matrix")
         self.device = device
-        self._kernels: dict[tuple[str, int], OpenClPhong] = {}
+        self._kernels: dict[tuple[str, str, int], OpenClPhong] = {}
 
     def __call__(
         self, frame: SubjectFrame, normals: NormalMap, lights: LightSet, specular: SpecularMap | None = None
@@ -79,7 +91,7 @@ class RelightStage:
             return np.take(image.reshape(-1, 3), where, axis=0)
 
         if self.settings.backend == "opencl":
-            kernel = self._kernel(specular)
+            kernel = self._kernel(specular, diffuse_path(self.settings.diffuse, lights))
             view = None  # only the specular term looks at the view vector
             if kernel.uses_view:
                 points = gather(normals.points_m)
@@ -122,16 +134,16 @@ class RelightStage:
             diffuse=self.settings.diffuse,
         )
 
-    def _kernel(self, specular: SpecularMap | None) -> OpenClPhong:
+    def _kernel(self, specular: SpecularMap | None, diffuse: str) -> OpenClPhong:
         """The kernel built for this material and paths (the map's height is a build option)."""
         path = "prefiltered" if specular is not None else "lights"
-        key = (path, 0 if specular is None else specular.radiance.shape[0])
+        key = (diffuse, path, 0 if specular is None else specular.radiance.shape[0])
         if key not in self._kernels:
             self._kernels[key] = OpenClPhong(
                 self.material,
-                diffuse=self.settings.diffuse,
+                diffuse=diffuse,
                 specular=path,
-                map_height=key[1],
+                map_height=key[2],
                 per_pixel_view=self.settings.view == "perspective",
                 device=self.device,
             )

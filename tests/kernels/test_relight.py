@@ -1,10 +1,13 @@
 """``kernels/relight.cl`` on the OpenCL platform in use (PoCL here) against the float64 ``phong``.
 
 Stated tolerance: each relit pixel within 1e-4 of the reference, relative (plus 1e-6 of the
-image's peak for pixels near black). Measured: under 2e-6 of the peak on every path. At
+image's peak for pixels near black), the irradiance-map diffuse path included. Measured:
+under 2e-6 of the peak on every path. At
 n = 1e4 the point-light lobe is limited by float32 R·V (an ulp of 6e-8 times n), so it is
 held to 1e-3 there.
 """
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,6 +19,7 @@ from station.core.material import Material
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
 from station.kernels.relight import DIFFUSE_TERMS, SPECULAR_TERMS
+from station.lighting.irradiance import IrradiancePrefilter
 from station.lighting.sampling import median_cut
 from station.lighting.sh9 import sh9_coefficients
 from station.lighting.specular import PhongPrefilter
@@ -31,6 +35,8 @@ SOLID = latlong_solid_angles(360, 180)
 LIGHTS = LightSet(
     *median_cut(ENV, SOLID, 144), ambient_rgb=np.array([0.01, 0.02, 0.03]), sh9=sh9_coefficients(ENV, SOLID)
 )
+# With the irradiance map too, for the irradiance diffuse path (DIFFUSE 3).
+MAPPED = replace(LIGHTS, irradiance=IrradiancePrefilter()(ENV))
 ROTATION = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 FRAME = FakeSubject(motion=False).read()
 NORMALS = NormalsStage(NormalsSettings("four", backend="numpy"))(FRAME)
@@ -51,11 +57,27 @@ def _assert_close(kernel, reference, rtol=1e-4):
     np.testing.assert_allclose(kernel, reference, rtol=rtol, atol=1e-6 * np.abs(reference).max())
 
 
-@pytest.mark.parametrize("diffuse, prefiltered", [("lights", False), ("lights", True), ("sh9", True)])
+@pytest.mark.parametrize(
+    "diffuse, prefiltered",
+    [("lights", False), ("lights", True), ("sh9", True), ("irradiance", True), ("irradiance", False)],
+)
 @pytest.mark.parametrize("shininess", [0.0, 1.0, 20.0, 7.5])
 def test_every_path_matches_the_reference(diffuse, prefiltered, shininess):
+    """The irradiance path too: the float32 bilinear lookup (polynomial atan2) within the same
+    1e-4 of the float64 numpy lookup."""
     material = Material(ka=0.5, kd=0.3, ks=0.4, shininess=shininess, attenuation_k=2.0)
-    _assert_close(*_both(material, LIGHTS, diffuse, prefiltered))
+    _assert_close(*_both(material, MAPPED, diffuse, prefiltered))
+
+
+def test_the_irradiance_path_compiles_its_term_in_and_a_set_without_a_map_takes_the_lights():
+    matte = Material(ks=0.0)
+    for lights, term in ((MAPPED, 3), (LIGHTS, 1)):
+        stage = RelightStage(matte, RelightSettings(backend="opencl", diffuse="irradiance"), ROTATION)
+        kernel = stage(FRAME, NORMALS, lights).linear_rgb
+        reference = RelightStage(matte, RelightSettings(backend="numpy", diffuse="irradiance"), ROTATION)
+        _assert_close(kernel, reference(FRAME, NORMALS, lights).linear_rgb)
+        options = next(iter(stage._kernels.values())).kernel.options
+        assert f"-DDIFFUSE={term}" in options and "-DSPECULAR=0" in options
 
 
 @pytest.mark.stability

@@ -5,10 +5,13 @@ import pytest
 
 from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.errors import StationError
+from station.core.imageio import write_image
 from station.core.lightset import LightSet, irradiance
 from station.core.products import EnvironmentMap
+from station.drivers.environments import load_environment
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.lighting.lights import LightsSettings, LightsStage
+from tests.conftest import run_station
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 
@@ -40,10 +43,12 @@ def test_lat_long_lights_conserve_energy_and_approximate_irradiance(count):
 
 def test_light_sets_round_trip_through_json(tmp_path):
     env = _env(FakeMirrorBallCamera(**PROBE, env="panels").truth.environment)
-    lights = LightsStage(LightsSettings("latlong", 32))(env)
+    lights = LightsStage(LightsSettings("latlong", 32), irradiance=True)(env)
     lights.save(tmp_path / "lights.json")
     again = LightSet.load(tmp_path / "lights.json")
     np.testing.assert_array_equal(again.power_rgb, lights.power_rgb)
+    assert lights.irradiance is not None and again.irradiance is not None
+    np.testing.assert_array_equal(again.irradiance, lights.irradiance)  # float32 survives JSON exactly
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(StationError, match="is not a station light set"):
         LightSet.load(tmp_path / "bad.json")
@@ -58,3 +63,28 @@ def test_lights_refuse_non_finite_maps_and_bad_settings():
         LightsStage(LightsSettings("random", 8))
     with pytest.raises(StationError, match="light count 0"):
         LightsStage(LightsSettings("latlong", 0))
+
+
+def test_station_lights_makes_exactly_the_count_and_says_why_when_it_cannot(tmp_path):
+    env = tmp_path / "env.exr"
+    write_image(env, load_environment("sky", 90))
+    for method in ("rings", "latlong"):
+        result = run_station(
+            [
+                "lights",
+                "--env",
+                str(env),
+                "--method",
+                method,
+                "--count",
+                "64",
+                "--out",
+                str(tmp_path / "l.json"),
+            ]
+        )
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.startswith(f"64 lights by {method}") and "96×48 irradiance map" in result.stdout
+    too_many = run_station(
+        ["lights", "--env", str(env), "--count", "20000", "--out", str(tmp_path / "l.json")]
+    )
+    assert too_many.returncode == 2 and "at most 16200" in too_many.stderr

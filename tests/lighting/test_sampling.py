@@ -12,8 +12,11 @@ import pytest
 
 from station.core.checkout import SHARED_DATA
 from station.core.envmap import latlong_directions, latlong_solid_angles
+from station.core.errors import StationError
 from station.core.lightset import LightSet, irradiance
+from station.core.products import EnvironmentMap
 from station.drivers.environments import load_environment
+from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.sampling import SAMPLERS, latlong_grid, median_cut, rings, variance_min
 from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 
@@ -44,7 +47,7 @@ def test_every_sampler_conserves_energy_with_a_huge_single_pixel_sun(name, count
     np.testing.assert_allclose(power.sum(axis=0), total, rtol=1e-6)
     assert solid.sum() == pytest.approx(4 * np.pi, rel=1e-9)
     np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, atol=1e-9)
-    assert abs(len(directions) - count) <= max(2, 0.05 * count)
+    assert len(directions) == count
 
 
 @pytest.mark.stability
@@ -74,3 +77,24 @@ def test_diffuse_irradiance_at_128_lights(sampler, limit, shared_data):
 def test_more_lights_give_less_error():
     errors = [_irradiance_error("sky", variance_min, n) for n in (16, 64, 256)]
     assert errors[0] > errors[1] > errors[2]
+
+
+@pytest.mark.parametrize("name", list(SAMPLERS))
+@pytest.mark.parametrize("count", [1, 2, 3, 7, 16, 64, 100, 128, 129, 255, 1000])
+def test_every_sampler_returns_exactly_the_count_asked_for(name, count):
+    """``--count 128`` gave 129 rings and ``--count 64`` 66 lat-long cells; now N is N."""
+    directions, power, solid = SAMPLERS.call(name, MAPS["sky"], SOLID, count)
+    assert len(directions) == len(power) == len(solid) == count
+    assert np.all(solid > 0)
+
+
+def test_a_count_the_map_cannot_hold_is_refused_with_the_reason():
+    small = load_environment("panels", 8)
+    env = EnvironmentMap(small, np.ones((8, 16), bool), latlong_solid_angles(16, 8), 0)
+    with pytest.raises(StationError, match="at most 128"):
+        LightsStage(LightsSettings("median-cut", 129))(env)
+    assert LightsStage(LightsSettings("median-cut", 128))(env).count == 128  # one texel each
+    with pytest.raises(
+        StationError, match=r"rings made \d+ lights, not 100: some of its regions hold no texel"
+    ):
+        LightsStage(LightsSettings("rings", 100))(env)

@@ -9,6 +9,7 @@ from station.core.material import Material
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 from station.hdr.merge import MergeSettings
+from station.lighting.irradiance import IRRADIANCE_ROWS
 from station.lighting.lights import LightsSettings
 from station.loop.pipeline import Pipeline
 from station.loop.settings import KernelSettings, RunSettings, Settings
@@ -63,6 +64,7 @@ def test_each_section_of_the_settings_reaches_its_stage():
     assert pipeline.sample_lights.settings is settings.lights
     assert pipeline.sample_lights.sh9 and pipeline.sample_lights.point_specular  # SH9 diffuse, point specular
     assert pipeline.prefilter is None  # the specular comes from the lights: no map to build
+    assert not pipeline.sample_lights.irradiance  # nor an irradiance map: SH9 gives the diffuse
     assert pipeline.normals.settings is settings.normals and pipeline.relight.settings is settings.relight
     assert pipeline.normals.device == pipeline.relight.device == pipeline.merge.device == "no such device"
 
@@ -81,6 +83,9 @@ def test_the_whole_chain_gives_a_finite_frame_on_numpy_without_touching_a_device
     pipeline = Pipeline(camera.factory_calibration(), settings)
     lighting = pipeline.light(camera.capture_bracket())
     assert lighting.specular is not None and lighting.lights.count <= 16
+    # The default diffuse path: an irradiance map per lighting update, carried by the lights.
+    assert settings.relight.diffuse == "irradiance" and lighting.lights.irradiance is not None
+    assert lighting.lights.irradiance.shape == (IRRADIANCE_ROWS, 2 * IRRADIANCE_ROWS, 3)
     frame = FakeSubject(width=64, height=64, motion=False).read()
     normals, relit = pipeline.shade(frame, lighting)
     assert np.array_equal(relit.mask, normals.valid) and relit.mask.any()

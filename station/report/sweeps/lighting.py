@@ -1,24 +1,41 @@
-"""Sweeps of the lighting's knobs: samplers × N, the specular path, SH9, culling, and the
-samplers on the real probes."""
+"""Sweeps of the lighting's knobs: samplers × N, the specular path, the diffuse paths (SH9,
+the irradiance map, point lights), culling, and the diffuse paths on the real probes."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from functools import partial
 
-import cv2
+import numpy as np
 
+from station.core.envmap import latlong_solid_angles, sample_latlong
+from station.core.lightset import irradiance
 from station.core.material import Material
+from station.core.products import EnvironmentMap
 from station.core.timing import median_ms
-from station.drivers.environments import load_environment
 from station.lighting.culling import cull_lights
+from station.lighting.irradiance import IrradiancePrefilter
 from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.sampling import SAMPLERS
+from station.lighting.sh9 import sh9_coefficients, sh9_irradiance
 from station.lighting.specular import PhongPrefilter
-from station.report.accuracy import PROBES
+from station.probe.unwrap import EnvmapSettings
+from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 from station.report.scene import Scene
 from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, errors, sweep
+from station.subject.relight import RelightSettings
 
-__all__ = ["culling_sweep", "lights_sweep", "real_probes_sweep", "sh9_sweep", "specular_sweep"]
+DEFAULT_DIFFUSE = RelightSettings().diffuse
+
+__all__ = [
+    "culling_sweep",
+    "diffuse_paths",
+    "lights_sweep",
+    "real_probes_sweep",
+    "sh9_sweep",
+    "specular_sweep",
+]
 
 
 @sweep("lights", "Lights: sampler × N", plot=("relight_ms", "error_total", "sampler"))
@@ -67,23 +84,29 @@ def specular_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
             }
 
 
-@sweep("sh9", "Diffuse: SH9 against point lights", plot=("relight_ms", "error_diffuse", "path"))
+@sweep(
+    "sh9",
+    "Diffuse: the irradiance map and SH9 against point lights",
+    plot=("relight_ms", "error_diffuse", "path"),
+)
 def sh9_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
-    """Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512²."""
+    """Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512²
+    (OpenCL kernel call)."""
     matte = Material(ks=0.0)
     for count in budget.counts:
-        stage = LightsStage(LightsSettings("median-cut", count), sh9=True)
+        stage = LightsStage(LightsSettings("median-cut", count), sh9=True, irradiance=True)
         lights = stage(scene.env)
         yield {
             "path": f"{count} lights",
             **errors(scene, lights, matte),
             "relight_ms": timing.relight_ms(lights, matte),
         }
-    yield {
-        "path": "SH9",
-        **errors(scene, lights, matte, diffuse="sh9"),
-        "relight_ms": timing.relight_ms(lights, matte, diffuse="sh9"),
-    }
+    for path, label in (("sh9", "SH9"), ("irradiance", "irradiance map")):
+        yield {
+            "path": label,
+            **errors(scene, lights, matte, diffuse=path),
+            "relight_ms": timing.relight_ms(lights, matte, diffuse=path),
+        }
 
 
 @sweep("culling", "Culling threshold", plot=("relight_ms", "error_total", "material"))
@@ -106,24 +129,67 @@ def culling_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
         }
 
 
-@sweep("real_probes", "Lights on the real probes of ../shared/data/probes", plot=None)
-def real_probes_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
-    """Each CC0 probe (area-averaged to the scene's map size) lights the fake subject; relit-image
-    nRMSE of 128 lights per sampler against that probe's all-texel render, and the sampling time.
-    Skipped in the quick report and where the data is absent."""
-    probes = sorted(PROBES.glob("*.exr")) if PROBES.is_dir() and not budget.quick else []
-    height = scene.env.solid_angle_sr.shape[0]
-    for path in probes:
-        radiance = cv2.resize(
-            load_environment(f"file:{path}"), (2 * height, height), interpolation=cv2.INTER_AREA
-        )
-        probe = Scene.fake(radiance, scene.frame.intrinsics.width)
-        for sampler in SAMPLERS:
-            stage = LightsStage(LightsSettings(sampler, 128))
-            lights = stage(probe.env)
-            yield {
-                "probe": path.stem,
-                "sampler": sampler,
-                **errors(probe, lights, PLASTIC),
-                "sample_ms": median_ms(partial(stage, probe.env), max(1, budget.repeats // 3)),
+DIFFUSE_COUNT = 128
+"""The light count of the point-light diffuse paths in :func:`diffuse_paths`, the loop's."""
+
+
+def _diffuse_estimators(
+    height: int,
+) -> dict[str, Callable[[EnvironmentMap], Callable[[np.ndarray], np.ndarray]]]:
+    """Diffuse path → (map → what one lighting update makes, as E at unit normals)."""
+    irradiance_map = IrradiancePrefilter(2 * height, height)
+
+    def by_lights(sampler: str) -> Callable[[EnvironmentMap], Callable[[np.ndarray], np.ndarray]]:
+        stage = LightsStage(LightsSettings(sampler, DIFFUSE_COUNT))
+        return lambda env: partial(irradiance, stage(env))
+
+    paths = {
+        "irradiance map": lambda env: partial(sample_latlong, irradiance_map(env.radiance)),
+        "SH9": lambda env: partial(sh9_irradiance, sh9_coefficients(env.radiance, env.solid_angle_sr)),
+    }
+    return paths | {f"{DIFFUSE_COUNT} {sampler}": by_lights(sampler) for sampler in SAMPLERS}
+
+
+def diffuse_paths(maps: dict[str, np.ndarray], repeats: int, normals: int = 2000) -> Rows:
+    """Per map and diffuse path: the irradiance nRMSE at random normals against the all-texel
+    float64 integral, and the ms of one lighting update's work for that path (median of
+    repeats, numpy on this CPU) beside the all-texel reference's for the same normals; then
+    the default path's worst case over the maps: its largest error, on the map named, with
+    the median over maps of its update time (one map's median can catch a burst of another
+    job on a shared machine; the rows above show each)."""
+    directions = unit_vectors(normals)
+    default = f"{DEFAULT_DIFFUSE} map" if DEFAULT_DIFFUSE == "irradiance" else DEFAULT_DIFFUSE
+    defaults: list[dict] = []
+    for name, radiance in maps.items():
+        height = radiance.shape[0]
+        solid = latlong_solid_angles(2 * height, height)
+        env = EnvironmentMap(radiance, np.ones(solid.shape, bool), solid, 0)
+        start = time.perf_counter()
+        reference = exact_irradiance(radiance, directions)
+        exact_ms = (time.perf_counter() - start) * 1e3  # the reference, timed in the same run
+        for path, update in _diffuse_estimators(height).items():
+            row = {
+                "map": name,
+                "path": path,
+                "error_diffuse": nrmse(update(env)(directions), reference),
+                "update_ms": median_ms(partial(update, env), repeats),
+                "exact_ms": exact_ms,
             }
+            defaults += [row] if path == default else []
+            yield row
+    worst = max(defaults, key=lambda row: row["error_diffuse"])
+    typical = float(np.median([row["update_ms"] for row in defaults]))
+    yield {**worst, "map": f"worst ({worst['map']})", "path": f"{default} (default)", "update_ms": typical}
+
+
+@sweep("real_probes", "Diffuse paths on the 8 real probes of ../shared/data/probes and the fakes", plot=None)
+def real_probes_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
+    """Irradiance nRMSE of each diffuse path (the irradiance map, SH9, 128 lights of each sampler) at
+    2000 random normals against the all-texel float64 integral, on each CC0 probe and the fake sky
+    and panels (area-averaged to the loop's 360×180), and the ms of one lighting update's work
+    for the path (numpy, median of repeats); the last row is the default path's worst error, with
+    its update time's median over the maps.
+    Skipped in the quick report; the fakes alone where the data is absent."""
+    if budget.quick:
+        return
+    yield from diffuse_paths(evaluation_maps(EnvmapSettings().height), budget.repeats)
