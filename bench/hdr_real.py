@@ -1,0 +1,94 @@
+"""The merge against truth where it can fail: the fixture's dark ground, Memorial's colour and
+Memorial's overlapping halves.
+
+    .venv/bin/python bench/hdr_real.py [--repeats 3]
+
+1. The bundled fixture's first bracket with its true calibration: for truth < 0.05 and for
+   the rest, per weighting, the median ratio to the truth of measured pixels, their median
+   |error|, 99th percentile and worst ratio, the share flagged dark and the share of those
+   whose bound is above the truth.
+2. Memorial (``../shared/data/memorial``, skipped when absent), calibrated as ``station
+   calibrate`` does it: each weighting's median R/G and B/G over the well-exposed pixels
+   (codes 64–235) of middle frames 7 and 8, against those frames sRGB-decoded; and the
+   disagreement (median, p95, stops) between merges of the shorter and the longer half,
+   with the per-code noise measured from the bracket and with the assumed sensor model.
+3. The median time of the noise estimate on Memorial, over repeats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from common import arguments
+
+from station.core.calibration import Calibration, NoiseModel
+from station.core.checkout import DEMO_FIXTURE, SHARED_DATA
+from station.core.colour import srgb_to_linear
+from station.core.timing import median_ms
+from station.drivers.files import FilesCamera
+from station.drivers.fixture import Fixture
+from station.hdr.merge import WEIGHTINGS, merge_reference
+from station.hdr.noise import noise_from_bracket
+from station.hdr.response import recover_response
+from station.hdr.subsets import subset_disagreement
+
+
+def dark_ground() -> None:
+    fixture = Fixture(DEMO_FIXTURE)
+    truth = fixture.read(fixture.streams["camera0"]["truth"]["radiance"]).astype(np.float64)
+    bracket = fixture.bracket("camera0", 0)
+    calibration = Calibration.load(DEMO_FIXTURE / "calib.json")
+    print(
+        "fixture, true calibration | truth | weights | median ratio | median |err| | p99 | max | "
+        "dark | bound ok"
+    )
+    for weighting in WEIGHTINGS:
+        hdr = merge_reference(bracket, calibration.response, calibration.noise, weighting)
+        for name, part in (("< 0.05", (truth > 0) & (truth < 0.05)), (">= 0.05", truth >= 0.05)):
+            ratio, flagged = hdr.radiance[part] / truth[part], hdr.dark[part]
+            kept = ratio[~flagged]
+            print(
+                f"| {name} | {weighting} | {np.median(kept):.3f} | {np.median(np.abs(kept - 1)):.3f} | "
+                f"{np.percentile(kept, 99):.2f} | {kept.max():.2f} | {flagged.mean():.1%} | "
+                f"{np.mean(ratio[flagged] >= 1) if flagged.any() else 1:.1%} |"
+            )
+
+
+def memorial(repeats: int) -> None:
+    folder = SHARED_DATA / "memorial"
+    if not folder.is_dir():
+        print(f"Memorial skipped: {folder} is absent")
+        return
+    bracket = FilesCamera(str(folder)).capture_bracket()
+    response = recover_response(bracket, "debevec").response
+    measured = noise_from_bracket(bracket, response)
+    print(
+        "\nMemorial | noise | weights | frame 7 R/G, B/G (ours/frame) | frame 8 | halves median, p95 (stops)"
+    )
+    for noise_name, noise in (("per code, measured", measured), ("assumed model", NoiseModel())):
+        for weighting in WEIGHTINGS:
+            radiance = merge_reference(bracket, response, noise, weighting).radiance
+            cells = []
+            for k in (7, 8):
+                codes = bracket.frames[k].pixels
+                well = np.all((codes >= 64) & (codes <= 235), axis=-1)
+                ours, frame = radiance[well], srgb_to_linear(codes[well] / 255.0)
+                ratios = [
+                    np.median(ours[:, c] / ours[:, 1]) / np.median(frame[:, c] / frame[:, 1]) for c in (0, 2)
+                ]
+                cells.append(f"{ratios[0]:.3f}, {ratios[1]:.3f}")
+            halves = subset_disagreement(bracket, response, noise, weighting)
+            print(
+                f"| {noise_name} | {weighting} | {cells[0]} | {cells[1]} | {halves[0]:.3f}, {halves[1]:.3f} |"
+            )
+    ms = median_ms(lambda: noise_from_bracket(bracket, response), repeats)
+    print(f"\nnoise estimate on Memorial (16 × 512×768): {ms:.0f} ms median of {repeats}")
+
+
+def main() -> None:
+    args = arguments(__doc__, 3).parse_args()
+    dark_ground()
+    memorial(args.repeats)
+
+
+if __name__ == "__main__":
+    main()
