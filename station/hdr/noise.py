@@ -21,6 +21,7 @@ import numpy as np
 from station.core.calibration import CodeNoise, InverseResponse, saturation_code
 from station.core.errors import StationError
 from station.core.frames import Bracket
+from station.hdr.response.samples import black_level
 
 __all__ = ["noise_from_bracket"]
 
@@ -34,34 +35,55 @@ def noise_from_bracket(bracket: Bracket, response: InverseResponse) -> CodeNoise
     """The relative variance of one frame's exposure estimate at every code, per channel.
 
     With x̃ the code's exposure as a fraction of the channel's top, the relative variance is
-    v(z) = a / x̃ + b / x̃² + c + q(z): shot noise, read noise, a relative error, and the
-    rounding q = (dx/dz / x)² / 12, which the table gives. A pixel read at z_a and z_b in
-    consecutive frames gives two estimates whose log ratio d has variance v(z_a) + v(z_b).
-    Each frame pair's median d is removed (a wrong exposure time shifts the whole frame and is
-    not noise); a robust variance per bin of radiance gives one equation, and a, b, c ≥ 0
-    follow by least squares on relative residuals. Codes of zero exposure never carry weight.
+    v(z) = a / x̃ + b / x̃² + c + (1/12 + σ_z²)(dx/dz / x)²: shot noise, read noise, a relative
+    error, and rounding plus the code noise σ_z measured at black, both known from the table.
+    A pixel read at z_a and z_b in consecutive frames gives two estimates whose log ratio d
+    has variance v(z_a) + v(z_b). Each frame pair's median d is removed (a wrong exposure
+    time shifts the whole frame and is not noise); a robust variance per bin of radiance
+    gives one equation, and a, b, c ≥ 0 follow by least squares on relative residuals.
+    Codes of zero exposure never carry weight.
     """
     table = response.table
     scaled = table / np.maximum(table[-1], 1e-300)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inverse = np.where(scaled > 0, 1.0 / scaled, np.inf)
-        rounding = np.where(table > 0, (np.gradient(table, axis=0) / table) ** 2 / 12.0, np.inf)
+        slope = np.where(table > 0, (np.gradient(table, axis=0) / table) ** 2, np.inf)
+    known = slope * (1.0 / 12.0 + _code_noise_at_black(bracket) ** 2)  # rounding and the code noise
     variance = np.empty_like(table)
     for c in range(3):
-        rows = list(_rows(bracket, response, c, inverse[:, c], rounding[:, c]))
+        rows = list(_rows(bracket, response, c, inverse[:, c], known[:, c]))
         if len(rows) < 3:
             raise StationError("too few pixels are measured in two consecutive frames to gauge the noise")
         a, b, rel = _fit(np.array(rows))
         with np.errstate(invalid="ignore", over="ignore"):
-            variance[:, c] = a * inverse[:, c] + b * inverse[:, c] ** 2 + rel + rounding[:, c]
+            variance[:, c] = a * inverse[:, c] + b * inverse[:, c] ** 2 + rel + known[:, c]
     variance = np.where(np.isfinite(variance), np.maximum(variance, 1e-12), np.inf)
     return CodeNoise(variance)
 
 
+def _code_noise_at_black(bracket: Bracket) -> np.ndarray:
+    """Per channel, the spread in codes (σ) of pixels that read black in the two shortest frames.
+
+    Near black the noise is additive in codes (read noise, grain, a scanner's pedestal):
+    a pixel of no exposure can read a few codes above black, and x(z) of such a code is no
+    estimate of it. The bulk fit cannot see this (such pixels are few), so it is measured
+    here and added as σ_z · dx/dz; on Memorial it is 0.8–1.6 codes, and it keeps codes within
+    ~10 of its pedestal from passing for signal.
+    """
+    blacks = black_level(bracket)
+    first, second = (f.pixels.reshape(-1, 3).astype(np.float64) for f in bracket.frames[:2])
+    spread = np.zeros(3)
+    for c in range(3):
+        dark = (first[:, c] < blacks[c] + 4) & (second[:, c] < blacks[c] + 4)
+        if dark.sum() >= MIN_PIXELS:
+            spread[c] = np.std(first[dark, c] - second[dark, c]) / np.sqrt(2)
+    return spread
+
+
 def _rows(
-    bracket: Bracket, response: InverseResponse, c: int, inverse: np.ndarray, rounding: np.ndarray
+    bracket: Bracket, response: InverseResponse, c: int, inverse: np.ndarray, known: np.ndarray
 ) -> Iterator[tuple[float, float, float, float]]:
-    """(mean 1/x̃ summed over both frames, the same of 1/x̃², mean square of d less rounding, pixels)
+    """(mean 1/x̃ summed over both frames, the same of 1/x̃², mean square of d less the known part, pixels)
     per bin of radiance, for every pair of consecutive frames.
 
     Pixels are binned by their radiance estimate from both frames, not by either code:
@@ -90,7 +112,7 @@ def _rows(
             # are not noise.
             spread = 1.4826 * np.median(np.abs(part))
             square = spread**2 if spread > 0 else float(np.mean(part**2))  # rounding can tie the median
-            excess = square - float(np.mean(rounding[za[cell]] + rounding[zb[cell]]))
+            excess = square - float(np.mean(known[za[cell]] + known[zb[cell]]))
             if excess > 0:
                 shot = float(np.mean(inverse[za[cell]] + inverse[zb[cell]]))
                 read = float(np.mean(inverse[za[cell]] ** 2 + inverse[zb[cell]] ** 2))

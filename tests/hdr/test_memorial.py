@@ -23,7 +23,7 @@ def memorial(shared_data):
 @pytest.mark.parametrize("middle", [7, 8])
 def test_memorial_keeps_the_colour_of_its_middle_frames(memorial, middle):
     """Median R/G and B/G of the merge within 10% of a middle frame's, sRGB-decoded, over that
-    frame's well-exposed pixels (measured: 3–8%).
+    frame's well-exposed pixels (measured: 2–9%).
 
     Well-exposed: every channel in codes 64–235, clear of Memorial's black pedestal (13–18
     codes, which an sRGB decode that ignores it turns into a 3× excess of dim blue) and of
@@ -45,7 +45,8 @@ def test_memorial_keeps_the_colour_of_its_middle_frames(memorial, middle):
 def test_default_weights_disagree_no_more_than_hat_between_overlapping_halves(memorial):
     """Merges of the shorter and the longer half (sharing the middle frame), compared where both
     measure: the default weights are no worse than hat at the median and at p95 (measured
-    0.29 / 1.8 stops against hat's 0.30 / 3.3)."""
+    0.147 / 0.73 stops against hat's 0.154 / 0.74; the assumed 10 000 e- model gave 0.20 / 0.85
+    and hat with it 0.196 / 0.93)."""
     bracket, response, noise = memorial
     assert MergeStage(response, noise).weighting == "noise"
     ours = subset_disagreement(bracket, response, noise, "noise")

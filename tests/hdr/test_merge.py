@@ -3,8 +3,11 @@
 import numpy as np
 import pytest
 
+from station.core.calibration import Calibration
+from station.core.checkout import DEMO_FIXTURE
 from station.core.errors import StationError
 from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fixture import Fixture
 from station.hdr.merge import WEIGHTINGS, MergeStage, merge_reference
 from station.hdr.noise import noise_from_bracket
 
@@ -33,18 +36,23 @@ def test_merge_recovers_true_radiance_with_honest_variance(noise, median_tol):
         assert 0.85 < z.std() < 1.2
 
 
-def test_dark_regions_are_unbiased_and_bounded_or_flagged():
-    """The demo fixture's camera (8-bit, its default bracket) on its dark ground, truth < 0.05.
+@pytest.fixture(scope="module")
+def demo_fixture():
+    """The bundled fixture's first bracket, its true calibration and the true radiance."""
+    fixture = Fixture(DEMO_FIXTURE)
+    truth = fixture.read(fixture.streams["camera0"]["truth"]["radiance"]).astype(np.float64)
+    return fixture.bracket("camera0", 0), Calibration.load(DEMO_FIXTURE / "calib.json"), truth
+
+
+def test_dark_regions_are_unbiased_and_bounded_or_flagged(demo_fixture):
+    """The bundled fixture with its true calibration, on its dark ground (truth < 0.05).
 
     Codes under the noise floor once put the 99th percentile at 6.2× the truth and the worst
     at 14 000× (and hat weights the median at 8.7×). Measured pixels now have a median ratio
     within 5% of 1 and a 99th percentile under 2×; the rest are flagged dark, with a bound
-    above the truth for ≥ 97% of them.
+    above the truth for ≥ 99% of them; what has signal (truth > 0.2) is never flagged.
     """
-    camera = FakeMirrorBallCamera(bits=8, width=360, height=360)
-    calibration = camera.factory_calibration()
-    bracket = camera.capture_bracket(camera.default_exposures())
-    truth = camera.truth.radiance
+    bracket, calibration, truth = demo_fixture
     dim = (truth > 0) & (truth < 0.05)
     for weighting in WEIGHTINGS:
         hdr = merge_reference(bracket, calibration.response, calibration.noise, weighting)
@@ -52,8 +60,8 @@ def test_dark_regions_are_unbiased_and_bounded_or_flagged():
         flagged = hdr.dark[dim]
         assert abs(np.median(ratio[~flagged]) - 1) <= 0.05, weighting
         assert np.percentile(ratio[~flagged], 99) <= 2.0, weighting
-        assert np.mean(ratio[flagged] >= 1) >= 0.97, weighting
-        assert not hdr.dark[truth > 0.2].any(), weighting  # what has signal is measured
+        assert np.mean(ratio[flagged] >= 1) >= 0.99, weighting
+        assert not hdr.dark[truth > 0.2].any(), weighting
 
 
 def test_merge_flags_a_sun_saturated_in_every_exposure_with_a_lower_bound():
