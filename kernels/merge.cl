@@ -1,18 +1,19 @@
 // HDR merge by lookup tables: one work-item per pixel, its three channels together.
 //
 // For frame f, code z and channel c the host has tabulated, interleaved as
-//   table[((f * NCODES + z) * 3 + c) * 3 + {0, 1, 2}] = { w · estimate, w, w² · variance }
+//   table[((f * NCODES + z) * 3 + c) * 4 + {0, 1, 2, 3}] = { w · L, w, w² · variance, L }
 // (w = the weight of that code at that exposure, 0 where censored), so the merged radiance
 // is Σ w·L / Σ w and its variance Σ w²σ² / (Σ w)². The sums run twice: over every frame,
 // and over the frames where all three channels carry weight; the joint sums are used when
 // every channel has some, so a pixel's channels come from the same frames. A channel with no
-// weight in any frame gets a bound and a flag: 1 = saturated in every frame (lower bound
-// from the shortest), 2 = dark in every frame (upper bound from the longest). FRAMES,
+// weight in any frame gets a flag: 1 = saturated in every frame (the lower bound from the
+// shortest), 2 = dark in every frame (the longest frame's own L, at most the upper bound);
+// its variance is the bound squared. FRAMES,
 // NCODES, CODE_T and SATURATION_CODE are build options, so the loops unroll and the tables'
 // strides are constants. The float64 twin is station.hdr.merge.merge_reference.
 
 __kernel void merge(__global const CODE_T *codes,   // [FRAMES][pixels * 3]
-                    __global const float *table,    // [FRAMES][NCODES][3][3]
+                    __global const float *table,    // [FRAMES][NCODES][3][4]
                     __global const float *bounds,   // [6]: saturated bound rgb, dark bound rgb
                     __global float *radiance,       // [pixels * 3]
                     __global float *variance,
@@ -29,7 +30,7 @@ __kernel void merge(__global const CODE_T *codes,   // [FRAMES][pixels * 3]
     for (int f = 0; f < FRAMES; ++f) {
         float v[3], w[3], s[3];
         for (int c = 0; c < 3; ++c) {
-            const int k = ((f * NCODES + (int)codes[f * count + p * 3 + c]) * 3 + c) * 3;
+            const int k = ((f * NCODES + (int)codes[f * count + p * 3 + c]) * 3 + c) * 4;
             v[c] = table[k];
             w[c] = table[k + 1];
             s[c] = table[k + 2];
@@ -57,7 +58,8 @@ __kernel void merge(__global const CODE_T *codes,   // [FRAMES][pixels * 3]
         } else {
             const int saturated = (int)codes[i] >= SATURATION_CODE;
             const float bound = saturated ? bounds[c] : bounds[3 + c];
-            radiance[i] = bound;
+            const int longest = (((FRAMES - 1) * NCODES + (int)codes[(FRAMES - 1) * count + i]) * 3 + c) * 4;
+            radiance[i] = saturated ? bound : fmin(table[longest + 3], bound);
             variance[i] = bound * bound;
             flags[i] = saturated ? 1 : 2;
         }

@@ -43,7 +43,7 @@ class MergeKernel:
         count = int(np.prod(shape))
         self.codes = np.empty((frames, count), self.code_dtype)
         self.codes_buf = cl.Buffer(ctx, mf.READ_ONLY, self.codes.nbytes)
-        self.table_buf = cl.Buffer(ctx, mf.READ_ONLY, frames * (1 << self.bit_depth) * 9 * 4)
+        self.table_buf = cl.Buffer(ctx, mf.READ_ONLY, frames * (1 << self.bit_depth) * 12 * 4)
         self.bounds_buf = cl.Buffer(ctx, mf.READ_ONLY, 6 * 4)
         self.outputs: tuple[np.ndarray, np.ndarray, np.ndarray] = (
             np.empty(shape, np.float32),
@@ -59,7 +59,7 @@ class MergeKernel:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Radiance, variance and flags (0 measured, 1 saturated, 2 dark), each shaped like one frame.
 
-        ``table`` is (frames, codes, 3, 3) float32: (w·L, w, w²σ²) per code and channel; it is
+        ``table`` is (frames, codes, 3, 4) float32: (w·L, w, w²σ², L) per code and channel; it is
         uploaded only when ``tables_key`` changes.
         """
         shape = pixels[0].shape

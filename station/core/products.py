@@ -22,7 +22,11 @@ __all__ = ["EnvironmentMap", "HdrImage", "Lighting", "NormalMap", "RelitFrame", 
 
 @dataclass(frozen=True)
 class HdrImage:
-    """Linear radiance and its variance (H, W, 3) float32, and per-channel flags of unmeasured values."""
+    """Linear radiance and its variance (H, W, 3) float32, and per-channel flags of unmeasured values.
+
+    ``saturated``: the radiance is a lower bound. ``dark``: the radiance is the longest frame's
+    own reading, under the noise floor, and √variance an upper bound (:mod:`station.hdr.merge`).
+    """
 
     radiance: np.ndarray
     saturated: np.ndarray

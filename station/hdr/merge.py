@@ -22,10 +22,13 @@ dominated by read noise and rounding, and a ratio of such codes is neither unbia
 bounded: on the demo fixture's camera they put dark pixels at up to 14 000× the truth. A
 frame counts for a pixel only where all three of its channels are usable, when some frame
 is: mixing frames per channel tinted Memorial, whose exposure times are off by up to 25%.
-A channel saturated in every frame gets the lower bound x(z_sat)/(t_min g); one below the
-floor in every frame is flagged dark with the upper bound x(z_floor)(1 + 3/MIN_SNR)/(t_max g),
-z_floor being its first usable code; both are flagged, and their variance is the bound
-squared, so nothing leaves as a silent 0, inf or NaN.
+A channel saturated in every frame gets the lower bound x(z_sat)/(t_min g), flagged. One
+below the floor in every frame is flagged dark and keeps the longest frame's own reading,
+at most the upper bound x(z_floor)(1 + 3/MIN_SNR)/(t_max g), z_floor being its first
+usable code: noisy but unbiased (the fixture's dark ground comes out at its true median,
+where the bound itself was 10–50× too bright and tinted it violet), and bounded (no
+speckle). Either way the variance is the bound squared, so nothing leaves as a silent 0,
+inf or NaN.
 
 Every estimate is tabulated per code for each (exposure, gain), so the per-frame work is
 a table lookup and a sum: an OpenCL kernel (``kernels/merge.cl``) by default, or the
@@ -123,8 +126,9 @@ def usable_codes(response: InverseResponse, noise: Noise) -> np.ndarray:
 
 def merge_tables(
     response: InverseResponse, noise: Noise, weighting: str, exposure_s: float, gain: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(w·L, w, w²·σ²) for every code and channel of one exposure, float64 (2**bits, 3)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(w·L, w, w²·σ², L) for every code and channel of one exposure, float64 (2**bits, 3); L,
+    unweighted, is what a dark pixel keeps from the longest frame."""
     max_code = (1 << response.bit_depth) - 1
     codes = np.arange(max_code + 1, dtype=np.float64)
     scale = exposure_s * gain
@@ -134,7 +138,7 @@ def merge_tables(
         usable_codes(response, noise), WEIGHTINGS.call(weighting, codes, variance, max_code), 0.0
     )
     spread = np.where(weights > 0, weights**2 * np.where(np.isfinite(variance), variance, 0.0), 0.0)
-    return weights * estimate, weights, spread
+    return weights * estimate, weights, spread, estimate
 
 
 def merge_bounds(response: InverseResponse, noise: Noise, bracket: Bracket) -> np.ndarray:
@@ -160,7 +164,7 @@ def merge_reference(
     sums = np.zeros((2, 3, *bracket.frames[0].pixels.shape))  # (per channel, joint) × (num, den, spread)
     for frame in bracket.frames:
         tables = merge_tables(response, noise, weighting, frame.exposure_s, frame.gain)
-        value, weight, spread = (table[frame.pixels, channel] for table in tables)
+        value, weight, spread, estimate = (table[frame.pixels, channel] for table in tables)
         joint = np.all(weight > 0, axis=-1, keepdims=True)
         sums[0] += (value, weight, spread)
         sums[1] += (value * joint, weight * joint, spread * joint)
@@ -173,8 +177,9 @@ def merge_reference(
     saturated = unmeasured & (bracket.frames[0].pixels >= saturation_code(response.bit_depth))
     dark = unmeasured & ~saturated
     bounds = merge_bounds(response, noise, bracket)
-    radiance = np.where(saturated, bounds[:3], np.where(dark, bounds[3:], radiance))
-    variance = np.where(unmeasured, radiance**2, variance)
+    kept = np.minimum(estimate, bounds[3:])  # the last, longest frame's own reading, at most the bound
+    radiance = np.where(saturated, bounds[:3], np.where(dark, kept, radiance))
+    variance = np.where(saturated, bounds[:3] ** 2, np.where(dark, bounds[3:] ** 2, variance))
     return HdrImage(radiance, saturated, dark, bracket.sequence, variance)
 
 
@@ -214,7 +219,7 @@ class MergeStage:
         return tuple(v for f in bracket.frames for v in (f.exposure_s, f.gain))
 
     def tables(self, bracket: Bracket) -> np.ndarray:
-        """(frames, codes, 3, 3) float32: (w·L, w, w²σ²) per code and channel, cached per exposure set."""
+        """(frames, codes, 3, 4) float32: (w·L, w, w²σ², L) per code and channel, cached per exposure set."""
         key = self._key(bracket)
         if key not in self._tables:
             if len(self._tables) > 16:

@@ -90,9 +90,9 @@ def _default_preset(presets: Table) -> str:
     settings = PRESETS[DEFAULT_PRESET]
     return (
         f"## Default\n\n`station run` uses the **{DEFAULT_PRESET}** preset ({settings.lights.count} "
-        f"{settings.lights.method} lights, {settings.relight.specular} specular, "
-        f"{settings.normals.method}-neighbour "
-        f"normals). On the whole-frame plot it costs {chosen['frame_ms']:.1f} ms a frame and "
+        f"{settings.lights.method} lights, {settings.relight.diffuse} diffuse, "
+        f"{settings.relight.specular} specular, {settings.normals.method} normals). "
+        f"On the whole-frame plot it costs {chosen['frame_ms']:.1f} ms a frame and "
         f"{chosen['lighting_ms']:.0f} ms a bracket for {chosen['error_interior']:.2%} error off the "
         f"silhouettes; the reference costs {reference['frame_ms']:.1f} ms a frame but "
         f"{reference['lighting_ms']:.0f} ms a bracket for {reference['error_interior']:.2%}, and fast "

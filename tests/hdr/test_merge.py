@@ -28,7 +28,9 @@ def test_merge_recovers_true_radiance_with_honest_variance(noise, median_tol):
     truth = camera.truth.radiance
     measured = ~(hdr.saturated | hdr.dark)
     assert measured[..., :2].mean() > 0.98 and measured.mean() > 0.9
-    assert np.mean(hdr.radiance[hdr.dark] >= truth[hdr.dark]) > 0.97  # the dark bound is an upper bound
+    bound = np.sqrt(hdr.variance[hdr.dark])
+    assert np.mean(bound >= truth[hdr.dark]) > 0.97  # the dark bound is an upper bound
+    assert np.all(hdr.radiance[hdr.dark] <= bound)
     relative = np.abs(hdr.radiance - truth)[measured] / truth[measured]
     assert np.median(relative) < median_tol
     if noise:
@@ -49,8 +51,10 @@ def test_dark_regions_are_unbiased_and_bounded_or_flagged(demo_fixture):
 
     Codes under the noise floor once put the 99th percentile at 6.2× the truth and the worst
     at 14 000× (and hat weights the median at 8.7×). Measured pixels now have a median ratio
-    within 5% of 1 and a 99th percentile under 2×; the rest are flagged dark, with a bound
-    above the truth for ≥ 99% of them; what has signal (truth > 0.2) is never flagged.
+    within 5% of 1 and a 99th percentile under 2×. The rest are flagged dark: their bound (the
+    variance's root) is above the truth for ≥ 99% of them, and the value they keep, the
+    longest frame's reading, has a median ratio within 5% of 1 and never exceeds the bound.
+    What has signal (truth > 0.2) is never flagged.
     """
     bracket, calibration, truth = demo_fixture
     dim = (truth > 0) & (truth < 0.05)
@@ -58,9 +62,12 @@ def test_dark_regions_are_unbiased_and_bounded_or_flagged(demo_fixture):
         hdr = merge_reference(bracket, calibration.response, calibration.noise, weighting)
         ratio = hdr.radiance[dim] / truth[dim]
         flagged = hdr.dark[dim]
+        bound = np.sqrt(hdr.variance[dim][flagged])
         assert abs(np.median(ratio[~flagged]) - 1) <= 0.05, weighting
         assert np.percentile(ratio[~flagged], 99) <= 2.0, weighting
-        assert np.mean(ratio[flagged] >= 1) >= 0.99, weighting
+        assert np.mean(bound >= truth[dim][flagged]) >= 0.99, weighting
+        assert abs(np.median(ratio[flagged]) - 1) <= 0.05, weighting
+        assert np.all(hdr.radiance[dim][flagged] <= bound), weighting
         assert not hdr.dark[truth > 0.2].any(), weighting
 
 

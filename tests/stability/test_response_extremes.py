@@ -81,11 +81,13 @@ def test_all_black_or_all_saturated_brackets_cannot_calibrate(code):
 
 @pytest.mark.parametrize("code, flag", [(0, "dark"), (1023, "saturated")])
 def test_all_black_or_all_saturated_brackets_merge_to_flagged_bounds(code, flag):
+    """Saturated: the lower bound as the value; black: what the longest frame read (0), with the
+    upper bound as the variance's root. Both finite and flagged."""
     hdr = merge_reference(_flat_bracket(code), InverseResponse.linear(10), NoiseModel())
     assert getattr(hdr, flag).all()
-    assert (
-        np.all(np.isfinite(hdr.radiance)) and np.all(hdr.radiance > 0) and np.all(np.isfinite(hdr.variance))
-    )
+    assert np.all(np.isfinite(hdr.radiance)) and np.all(hdr.radiance >= 0)
+    assert np.all(np.isfinite(hdr.variance)) and np.all(hdr.variance > 0)
+    assert np.all(hdr.radiance > 0) == (flag == "saturated")
 
 
 def test_a_degree_ten_polynomial_is_finite(bracket):

@@ -38,21 +38,26 @@ def test_all_saturated_bracket_gives_a_flagged_finite_lower_bound(merge):
 
 
 def test_all_black_bracket_gives_a_flagged_finite_upper_bound(merge):
+    """Code 0 everywhere: flagged dark, radiance 0 (what the longest frame read), the upper bound
+    in the variance."""
     hdr = merge(_bracket_of([0, 0, 0], [1e-4, 1e-3, 1e-2]))
     assert hdr.dark.all() and not hdr.saturated.any()
-    assert np.all(np.isfinite(hdr.radiance)) and np.all(hdr.radiance > 0)
+    assert np.all(hdr.radiance == 0) and np.all(np.isfinite(hdr.variance)) and np.all(hdr.variance > 0)
 
 
 @pytest.mark.parametrize("code", [1, 2, 3, 5])
 def test_codes_under_the_noise_floor_are_flagged_dark_not_divided(code):
-    """Codes 1–5 of a real 10-bit camera are read noise and rounding: flagged dark with a finite
-    upper bound above what such a code's exposure could be, never a speckle from their ratio."""
+    """Codes 1–5 of a real 10-bit camera are read noise and rounding: flagged dark, keeping the
+    longest frame's reading, and an upper bound (the variance's root) at least that reading;
+    never a speckle from a ratio of such codes."""
     calibration = FakeMirrorBallCamera(**SMALL).factory_calibration()
-    stage = MergeStage(calibration.response, calibration.noise, MergeSettings(backend="numpy"))
-    hdr = stage(_bracket_of([code, code, code], [1e-4, 1e-3, 1e-2]))
-    assert hdr.dark.all()
-    bound = hdr.radiance[0, 0]
-    assert np.all(np.isfinite(bound)) and np.all(bound >= calibration.response.table[code] / 1e-2)
+    for backend in ("numpy", "opencl"):
+        stage = MergeStage(calibration.response, calibration.noise, MergeSettings(backend=backend))
+        hdr = stage(_bracket_of([code, code, code], [1e-4, 1e-3, 1e-2]))
+        assert hdr.dark.all()
+        reading = calibration.response.table[code] / 1e-2
+        np.testing.assert_allclose(hdr.radiance[0, 0], reading, rtol=1e-5)
+        assert np.all(np.sqrt(hdr.variance[0, 0]) >= reading * (1 - 1e-6))
 
 
 def test_single_exposure_merges_to_the_inverse_response(merge):
