@@ -5,11 +5,12 @@ Memorial's overlapping halves.
 
 1. The bundled fixture's first bracket with its true calibration: for truth < 0.05 and for
    the rest, per weighting, the median ratio to the truth of measured pixels, their median
-   |error|, 99th percentile and worst ratio, the share flagged dark and the share of those
-   whose bound is above the truth.
+   |error|, 99th percentile and worst ratio, the share flagged dark, the share of those
+   whose bound (√variance) is above the truth, and the median ratio of the value they keep.
 2. Memorial (``../shared/data/memorial``, skipped when absent), calibrated as ``station
-   calibrate`` does it: each weighting's median R/G and B/G over the well-exposed pixels
-   (codes 64–235) of middle frames 7 and 8, against those frames sRGB-decoded; and the
+   calibrate`` does it: each weighting's median R/G and B/G over the whole image, and over
+   the well-exposed pixels (codes 64–235) of middle frames 7 and 8 against those frames
+   sRGB-decoded; and the
    disagreement (median, p95, stops) between merges of the shorter and the longer half,
    with the per-code noise measured from the bracket and with the assumed sensor model.
 3. The median time of the noise estimate on Memorial, over repeats.
@@ -39,17 +40,19 @@ def dark_ground() -> None:
     calibration = Calibration.load(DEMO_FIXTURE / "calib.json")
     print(
         "fixture, true calibration | truth | weights | median ratio | median |err| | p99 | max | "
-        "dark | bound ok"
+        "dark | bound ok | dark kept ratio"
     )
     for weighting in WEIGHTINGS:
         hdr = merge_reference(bracket, calibration.response, calibration.noise, weighting)
         for name, part in (("< 0.05", (truth > 0) & (truth < 0.05)), (">= 0.05", truth >= 0.05)):
             ratio, flagged = hdr.radiance[part] / truth[part], hdr.dark[part]
+            bound = np.sqrt(hdr.variance[part][flagged])
             kept = ratio[~flagged]
             print(
                 f"| {name} | {weighting} | {np.median(kept):.3f} | {np.median(np.abs(kept - 1)):.3f} | "
                 f"{np.percentile(kept, 99):.2f} | {kept.max():.2f} | {flagged.mean():.1%} | "
-                f"{np.mean(ratio[flagged] >= 1) if flagged.any() else 1:.1%} |"
+                f"{np.mean(bound >= truth[part][flagged]) if flagged.any() else 1:.1%} | "
+                f"{np.median(ratio[flagged]) if flagged.any() else 1:.3f} |"
             )
 
 
@@ -62,7 +65,8 @@ def memorial(repeats: int) -> None:
     response = recover_response(bracket, "debevec").response
     measured = noise_from_bracket(bracket, response)
     print(
-        "\nMemorial | noise | weights | frame 7 R/G, B/G (ours/frame) | frame 8 | halves median, p95 (stops)"
+        "\nMemorial | noise | weights | whole image R/G, B/G | frame 7 R/G, B/G (ours/frame) | frame 8 | "
+        "halves median, p95 (stops)"
     )
     for noise_name, noise in (("per code, measured", measured), ("assumed model", NoiseModel())):
         for weighting in WEIGHTINGS:
@@ -77,8 +81,10 @@ def memorial(repeats: int) -> None:
                 ]
                 cells.append(f"{ratios[0]:.3f}, {ratios[1]:.3f}")
             halves = subset_disagreement(bracket, response, noise, weighting)
+            whole = np.median(radiance.reshape(-1, 3), axis=0)
             print(
-                f"| {noise_name} | {weighting} | {cells[0]} | {cells[1]} | {halves[0]:.3f}, {halves[1]:.3f} |"
+                f"| {noise_name} | {weighting} | {whole[0] / whole[1]:.3f}, {whole[2] / whole[1]:.3f} | "
+                f"{cells[0]} | {cells[1]} | {halves[0]:.3f}, {halves[1]:.3f} |"
             )
     ms = median_ms(lambda: noise_from_bracket(bracket, response), repeats)
     print(f"\nnoise estimate on Memorial (16 × 512×768): {ms:.0f} ms median of {repeats}")

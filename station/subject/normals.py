@@ -146,12 +146,25 @@ def adaptive_normals(points: np.ndarray, z: np.ndarray, edge_threshold: float) -
 
 def bilateral_depth(z: np.ndarray) -> np.ndarray:
     """Depth (NaN = none) through OpenCV's bilateral filter on log depth, so its range σ
-    (``SMOOTHING_RANGE``) is relative to depth; missing depth is a far value with no weight."""
-    log_z, offset = _log_depth(z)
-    filtered = cv2.bilateralFilter(
-        log_z.astype(np.float32), 2 * SMOOTHING_RADIUS_PX + 1, SMOOTHING_RANGE, SMOOTHING_SPACE_PX
+    (``SMOOTHING_RANGE``) is relative to depth; missing depth is a far value with no weight.
+
+    Only the box around the pixels with depth (plus the filter's radius) is filtered: outside
+    it there is nothing to smooth, and a subject fills well under half of a 512² frame.
+    """
+    present = np.isfinite(z)
+    out = np.full(z.shape, np.nan)
+    if not present.any():
+        return out
+    rows, cols = np.flatnonzero(present.any(axis=1)), np.flatnonzero(present.any(axis=0))
+    r = SMOOTHING_RADIUS_PX
+    box = (
+        slice(max(rows[0] - r, 0), min(rows[-1] + r + 1, z.shape[0])),
+        slice(max(cols[0] - r, 0), min(cols[-1] + r + 1, z.shape[1])),
     )
-    return np.where(np.isfinite(z), np.exp(filtered.astype(np.float64) + offset), np.nan)
+    log_z, offset = _log_depth(z[box])
+    filtered = cv2.bilateralFilter(log_z.astype(np.float32), 2 * r + 1, SMOOTHING_RANGE, SMOOTHING_SPACE_PX)
+    out[box] = np.where(present[box], np.exp(filtered.astype(np.float64) + offset), np.nan)
+    return out
 
 
 def _log_depth(z: np.ndarray) -> tuple[np.ndarray, float]:

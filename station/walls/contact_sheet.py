@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from station.core.imageio import write_image
+from station.core.lightset import LightSet
 from station.core.products import Lighting, NormalMap
 from station.subject.tonemap import auto_exposure, tonemap_srgb8
 from station.walls.probe_view import environment_with_lights
@@ -34,7 +35,7 @@ def contact_sheet(lighting: Lighting, normals: NormalMap, relit_srgb8: np.ndarra
     normals8 = np.rint(np.clip(shown, 0, 1) * 255).astype(np.uint8)
     tiles = [
         _tile(probe, "probe (HDR)"),
-        _tile(env8, f"environment, {lighting.lights.count} lights"),
+        _tile(env8, f"environment, {_light_count(lighting.lights)}"),
         _tile(normals8, "normals"),
         _tile(relit_srgb8, "relit"),
     ]
@@ -45,3 +46,10 @@ def write_contact_sheet(
     path: str | Path, lighting: Lighting, normals: NormalMap, relit_srgb8: np.ndarray
 ) -> None:
     write_image(path, contact_sheet(lighting, normals, relit_srgb8))
+
+
+def _light_count(lights: LightSet) -> str:
+    """How many lights, and why fewer than were sampled where culling dropped some."""
+    dropped = lights.sampled_count - lights.count
+    culled = f" ({lights.sampled_count} sampled, {dropped} culled for the material)" if dropped else ""
+    return f"{lights.count} lights{culled}"
