@@ -28,6 +28,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -99,9 +100,14 @@ class MirrorBallTruth:
     balance: np.ndarray
     """The camera's white balance: per-channel gain (3,), see :meth:`FilmicResponse.balance`."""
 
+    @cached_property
+    def _balanced(self) -> np.ndarray:
+        """sensitivity · balance · radiance, once: a frame then costs one multiply by its exposure."""
+        return (self.sensitivity * self.balance.astype(np.float32)) * self.radiance
+
     def exposure_fraction(self, exposure_s: float) -> np.ndarray:
         """Noise-free sensor exposure per pixel (H, W, 3) for ``exposure_s``: 1.0 is the full well."""
-        return (self.sensitivity * exposure_s) * self.radiance * self.balance.astype(np.float32)
+        return np.float32(exposure_s) * self._balanced
 
 
 def _check_camera(

@@ -13,7 +13,7 @@ from station.core.frames import parse_seconds
 from station.core.lens_file import read_lens_file
 from station.core.registry import Registry
 
-__all__ = ["LENS", "LENS_HELP", "Parser", "add_method", "exposures", "grey_patch", "lens", "numbers"]
+__all__ = ["LENS_HELP", "Parser", "add_method", "exposures", "grey_patch", "lens", "numbers"]
 
 
 class Parser(argparse.ArgumentParser):

@@ -79,9 +79,8 @@ def calibrate_command(args: argparse.Namespace) -> int:
         )
         for warning in ball.get("warnings", []):
             print(f"  warning: {warning}")
-        overlay = Path(args.out).with_name(Path(args.out).stem + "_ball.png")
-        if overlay.is_file():
-            print(f"  outline drawn on the probe for checking: {overlay}")
+        if "overlay" in ball:
+            print(f"  outline drawn on the probe for checking: {ball['overlay']}")
     else:
         print("  ball: not located (give --intrinsics to store its geometry)")
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.png')}")

@@ -156,20 +156,22 @@ def merge_bounds(response: InverseResponse, noise: Noise, bracket: Bracket) -> n
 
 
 def merge_reference(
-    bracket: Bracket, response: InverseResponse, noise: Noise | None = None, weighting: str = "noise"
+    bracket: Bracket, response: InverseResponse, noise: Noise | None = None, weighting: str = AUTO
 ) -> HdrImage:
-    """The float64 numpy merge, the reference the kernel is tested against."""
+    """The float64 numpy merge, the reference the kernel is tested against (``auto`` weighting
+    resolved as :class:`MergeSettings` does, before the assumed model stands in for no noise)."""
+    weighting = MergeSettings(weighting).weighting_for(noise)
     noise = noise or NoiseModel()
     channel = np.arange(3)
     sums = np.zeros((2, 3, *bracket.frames[0].pixels.shape))  # (per channel, joint) × (num, den, spread)
     for frame in bracket.frames:
         tables = merge_tables(response, noise, weighting, frame.exposure_s, frame.gain)
-        value, weight, spread, estimate = (table[frame.pixels, channel] for table in tables)
+        value, weight, spread = (table[frame.pixels, channel] for table in tables[:3])
         joint = np.all(weight > 0, axis=-1, keepdims=True)
         sums[0] += (value, weight, spread)
         sums[1] += (value * joint, weight * joint, spread * joint)
-    use = np.where(np.all(sums[1, 1] > 0, axis=-1, keepdims=True), 1, 0)
-    num, den, spread = np.take_along_axis(sums, use[None, None], axis=0)[0]
+    together = np.all(sums[1, 1] > 0, axis=-1, keepdims=True)
+    num, den, spread = np.where(together, sums[1], sums[0])
     unmeasured = den <= 0
     safe = np.where(unmeasured, 1.0, den)
     radiance = np.where(unmeasured, 0.0, num / safe)
@@ -177,7 +179,9 @@ def merge_reference(
     saturated = unmeasured & (bracket.frames[0].pixels >= saturation_code(response.bit_depth))
     dark = unmeasured & ~saturated
     bounds = merge_bounds(response, noise, bracket)
-    kept = np.minimum(estimate, bounds[3:])  # the last, longest frame's own reading, at most the bound
+    longest = bracket.frames[-1]
+    reading = response.table[longest.pixels, channel] / (longest.exposure_s * longest.gain)
+    kept = np.minimum(reading, bounds[3:])  # the longest frame's own reading, at most the bound
     radiance = np.where(saturated, bounds[:3], np.where(dark, kept, radiance))
     variance = np.where(saturated, bounds[:3] ** 2, np.where(dark, bounds[3:] ** 2, variance))
     return HdrImage(radiance, saturated, dark, bracket.sequence, variance)
@@ -202,7 +206,7 @@ class MergeStage:
         """The weighting in use, after ``auto`` is resolved."""
         self.noise: Noise = noise or NoiseModel()
         self.device = device
-        self._tables: dict[tuple[float, ...], np.ndarray] = {}
+        self._tables: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._kernel: MergeKernel | None = None
 
     def _check(self, bracket: Bracket) -> None:
@@ -218,8 +222,9 @@ class MergeStage:
     def _key(bracket: Bracket) -> tuple[float, ...]:
         return tuple(v for f in bracket.frames for v in (f.exposure_s, f.gain))
 
-    def tables(self, bracket: Bracket) -> np.ndarray:
-        """(frames, codes, 3, 4) float32: (w·L, w, w²σ², L) per code and channel, cached per exposure set."""
+    def tables(self, bracket: Bracket) -> tuple[np.ndarray, np.ndarray]:
+        """(frames, codes, 3, 4) float32 (w·L, w, w²σ², L) per code and channel, and the bounds
+        (:func:`merge_bounds`), both cached per exposure set: they depend on nothing else."""
         key = self._key(bracket)
         if key not in self._tables:
             if len(self._tables) > 16:
@@ -231,7 +236,10 @@ class MergeStage:
                 )
                 for f in bracket.frames
             ]
-            self._tables[key] = np.ascontiguousarray(np.stack(per_frame), dtype=np.float32)
+            self._tables[key] = (
+                np.ascontiguousarray(np.stack(per_frame), dtype=np.float32),
+                merge_bounds(self.response, self.noise, bracket),
+            )
         return self._tables[key]
 
     def __call__(self, bracket: Bracket) -> HdrImage:
@@ -250,10 +258,8 @@ class MergeStage:
             self._kernel = MergeKernel(
                 runtime(self.device), self.response.bit_depth, saturation_code(self.response.bit_depth)
             )
+        tables, bounds = self.tables(bracket)
         radiance, variance, flags = self._kernel(
-            [f.pixels for f in bracket.frames],
-            self.tables(bracket),
-            merge_bounds(self.response, self.noise, bracket),
-            self._key(bracket),
+            [f.pixels for f in bracket.frames], tables, bounds, self._key(bracket)
         )
         return HdrImage(radiance, flags == 1, flags == 2, bracket.sequence, variance)

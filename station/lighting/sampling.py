@@ -98,8 +98,8 @@ def _apportion(count: int, shares: np.ndarray) -> np.ndarray:
     (largest remainders; ``count`` ≥ len(shares))."""
     quota = count * shares / shares.sum()
     parts = np.maximum(np.floor(quota).astype(int), 1)
-    while parts.sum() > count:  # the floor of 1 took too many: take back from the largest
-        parts[np.argmax(parts - quota)] -= 1
+    while parts.sum() > count:  # the floor of 1 took too many: take back where it keeps ≥ 1
+        parts[np.argmax(np.where(parts > 1, parts - quota, -np.inf))] -= 1
     parts[np.argsort(parts - quota, kind="stable")[: count - parts.sum()]] += 1
     return parts
 

@@ -17,7 +17,6 @@ import datetime as dt
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 
 from station.core.calibration import REFERENCE_BAND, Calibration, InverseResponse, Noise, NoiseModel
@@ -25,6 +24,7 @@ from station.core.errors import StationError
 from station.core.frames import Bracket, Intrinsics, check_exposures
 from station.core.imageio import write_image
 from station.core.mirrorball import BallGeometry
+from station.core.plotting import pyplot
 from station.core.progress import Progress
 from station.drivers.camera import Camera
 from station.hdr.merge import merge_reference
@@ -32,9 +32,6 @@ from station.hdr.noise import noise_from_bracket
 from station.hdr.response import DEFAULT_METHOD, ResponseFit, cross_exposure_consistency, recover_response
 from station.probe.ballfit import find_ball
 from station.probe.overlay import write_overlay
-
-matplotlib.use("Agg")  # files only: no display on a capture station
-import matplotlib.pyplot as plt
 
 __all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
 
@@ -103,6 +100,7 @@ def plot_curves(path: str | Path, fit: ResponseFit) -> None:
     clipped, so a channel scaled far from the others (a colour cast) shows as an offset
     curve. The dotted line is the mid-grey band where the channels are put on one scale.
     """
+    plt = pyplot()
     table = fit.response.table
     codes = np.arange(len(table))
     figure, axes = plt.subplots(figsize=(7, 4.5), dpi=110)
@@ -122,7 +120,8 @@ def plot_curves(path: str | Path, fit: ResponseFit) -> None:
     axes.legend(fontsize=8, loc="upper left")
     figure.tight_layout()
     figure.canvas.draw()
-    write_image(path, np.asarray(figure.canvas.buffer_rgba())[..., :3].copy())  # type: ignore[attr-defined]
+    rgb = np.asarray(figure.canvas.buffer_rgba())[..., :3]  # Agg's canvas
+    write_image(path, rgb.copy())  # RGB, like every other image the station writes
     plt.close(figure)
 
 
@@ -231,8 +230,9 @@ def locate_ball(
     else:
         probe = merge_reference(bracket, fit.response, noise).radiance
         outline = find_ball(probe)
-        if overlay is not None:
-            write_overlay(overlay, probe, outline)
         ball = outline.geometry(intrinsics)
         record = {"how": "fitted", **outline.to_dict()}
+        if overlay is not None:
+            write_overlay(overlay, probe, outline)
+            record["overlay"] = str(overlay)
     return ball, {**record, "d_over_r": round(ball.distance_m / ball.radius_m, 5)}

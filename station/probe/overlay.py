@@ -59,7 +59,8 @@ def _display(image: np.ndarray) -> np.ndarray:
     if values.shape[2] == 1:
         values = np.repeat(values, 3, axis=2)
     if np.issubdtype(values.dtype, np.integer):
-        top = (1 << max(int(values.max()), 1).bit_length()) - 1  # 255, 1023, 4095, ... the codes' range
+        # 8-bit is 0-255 however dark the photo; wider codes (10, 12, 16 bits in a uint16) by their reach
+        top = 255 if values.dtype == np.uint8 else (1 << max(int(values.max()), 1).bit_length()) - 1
         return (values.astype(np.float32) * (255.0 / top) + 0.5).astype(np.uint8)
     finite = np.where(np.isfinite(values), values, 0.0).astype(np.float32)
     white = max(float(np.percentile(finite, 99)), 1e-12)

@@ -5,11 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only: no display on a capture station
-import matplotlib.pyplot as plt
-
+from station.core.plotting import pyplot
 from station.report.sweeps.common import Table
 
 __all__ = ["markdown_table", "write_csv", "write_plot"]
@@ -43,6 +39,7 @@ def write_plot(folder: Path, table: Table) -> Path | None:
     if table.plot is None or not table.rows:
         return None
     x, y, series = table.plot
+    plt = pyplot()
     figure, axes = plt.subplots(figsize=(6, 4), dpi=110)
     for name in dict.fromkeys(row[series] for row in table.rows):
         rows = [row for row in table.rows if row[series] == name]

@@ -11,7 +11,7 @@ frame by ``rotation``.
 
 Each term has its paths, a registry each:
 
-- :data:`DIFFUSE_PATHS`: ``irradiance`` (the default) looks E(N) up in the light set's
+- :data:`DIFFUSE_PATHS`: ``irradiance`` (the relight stage's default) looks E(N) up in the light set's
   irradiance map (:mod:`station.lighting.irradiance`, the whole map at any light count; a
   set without one, made by hand or loaded from an older lights.json, takes the ``lights``
   path instead: :func:`diffuse_path`); ``lights`` sums the point lights and adds the
@@ -156,7 +156,8 @@ def phong(
     """Eq. 4 at M pixels: unit normals and view vectors (M, 3), albedo (M, 3) → radiance (M, 3).
 
     The specular term takes the ``prefiltered`` path when a ``specular_map`` is given, else
-    the ``lights`` path.
+    the ``lights`` path; ``diffuse`` defaults to the paper's point lights, the path that
+    needs nothing but the lights (the stage passes its setting, ``irradiance`` by default).
     """
     directions = lights.directions @ rotation.T
     cos_nl = normals @ directions.T
