@@ -21,6 +21,7 @@ BENCHMARKS = {
     "unwrap": "unwrap",
     "ball": "ball",
     "merge": "merge",
+    "hdr_real": "hdr_real",
     "response": "response",
     "sources": "fake_sources",
     "loop": "live_loop",
