@@ -50,23 +50,27 @@ EXPOSURE_STEP_S = 1e-6
 
 @dataclass(frozen=True)
 class FilmicResponse:
-    """Per-channel camera response y = s(1 + a)/(s + a), s = x^(1/g), mapping [0, 1] onto [0, 1]."""
+    """Per-channel camera response y = p + (1 − p) s(1 + a)/(s + a), s = x^(1/g), mapping [0, 1]
+    onto [p, 1]: p is a black pedestal (0 for a sensor; Memorial's scans sit at 13–18 of 255,
+    where read noise makes codes just above black that no exposure produced)."""
 
     gamma: tuple[float, float, float] = (2.2, 1.9, 2.5)
     shoulder: tuple[float, float, float] = (0.6, 1.0, 0.4)
+    pedestal: float = 0.0
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Code fraction for sensor exposure fraction x (…, 3) in [0, 1]."""
         g = np.asarray(self.gamma, dtype=np.float32)
         a = np.asarray(self.shoulder, dtype=np.float32)
         s = np.power(x, 1.0 / g)
-        return s * (1.0 + a) / (s + a)
+        return np.float32(self.pedestal) + np.float32(1.0 - self.pedestal) * (s * (1.0 + a) / (s + a))
 
     def inverse(self, y: np.ndarray) -> np.ndarray:
-        """Sensor exposure fraction for code fraction y (…, 3) in [0, 1]; float64."""
+        """Sensor exposure fraction for code fraction y (…, 3) in [0, 1] (0 at or under the
+        pedestal); float64."""
         g = np.asarray(self.gamma, dtype=np.float64)
         a = np.asarray(self.shoulder, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
+        y = np.clip((np.asarray(y, dtype=np.float64) - self.pedestal) / (1.0 - self.pedestal), 0.0, 1.0)
         s = y * a / (1.0 + a - y)
         return np.power(s, g)
 

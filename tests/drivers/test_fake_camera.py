@@ -35,6 +35,16 @@ def test_a_centred_ball_is_drawn_symmetric_about_the_opencv_image_centre():
     assert columns[-1] - 0.5 <= k.cx + radius <= columns[-1] + 0.5
 
 
+def test_a_pedestal_lifts_black_and_still_inverts():
+    response = FilmicResponse(pedestal=16 / 255)
+    x = np.repeat(np.linspace(0, 1, 101)[:, None], 3, axis=1)
+    y = response.forward(x.astype(np.float32)).astype(np.float64)
+    np.testing.assert_allclose(y[0], 16 / 255, atol=1e-7)
+    np.testing.assert_allclose(y[-1], 1.0, atol=1e-6)
+    np.testing.assert_allclose(response.inverse(y), x, atol=1e-5)
+    assert np.all(response.inverse(np.full(3, 10 / 255)) == 0)  # under the pedestal: no exposure
+
+
 def test_truth_radiance_is_the_environment_along_the_exact_reflection():
     cam = FakeMirrorBallCamera(**SMALL, env="rainbow")
     t = cam.truth

@@ -6,10 +6,11 @@ import pytest
 from station.core.calibration import Calibration
 from station.core.checkout import DEMO_FIXTURE
 from station.core.errors import StationError
-from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_camera import FakeMirrorBallCamera, FilmicResponse
 from station.drivers.fixture import Fixture
 from station.hdr.merge import WEIGHTINGS, MergeStage, merge_reference
 from station.hdr.noise import noise_from_bracket
+from station.hdr.response import recover_response
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)  # the issue's calibration bracket: 3 exposures, 2 stops apart
@@ -101,3 +102,24 @@ def test_noise_read_off_a_bracket_matches_the_fakes_sensor():
     assert np.all(np.isfinite(ratio))
     median = np.median(ratio, axis=0)
     assert np.all(np.abs(median[:2] - 1) < 0.25) and 1 / 3 < median[2] < 2, median
+
+
+def test_codes_just_above_a_black_pedestal_do_not_pass_for_signal():
+    """Memorial's property on the fake: a black pedestal (16 of 255) with read noise on it.
+
+    Calibrated as ``station calibrate`` does a recorded bracket (noise read off the frames),
+    the merge's measured pixels keep a 99th percentile under 1.5× the truth and fewer than
+    0.1% of them over 3×. Without the code noise at black in the estimate, pixels of no
+    exposure read a few codes over the pedestal and passed for signal: 3.1% over 3×, p99 10×.
+    """
+    camera = FakeMirrorBallCamera(
+        bits=8, width=200, height=200, env_height=128, response=FilmicResponse(pedestal=16 / 255)
+    )
+    bracket = camera.capture_bracket(tuple(1 / 30 / 2**k for k in reversed(range(10))))
+    response = recover_response(bracket, "debevec").response
+    hdr = merge_reference(bracket, response, noise_from_bracket(bracket, response))
+    truth = camera.truth.radiance
+    measured = ~(hdr.saturated | hdr.dark) & (truth > 0)
+    ratio = hdr.radiance[measured] / truth[measured]
+    ratio /= np.median(ratio)  # the response's free scale
+    assert np.percentile(ratio, 99) < 1.5 and np.mean(ratio > 3) < 1e-3
