@@ -1,5 +1,5 @@
 """``station report`` and ``station bench``: error against run time for every knob, and the
-source checkout's benchmarks."""
+benchmarks of :mod:`station.bench`."""
 
 from __future__ import annotations
 
@@ -7,8 +7,6 @@ import argparse
 import subprocess
 import sys
 
-from station.core.checkout import BENCH
-from station.core.errors import StationError
 from station.report import build_report
 
 __all__ = ["BENCHMARKS", "register"]
@@ -26,7 +24,7 @@ BENCHMARKS = {
     "sources": "fake_sources",
     "loop": "live_loop",
 }
-"""``station bench NAME`` → ``bench/<file>.py`` in the source checkout."""
+"""``station bench NAME`` → the module ``station.bench.<module>``."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -34,7 +32,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     rep.add_argument("--out", required=True, help="folder for report.md, the CSVs and the plots")
     rep.add_argument("--quick", action="store_true", help="fewer sizes and repeats (for CI)")
     rep.set_defaults(handler=report_command)
-    ben = commands.add_parser("bench", help="run a benchmark of the source checkout's bench/ folder")
+    ben = commands.add_parser(
+        "bench", help="run one of the benchmarks (medians of repeats against a reference or a peer)"
+    )
     ben.add_argument("name", choices=list(BENCHMARKS), help="which benchmark")
     ben.add_argument("--repeats", type=int, help="repeats per measurement (each benchmark has its default)")
     ben.set_defaults(handler=bench_command)
@@ -46,10 +46,6 @@ def report_command(args: argparse.Namespace) -> int:
 
 
 def bench_command(args: argparse.Namespace) -> int:
-    script = BENCH / f"{BENCHMARKS[args.name]}.py"
-    if not script.is_file():
-        raise StationError(
-            f"benchmarks live in the source checkout's bench/ folder, and {script} is not there"
-        )
+    module = f"station.bench.{BENCHMARKS[args.name]}"
     extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
-    return subprocess.run([sys.executable, str(script), *extra], check=False).returncode
+    return subprocess.run([sys.executable, "-m", module, *extra], check=False).returncode

@@ -1,5 +1,6 @@
-"""Where a source checkout keeps what the wheel does not install: the bundled fixture, the
-benchmarks, the tests, and the shared real data beside the checkout (``../shared/data``).
+"""Where the station finds what it ships and what only a source checkout has: the bundled demo
+fixture (package data, in the wheel too), the tests, and the shared real data beside the
+checkout (``../shared/data``).
 
 Every module that needs one of these paths takes it from here, so they are worked out once.
 """
@@ -8,12 +9,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["BENCH", "CHECKOUT", "DEMO_FIXTURE", "SHARED_DATA", "TESTS"]
+__all__ = ["CHECKOUT", "DEMO_FIXTURE", "SHARED_DATA", "TESTS"]
 
-CHECKOUT = Path(__file__).resolve().parents[2]
+PACKAGE = Path(__file__).resolve().parents[1]
+"""The installed ``station`` package (in a checkout, the ``station/`` folder)."""
+DEMO_FIXTURE = PACKAGE / "fixtures" / "demo"
+"""The bundled recording: ``fixtures/demo`` of the checkout, installed with the package."""
+CHECKOUT = PACKAGE.parent
 """The repository root when the station runs from a source checkout."""
-DEMO_FIXTURE = CHECKOUT / "fixtures" / "demo"
-BENCH = CHECKOUT / "bench"
 TESTS = CHECKOUT / "tests"
+"""The test suite: only in a source checkout; a wheel has none."""
 SHARED_DATA = CHECKOUT.parent / "shared" / "data"
 """Real reference data (Memorial, probes, Kinect frames, ball photos); absent on a fresh machine."""

@@ -1,6 +1,6 @@
 """How fast the simulated sources run: frames per second of the fake camera and fake subject.
 
-    .venv/bin/python bench/fake_sources.py [--repeats 5]
+    station bench sources [--repeats 5]
 
 Prints the median of repeats (each repeat times 30 grabs or reads) for the fake camera at
 its default settings and at the bundled fixture's settings, a full 5-exposure bracket, and
@@ -12,8 +12,7 @@ from __future__ import annotations
 import statistics
 import time
 
-from common import arguments
-
+from station.bench.common import arguments
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 

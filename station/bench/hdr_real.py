@@ -1,7 +1,7 @@
 """The merge against truth where it can fail: the fixture's dark ground, Memorial's colour and
 Memorial's overlapping halves.
 
-    .venv/bin/python bench/hdr_real.py [--repeats 3]
+    station bench hdr_real [--repeats 3]
 
 1. The bundled fixture's first bracket with its true calibration: for truth < 0.05 and for
    the rest, per weighting, the median ratio to the truth of measured pixels, their median
@@ -19,8 +19,8 @@ Memorial's overlapping halves.
 from __future__ import annotations
 
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.calibration import Calibration, NoiseModel
 from station.core.checkout import DEMO_FIXTURE, SHARED_DATA
 from station.core.colour import srgb_to_linear

@@ -1,6 +1,6 @@
 """Unwrap: irradiance error against time per frame, by supersampling k and ball distance.
 
-    .venv/bin/python bench/unwrap.py [--repeats 30]
+    station bench unwrap [--repeats 30]
 
 The fake camera renders a 360-pixel ball (400² frame, sun 1e4×, exact ray tracing with
 3×3 rays per pixel) at d/R = 3, 8, 20, 100; each is unwrapped to 360×180 with k×k taps
@@ -19,8 +19,8 @@ import statistics
 import time
 
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.envmap import latlong_directions, sample_latlong
 from station.core.products import HdrImage
 from station.drivers.environments import SUN_DIRECTION

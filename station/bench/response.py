@@ -1,6 +1,6 @@
 """Response recovery figures against the fake's truth, and Memorial consistency; each method and OpenCV.
 
-    .venv/bin/python bench/response.py
+    station bench response
 
 Fake camera (400×400, 10-bit, sky with an 18% grey card), 3 exposures 2 stops apart,
 clean and noisy: the RMS error in stops of log2(recovered inverse response) − log2(true)

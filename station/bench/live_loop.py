@@ -1,6 +1,6 @@
 """The live loop end to end: fps and latency replaying the bundled fixture as fast as possible.
 
-    .venv/bin/python bench/live_loop.py [--frames 600] [--repeats 3] [--soak 10000]
+    station bench loop [--frames 600] [--repeats 3] [--soak 10000]
 
 Each OpenCL device found is measured in a process of its own (``STATION_CL_DEVICE``). The
 loop relights the fixture's 512² subject with 144 median-cut lights and the prefiltered
@@ -26,8 +26,7 @@ import threading
 import time
 from pathlib import Path
 
-from common import arguments, on_every_device
-
+from station.bench.common import arguments, on_every_device
 from station.core.checkout import DEMO_FIXTURE
 from station.drivers.sources import open_camera, open_subject
 from station.kernels.runtime import runtime
@@ -141,7 +140,8 @@ def main() -> None:
         measure(args.frames, args.repeats, args.soak)
     else:
         on_every_device(
-            __file__, ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)]
+            __spec__.name,
+            ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)],
         )
 
 

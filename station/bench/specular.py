@@ -1,6 +1,6 @@
 """Phong specular: prefiltered maps against 128 point lights, error and time per exponent.
 
-    .venv/bin/python bench/specular.py [--repeats 5]
+    station bench specular [--repeats 5]
 
 Maps: :func:`station.report.accuracy.evaluation_maps` at 360×180. Error: nRMSE of the lobe
 integral ∫ L max(0, r·ω)^n dΩ at 2000 random reflection vectors against the exact
@@ -16,8 +16,8 @@ import statistics
 import time
 
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.envmap import latlong_solid_angles
 from station.lighting.sampling import variance_min
 from station.lighting.specular import PhongPrefilter

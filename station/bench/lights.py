@@ -1,6 +1,6 @@
 """Light sampling: diffuse irradiance error against run time, every sampler × N, and culling.
 
-    .venv/bin/python bench/lights.py [--repeats 5]
+    station bench lights [--repeats 5]
 
 Maps: :func:`station.report.accuracy.evaluation_maps` at 360×180 (the 8 real probes when
 ``../shared/data`` is there, and the procedural sky and panels). Error: nRMSE of the
@@ -21,8 +21,8 @@ import statistics
 import time
 
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.envmap import latlong_solid_angles
 from station.core.lightset import LightSet, irradiance
 from station.core.material import Material

@@ -1,6 +1,6 @@
 """OpenCL kernels: relight and normals time at 512², per path and light count, per platform.
 
-    .venv/bin/python bench/opencl_kernels.py [--repeats 20]
+    station bench kernels [--repeats 20]
 
 Each OpenCL device found is measured in a process of its own (``STATION_CL_DEVICE``).
 Relight: the fake subject's pixels with a normal (about 79k of 512²), lit by N median-cut
@@ -20,8 +20,8 @@ from __future__ import annotations
 import statistics
 
 import numpy as np
-from common import arguments, on_every_device
 
+from station.bench.common import arguments, on_every_device
 from station.core.envmap import latlong_solid_angles
 from station.core.frames import SubjectFrame
 from station.core.lightset import LightSet
@@ -157,7 +157,7 @@ def main() -> None:
     if args.here:
         measure(args.repeats)
     else:
-        on_every_device(__file__, ["--repeats", str(args.repeats)])
+        on_every_device(__spec__.name, ["--repeats", str(args.repeats)])
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Ball outline fit: error against the fake's true silhouette, and the real photos' crop boxes.
 
-    .venv/bin/python bench/ball.py [--repeats 5]
+    station bench ball [--repeats 5]
 
 Fake: a 400² noisy 10-bit frame of a chrome ball (reflectance 0.6, 180-pixel radius) in the
 sky at d/R = 3, 8, 20, 100, centred and 60 px off axis (then a third of the rim is off the
@@ -18,8 +18,8 @@ import statistics
 import time
 
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.checkout import SHARED_DATA
 from station.core.imageio import read_image
 from station.drivers.fake_camera import FakeMirrorBallCamera

@@ -1,7 +1,7 @@
 """What the benchmark scripts share: their command line, and measuring on every OpenCL device.
 
-Each script is run as ``python bench/NAME.py`` (or ``station bench NAME``), so this module is
-imported by its plain name from the scripts' own folder.
+Each benchmark is a module run as ``python -m station.bench.MODULE`` (``station bench NAME``
+starts it so), in a process of its own, since a process keeps the OpenCL device it first chose.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ def arguments(doc: str, repeats: int, *, per_device: bool = False) -> argparse.A
     return parser
 
 
-def on_every_device(script: str, argv: list[str]) -> None:
-    """Run ``script --here ARGV`` once per OpenCL device, each in a process of its own with
-    STATION_CL_DEVICE naming the device (a process keeps the device it first chose)."""
+def on_every_device(module: str, argv: list[str]) -> None:
+    """Run ``python -m MODULE --here ARGV`` once per OpenCL device, each in a process of its own
+    with STATION_CL_DEVICE naming the device (a process keeps the device it first chose)."""
     for info in list_devices():
         env = {**os.environ, ENV_VAR: info.device}
-        subprocess.run([sys.executable, script, "--here", *argv], env=env, check=False)
+        subprocess.run([sys.executable, "-m", module, "--here", *argv], env=env, check=False)

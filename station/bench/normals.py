@@ -1,6 +1,6 @@
 """Normals: angular error against time per method, beside OpenCV's RgbdNormals.
 
-    .venv/bin/python bench/normals.py [--repeats 10]
+    station bench normals [--repeats 10]
 
 Fake subject (512², clean and with Kinect-like noise): mean angle to the analytic normals
 over the subject's interior (:func:`station.report.accuracy.subject_interior`), and the median
@@ -22,8 +22,8 @@ import time
 
 import cv2
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.checkout import SHARED_DATA
 from station.core.frames import SubjectFrame
 from station.core.imageio import read_image

@@ -1,6 +1,6 @@
 """Merge time and accuracy: ours (OpenCL table lookup, and the numpy reference) against OpenCV.
 
-    .venv/bin/python bench/merge.py [--repeats 30]
+    station bench merge [--repeats 30]
 
 On a 360×360 probe crop from the fake camera (8-bit, noisy), for 3 and 5 exposures, it
 prints the median time over repeats of ``MergeStage`` on the selected OpenCL device, the
@@ -15,8 +15,8 @@ from functools import partial
 
 import cv2
 import numpy as np
-from common import arguments
 
+from station.bench.common import arguments
 from station.core.timing import median_ms
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.hdr.merge import MergeStage, merge_reference
