@@ -1,7 +1,7 @@
 """The tree stays easy to live in: small modules and functions, and tests that mirror the packages."""
 
 import ast
-import importlib.util
+import importlib
 
 import pytest
 
@@ -49,12 +49,9 @@ def test_the_wheel_takes_every_package_and_no_generic_top_level_one():
     assert found == expected and {"station.drivers", "station.kernels", "station.hdr.response"} <= found
 
 
-def test_every_benchmark_script_imports(monkeypatch):
+def test_every_benchmark_imports():
     """Benchmarks are not run in the tests, but an API they call that moved must fail here."""
-    monkeypatch.syspath_prepend(str(CHECKOUT / "bench"))
-    scripts = sorted((CHECKOUT / "bench").glob("*.py"))
-    for script in scripts:
-        spec = importlib.util.spec_from_file_location(f"bench_{script.stem}", script)
-        assert spec is not None and spec.loader is not None
-        spec.loader.exec_module(importlib.util.module_from_spec(spec))
-    assert len(scripts) > 5
+    names = sorted(path.stem for path in (CHECKOUT / "station" / "bench").glob("*.py"))
+    for name in names:
+        importlib.import_module(f"station.bench.{name}")
+    assert len(names) > 5
