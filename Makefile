@@ -1,19 +1,20 @@
-# Two entry points: `make demo` and `make test`. Both build the local venv on first use.
+# Two entry points: `make demo` and `make test`. Both build the local venv on first use, with the
+# versions CI tested (constraints.txt; `make constraints` rewrites it from the venv).
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: demo test lint system-deps
+.PHONY: demo test lint system-deps constraints
 
-$(VENV)/.base: pyproject.toml
+$(VENV)/.base: pyproject.toml constraints.txt
 	@$(MAKE) --no-print-directory system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e .
+	$(PY) -m pip install --quiet --constraint constraints.txt -e .
 	touch $@
 
 $(VENV)/.test: $(VENV)/.base
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet --constraint constraints.txt -e '.[test]'
 	touch $@
 
 # Debian's PoCL measured 282 vs 36 GFLOP/s against the pip wheel here; install it where we can.
@@ -35,3 +36,7 @@ lint: $(VENV)/.test
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
+
+# Rewrite constraints.txt from the test venv after a tested upgrade (then run `make test`).
+constraints: $(VENV)/.test
+	$(PY) -m pip freeze --exclude-editable | grep -v '^station==' > constraints.txt
