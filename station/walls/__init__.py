@@ -2,8 +2,8 @@
 
 - ``files:DIR`` — PNG plus linear EXR per frame (:mod:`station.walls.files`);
 - ``null:`` — discards frames, for benchmarks;
-- ``video:FILE.mp4`` — cv2.VideoWriter (:mod:`station.walls.video`);
-- ``http://127.0.0.1:PORT`` — a live web page (:mod:`station.walls.http`);
+- ``video:FILE.mp4`` — H.264 that browsers play, through PyAV (:mod:`station.walls.video`);
+- ``http://127.0.0.1:PORT`` — a live web page for Site B, served by aiohttp (:mod:`station.walls.http`);
 - ``window:`` — a fullscreen projector window through pygame (:mod:`station.walls.window`);
 - ``faces:DIR`` — the environment as faces for surround projectors (:mod:`station.walls.faces`).
 """

@@ -4,7 +4,9 @@ and the environment as faces for Site B's surround projectors.
 Faces are pinhole views of the lat-long map from the probe's centre, each along a wall
 direction: by default the six cube faces (90° each, the world frame of
 :mod:`station.core.envmap`: +y up, −z ahead), or a site's own walls given as
-``name:yaw,pitch,fov`` in degrees. They share one exposure, so the walls match.
+``name:yaw,pitch,fov`` in degrees. They share one exposure, so the walls match. Each wall's
+``name`` names its file (``faces:``) and its picture on the web wall, and its ``label`` says
+in words where it looks.
 """
 
 from __future__ import annotations
@@ -48,6 +50,27 @@ class WallDirection:
         turn = np.array([[np.cos(yaw), 0, -np.sin(yaw)], [0, 1, 0], [np.sin(yaw), 0, np.cos(yaw)]])
         world = local @ (turn @ tilt).T
         return world / np.linalg.norm(world, axis=-1, keepdims=True)
+
+    @property
+    def label(self) -> str:
+        """Where the wall looks, for a person: ``Front (−Z: where the Site A camera looks)`` for
+        a wall along an axis, ``Stage (yaw 30°, pitch 10°, 60° wide)`` otherwise."""
+        centre = self.rays(1)[0, 0]
+        axis = tuple(int(v) for v in np.rint(centre)) if np.abs(centre).max() > 1 - 1e-9 else ()
+        where = AXIS_WORDS.get(axis) or f"yaw {self.yaw_deg:g}°, pitch {self.pitch_deg:g}°"
+        wide = "" if self.fov_deg == 90 else f", {self.fov_deg:g}° wide"
+        return f"{self.name[:1].upper()}{self.name[1:]} ({where}{wide})"
+
+
+AXIS_WORDS: dict[tuple[int, ...], str] = {
+    (0, 0, -1): "−Z: where the Site A camera looks",
+    (0, 0, 1): "+Z: behind the Site A camera",
+    (1, 0, 0): "+X: to the camera's right",
+    (-1, 0, 0): "−X: to the camera's left",
+    (0, 1, 0): "+Y: overhead",
+    (0, -1, 0): "−Y: the floor",
+}
+"""The world axes (:mod:`station.core.envmap`) in words."""
 
 
 CUBE_FACES = (

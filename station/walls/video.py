@@ -1,23 +1,57 @@
-"""``video:FILE.mp4?fps=30``: the tone-mapped frames as a video, through OpenCV's VideoWriter.
+"""``video:FILE.mp4?fps=30``: the tone-mapped frames as a video that browsers play.
+
+``.mp4`` and ``.mkv`` are H.264 (yuv420p, the profile every browser decodes) through PyAV's
+FFmpeg (libx264 where it has it), with the moov atom at the front so a browser starts playing
+before the whole file has loaded. Without PyAV or an H.264 encoder in it, OpenCV writes H.264
+(``avc1``) where its build can (checked when the wall opens), and failing that MPEG-4 Part 2
+(``mp4v``), which players such as VLC take but browsers do not: a warning says so, once.
+``.avi`` is Motion JPEG through OpenCV.
 
 The file is written to a temporary name beside the target and renamed on close, once the
-writer has finalised it, so an interrupted run leaves a playable video or none.
+encoder is flushed and the container finalised, so an interrupted run (SIGTERM: the loop
+closes its walls) leaves a complete, playable video, and a crash leaves none.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from pathlib import Path
 
-import cv2
+import numpy as np
 
 from station.core.errors import StationError
 from station.walls.base import Wall, WallFrame
+from station.walls.video_writers import OpenCvWriter, PyAvWriter, VideoWriter, h264_encoder, opencv_writes
 
-__all__ = ["VideoWall"]
+__all__ = ["VideoWall", "choose_writer"]
 
-CODECS = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "mp4v"}
+log = logging.getLogger(__name__)
+
+SUFFIXES = (".mp4", ".mkv", ".avi")
+_warned_fallback = False
+
+
+def choose_writer(suffix: str) -> tuple[str, str]:
+    """The (backend, codec) a file of this suffix is written with: ``("pyav", "libx264")``,
+    ``("opencv", "avc1")``, or the fallbacks ``("opencv", "mp4v")`` and, for ``.avi``, MJPG."""
+    global _warned_fallback
+    if suffix == ".avi":
+        return "opencv", "MJPG"
+    encoder = h264_encoder()
+    if encoder is not None:
+        return "pyav", encoder
+    if opencv_writes("avc1", suffix):
+        return "opencv", "avc1"
+    if not _warned_fallback:
+        _warned_fallback = True
+        log.warning(
+            "video: no H.264 encoder here (install PyAV: pip install av), so %s files are "
+            "MPEG-4 Part 2 (mp4v), which browsers will not play",
+            suffix,
+        )
+    return "opencv", "mp4v"
 
 
 class VideoWall(Wall):
@@ -26,8 +60,8 @@ class VideoWall(Wall):
 
     def __init__(self, target: str, *, fps: float = 30.0) -> None:
         path = Path(target)
-        if path.suffix.lower() not in CODECS:
-            raise StationError(f"the video: wall writes {', '.join(CODECS)} files, not {target!r}")
+        if path.suffix.lower() not in SUFFIXES:
+            raise StationError(f"the video: wall writes {', '.join(SUFFIXES)} files, not {target!r}")
         if not (math.isfinite(fps) and fps > 0):
             raise StationError(f"video fps {fps} must be positive")
         self.fps = fps
@@ -35,22 +69,24 @@ class VideoWall(Wall):
             raise StationError(f"the folder of video file {path} does not exist")
         self.path = path
         self.name = f"video:{path}"
+        self.backend, self.codec = choose_writer(path.suffix.lower())
         self._partial = path.with_name(f".{path.stem}.partial{path.suffix}")
-        self._writer: cv2.VideoWriter | None = None
+        self._writer: VideoWriter | None = None
         self.frames = 0
 
     def show(self, frame: WallFrame) -> None:
-        height, width = frame.srgb8.shape[:2]
         if self._writer is None:
-            fourcc = cv2.VideoWriter.fourcc(*CODECS[self.path.suffix.lower()])
-            self._writer = cv2.VideoWriter(str(self._partial), fourcc, self.fps, (width, height))
-            if not self._writer.isOpened():
-                raise StationError(f"OpenCV cannot write video {self.path}")
-        self._writer.write(cv2.cvtColor(frame.srgb8, cv2.COLOR_RGB2BGR))
+            self._writer = self._open(*frame.srgb8.shape[:2])
+        self._writer.write(np.ascontiguousarray(frame.srgb8))
         self.frames += 1
+
+    def _open(self, height: int, width: int) -> VideoWriter:
+        if self.backend == "pyav":
+            return PyAvWriter(self._partial, self.codec, self.fps, width, height)
+        return OpenCvWriter(self._partial, self.codec, self.fps, width, height)
 
     def close(self) -> None:
         if self._writer is not None:
-            self._writer.release()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            writer.close()
             os.replace(self._partial, self.path)

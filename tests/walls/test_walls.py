@@ -1,39 +1,29 @@
-"""Wall outputs: files, video, the web wall (over HTTP and in a real headless Chromium), the
-projector window (SDL's dummy driver), environment faces, and SIGTERM finalising them."""
+"""Wall outputs: files, video (H.264 decoded back with PyAV), the projector window (SDL's dummy
+driver), environment faces and their labels, and SIGTERM finalising them. The web wall is
+tested in test_http.py."""
 
 from __future__ import annotations
 
 import json
+import logging
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
-import urllib.request
 from pathlib import Path
 from types import SimpleNamespace
 
-import cv2
+import av
 import numpy as np
 import pytest
 
 from station.core.errors import StationError
 from station.core.imageio import read_image
 from station.drivers.environments import load_environment
-from station.drivers.sources import open_camera, open_subject
-from station.lighting.lights import LightsSettings
-from station.loop.live import LiveLoop
-from station.loop.pipeline import Pipeline
-from station.loop.settings import RunSettings, Settings
-from station.loop.telemetry import Telemetry
-from station.probe.unwrap import EnvmapSettings
-from station.walls import WallFrame, open_wall
+from station.walls import WallFrame, open_wall, video
 from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
-from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT, run_on_fakes
-
-SETTINGS = Settings(envmap=EnvmapSettings(128, 64), lights=LightsSettings(count=32))
+from tests.conftest import ROOT, run_on_fakes
 
 
 def _frame(index: int, size: int = 64) -> WallFrame:
@@ -62,24 +52,64 @@ def test_bad_wall_uris_get_one_sentence(uri, sentence, tmp_path, monkeypatch):
         open_wall(uri)
 
 
-def test_video_wall_writes_a_playable_file_only_when_closed(tmp_path):
+def _decoded(path: Path) -> tuple[str, str, list[np.ndarray], float]:
+    """Codec name, pixel format, the frames (RGB) and the frame rate of a video, read by PyAV."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        frames = [frame.to_ndarray(format="rgb24") for frame in container.decode(stream)]
+        return stream.codec_context.name, stream.codec_context.pix_fmt, frames, float(stream.average_rate)
+
+
+def _flat_frame(index: int, height: int, width: int) -> WallFrame:
+    """A frame of one grey level (10 per index), which any codec keeps to within a level or two."""
+    srgb8 = np.full((height, width, 3), 10 * index + 20, np.uint8)
+    return WallFrame(index, srgb8 / 255.0, srgb8, np.ones((height, width), bool), index, time.perf_counter())
+
+
+@pytest.mark.parametrize("size", [(64, 64), (45, 61)])  # 4:2:0 chroma needs even sizes: odd ones are padded
+def test_video_wall_writes_h264_that_pyav_decodes_only_when_closed(tmp_path, size):
     path = tmp_path / "wall.mp4"
     wall = open_wall(f"video:{path}?fps=25")
+    assert (wall.backend, wall.codec) == ("pyav", "libx264")
     for index in range(12):
-        wall.show(_frame(index))
+        wall.show(_flat_frame(index, *size))
     assert not path.exists()  # still being written under a temporary name
     wall.close()
-    capture = cv2.VideoCapture(str(path))
-    assert capture.isOpened() and int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 12
-    ok, first = capture.read()
-    assert ok and first.shape == (64, 64, 3)
+    codec, pixels, frames, fps = _decoded(path)
+    assert (codec, pixels, len(frames), fps) == ("h264", "yuv420p", 12, 25.0)
+    height, width = size
+    assert frames[0].shape[0] - height in (0, 1) and frames[0].shape[1] - width in (0, 1)
+    levels = [float(np.median(frame[:height, :width])) for frame in frames]
+    assert np.allclose(levels, [10 * i + 20 for i in range(12)], atol=3)  # in order, none lost
+    data = path.read_bytes()
+    assert data[4:8] == b"ftyp" and data.find(b"moov") < data.find(b"mdat")  # a browser starts at once
     assert not list(tmp_path.glob(".*"))
 
 
-def test_environment_faces_look_where_they_say():
+def test_video_wall_falls_back_to_mp4v_and_says_so_once(tmp_path, monkeypatch, caplog):
+    monkeypatch.setattr(video, "h264_encoder", lambda: None)
+    monkeypatch.setattr(video, "opencv_writes", lambda fourcc, suffix: False)
+    monkeypatch.setattr(video, "_warned_fallback", False)
+    with caplog.at_level(logging.WARNING, logger="station.walls.video"):
+        walls = [open_wall(f"video:{tmp_path / name}") for name in ("a.mp4", "b.mp4")]
+    assert [(w.backend, w.codec) for w in walls] == [("opencv", "mp4v")] * 2
+    assert len(caplog.records) == 1 and "browsers will not play" in caplog.records[0].getMessage()
+    for index in range(5):
+        walls[0].show(_flat_frame(index, 32, 32))
+    walls[0].close()
+    codec, _, frames, _ = _decoded(tmp_path / "a.mp4")
+    assert codec == "mpeg4" and len(frames) == 5
+    assert open_wall(f"video:{tmp_path / 'c.avi'}").codec == "MJPG"
+
+
+def test_environment_faces_look_where_they_say_and_their_labels_say_it_in_words():
     env = load_environment("sky", 90)
     faces = environment_faces(env, CUBE_FACES, size=32)
     assert set(faces) == {"front", "right", "back", "left", "up", "down"}
+    labels = {wall.name: wall.label for wall in CUBE_FACES}
+    assert labels["front"] == "Front (−Z: where the Site A camera looks)"
+    assert labels["up"] == "Up (+Y: overhead)" and labels["left"] == "Left (−X: to the camera's left)"
+    assert parse_wall_directions("stage:30,10,60")[0].label == "Stage (yaw 30°, pitch 10°, 60° wide)"
     assert faces["up"].mean() > faces["front"].mean() > faces["down"].mean()  # sky above, ground below
     walls = parse_wall_directions("front:0,0,60;floor:0,-90")
     assert [w.fov_deg for w in walls] == [60.0, 90.0]
@@ -99,105 +129,6 @@ def test_faces_wall_rewrites_one_png_per_wall_when_the_lighting_changes(tmp_path
     assert front.shape == (32, 32, 3) and front.mean() > floor.mean()
     with pytest.raises(StationError, match="size"):
         open_wall(f"faces:{tmp_path}?size=3")
-
-
-def _get(url: str, timeout: float = 5.0) -> tuple[str, bytes]:
-    with urllib.request.urlopen(url, timeout=timeout) as response:
-        return response.headers["Content-Type"], response.read()
-
-
-def _run_in_background(walls, seconds: float) -> tuple[LiveLoop, threading.Thread]:
-    camera = open_camera(SMALL_CAMERA)
-    subject = open_subject(SMALL_SUBJECT)
-    pipeline = Pipeline(camera.factory_calibration(), SETTINGS)
-    telemetry = Telemetry(period_s=0.2)
-    loop = LiveLoop(camera, subject, walls, pipeline, RunSettings(lighting_interval_s=0.2), telemetry)
-    thread = threading.Thread(target=loop.run, daemon=True)
-    thread.start()
-    threading.Timer(seconds, loop.stop).start()
-    return loop, thread
-
-
-def _wait_for(url: str, timeout_s: float = 20.0) -> bytes:
-    deadline = time.perf_counter() + timeout_s
-    while True:
-        try:
-            return _get(url)[1]
-        except OSError:
-            if time.perf_counter() > deadline:
-                raise
-            time.sleep(0.1)
-
-
-def test_http_wall_serves_the_page_frames_probe_faces_and_stats():
-    wall = open_wall("http://127.0.0.1:0")
-    assert wall.url.startswith("http://127.0.0.1:")
-    loop, thread = _run_in_background([wall], 6.0)
-    kind, page = _get(wall.url)
-    assert kind.startswith("text/html") and b"/stream.mjpg" in page
-    jpeg = _wait_for(wall.url + "frame.jpg")
-    assert cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (96, 96, 3)
-    assert _wait_for(wall.url + "probe.jpg")[:2] == b"\xff\xd8"
-    assert _wait_for(wall.url + "faces/front.jpg")[:2] == b"\xff\xd8"
-    stats = json.loads(_wait_for(wall.url + "stats.json"))
-    deadline = time.perf_counter() + 10
-    while "fps" not in stats and time.perf_counter() < deadline:
-        time.sleep(0.1)
-        stats = json.loads(_get(wall.url + "stats.json")[1])
-    assert stats["fps"] >= 0 and stats["faces"] == [f.name for f in CUBE_FACES]
-    with urllib.request.urlopen(wall.url + "stream.mjpg", timeout=5) as stream:
-        assert stream.headers["Content-Type"].startswith("multipart/x-mixed-replace")
-        data = b""
-        while data.count(b"\xff\xd8") < 2:
-            data += stream.read1(65536)
-    loop.stop()
-    thread.join(30)
-    assert not thread.is_alive()
-
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-
-
-def test_web_wall_in_headless_chromium_shows_a_frame_and_changing_stats():
-    if not (CHROMIUM and CHROMEDRIVER):
-        pytest.skip(
-            "no Chromium and ChromeDriver here (Debian's chromium and chromium-driver; .ci/run installs them)"
-        )
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium (the test extra) is not installed")
-    from selenium.webdriver.chrome.service import Service
-    from selenium.webdriver.support.ui import WebDriverWait
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in (
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-dev-shm-usage",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--no-first-run",
-    ):
-        options.add_argument(flag)
-    wall = open_wall("http://127.0.0.1:0")
-    loop, thread = _run_in_background([wall], 40.0)
-    browser = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
-    try:
-        browser.get(wall.url)
-        wait = WebDriverWait(browser, 30)
-        wait.until(lambda b: b.find_element("tag name", "body").get_attribute("data-frame") == "1")
-        width = browser.execute_script("return document.getElementById('live').naturalWidth")
-        assert width == 96
-        wait.until(lambda b: int(b.find_element("tag name", "body").get_attribute("data-stats-changes")) >= 2)
-        stats = json.loads(browser.find_element("id", "stats").text)
-        assert "fps" in stats and "latency_ms" in stats
-        wait.until(lambda b: b.execute_script("return document.getElementById('probe').naturalWidth") > 0)
-    finally:
-        browser.quit()
-        loop.stop()
-        thread.join(30)
 
 
 def test_window_wall_draws_with_sdl_dummy_driver(monkeypatch):
@@ -240,6 +171,6 @@ def test_sigterm_finalises_the_video_and_the_last_png_and_exits_0(tmp_path):
     pngs = sorted(folder.glob("frame_*.png"))
     assert len(pngs) == summary["frames"] == summary["shown"][f"files:{folder}"]
     assert read_image(pngs[-1]).shape == (96, 96, 3)
-    capture = cv2.VideoCapture(str(video))
-    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == summary["frames"]
+    codec, _, frames, _ = _decoded(video)
+    assert codec == "h264" and len(frames) == summary["frames"]
     assert not list(Path(tmp_path).rglob(".*"))  # no temporary leftovers
