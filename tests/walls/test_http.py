@@ -4,6 +4,7 @@ banner when the lighting is stale or the camera is away)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 import socket
@@ -162,10 +163,14 @@ def test_a_stalled_viewer_holds_up_neither_the_loop_nor_other_viewers():
     try:
         while len(shown) < 100:  # the stalled viewer's buffers are full long before
             time.sleep(0.05)
+        newest = len(shown) - 1
         with urllib.request.urlopen(wall.url + "stream.mjpg", timeout=5) as stream:
             levels = [int(np.median(f)) for f in _mjpeg_frames(stream, 20)]
-        assert levels == sorted(levels) and len(set(levels)) == 20  # newer each time, never repeated
-        assert levels[0] >= 100  # the newest frame, not a backlog
+        # Levels are frame indices mod 256 (a loaded machine skips many frames): each frame is
+        # newer than the one before, and the first is the newest when the viewer came, not a backlog.
+        steps = [(later - earlier) % 256 for earlier, later in itertools.pairwise(levels)]
+        assert all(0 < step < 128 for step in steps)
+        assert (levels[0] - newest) % 256 < 128
     finally:
         stop.set()
         feeder.join(5)
