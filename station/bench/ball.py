@@ -19,12 +19,13 @@ import time
 
 import numpy as np
 
-from station.bench.common import arguments
+from station.bench.common import parse_arguments, print_table
 from station.core.checkout import SHARED_DATA
+from station.core.console import progress
 from station.core.imageio import read_image
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.probe.ballfit import BallOutline, find_ball
-from station.report.accuracy import crop_boxes
+from station.report.accuracy import CropBox, crop_boxes
 
 PHOTOS = SHARED_DATA / "mirrorball"
 CASES = [(d, offset, "sky", 0.6) for d in (3, 8, 20, 100) for offset in (0.0, 60.0)] + [
@@ -46,50 +47,75 @@ def _timed(pixels: np.ndarray, repeats: int, max_code: int | None = None) -> tup
 
 
 def main() -> None:
-    repeats = arguments(__doc__, repeats=5).parse_args().repeats
-    print(
-        f"{'env':>11s} {'refl':>4s} {'d/R':>4s} {'offset':>6s} {'axis °':>7s} {'d/R err':>8s} "
-        f"{'centre px':>12s} {'r px':>6s} {'sure':>5s} {'ms':>5s}"
+    repeats = parse_arguments(__doc__, repeats=5).repeats
+    photos = crop_boxes(PHOTOS) if PHOTOS.is_dir() else {}
+    with progress(len(CASES) + len(photos), "ball") as bar:
+        rows = []
+        for case in CASES:
+            bar.advance(0, "{2} d/R = {0}, {1:.0f} px off axis".format(*case))
+            rows.append(_fake_row(*case, repeats))
+            bar.step()
+        print_table(
+            f"fake 400² ball: fitted silhouette against the truth, median ms of {repeats}",
+            ("env", "refl", "d/R", "offset", "axis °", "d/R err", "centre px", "r px", "sure", "ms"),
+            rows,
+        )
+        if not photos:
+            print(f"real photos not present at {PHOTOS}")
+        for name, box in photos.items():
+            bar.advance(0, name)
+            _photo(name, box, repeats)
+            bar.step()
+
+
+def _fake_row(d_over_r: int, offset: float, env: str, reflectance: float, repeats: int) -> tuple[object, ...]:
+    """One fake case: the fitted cone's axis and d/R error, centre and radius error (centred only)."""
+    camera = FakeMirrorBallCamera(
+        width=400,
+        height=400,
+        distance_m=0.05 * d_over_r,
+        reflectance=reflectance,
+        env=env,
+        offset_px=(offset, -offset / 2),
+        latency=0,
     )
-    for d_over_r, offset, env, reflectance in CASES:
-        camera = FakeMirrorBallCamera(
-            width=400,
-            height=400,
-            distance_m=0.05 * d_over_r,
-            reflectance=reflectance,
-            env=env,
-            offset_px=(offset, -offset / 2),
-            latency=0,
-        )
-        truth = camera.truth
-        outline, seconds = _timed(camera.grab().pixels, repeats, max_code=1023)
-        ball = outline.geometry(truth.intrinsics, truth.ball.radius_m)
-        axis = np.degrees(np.arccos(np.clip(ball.axis @ truth.ball.axis, -1, 1)))
-        ratio = ball.distance_m / ball.radius_m / d_over_r - 1
-        centre = radius = ""
-        if offset == 0:
-            true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
-            dx, dy = np.subtract(outline.centre_px, (truth.intrinsics.cx, truth.intrinsics.cy))
-            centre, radius = f"{dx:+.2f},{dy:+.2f}", f"{outline.radius_px - true_radius:+.2f}"
-        print(
-            f"{env:>11s} {reflectance:4.1f} {d_over_r:4d} {offset:6.0f} {axis:7.4f} {100 * ratio:+7.2f}% "
-            f"{centre:>12s} {radius:>6s} {outline.confident!s:>5s} {1e3 * seconds:5.0f}"
-        )
-    if not PHOTOS.is_dir():
-        print(f"real photos not present at {PHOTOS}")
-        return
-    for name, box in crop_boxes(PHOTOS).items():
-        outline, seconds = _timed(read_image(PHOTOS / name), max(1, repeats // 2))
-        (x, y), r = outline.centre_px, outline.radius_px
-        print(
-            f"{name}: circle x {x - r:.1f}..{x + r:.1f}, y {y - r:.1f}..{y + r:.1f} against the crop box "
-            f"x {box.left}..{box.right}, y {box.top}..{box.bottom} (left {x - r - box.left:+.1f}, right "
-            f"{box.right - x - r:+.1f}, top {y - r - box.top:+.1f}, bottom {box.bottom - y - r:+.1f} px; "
-            f"r / half box {r / box.half_size:.4f}); rms {outline.rms_px:.2f} px, "
-            f"confident {outline.confident}, {seconds:.1f} s"
-        )
-        for warning in outline.warnings:
-            print(f"  {warning}")
+    truth = camera.truth
+    outline, seconds = _timed(camera.grab().pixels, repeats, max_code=1023)
+    ball = outline.geometry(truth.intrinsics, truth.ball.radius_m)
+    axis = np.degrees(np.arccos(np.clip(ball.axis @ truth.ball.axis, -1, 1)))
+    ratio = ball.distance_m / ball.radius_m / d_over_r - 1
+    centre = radius = ""
+    if offset == 0:
+        true_radius = truth.intrinsics.fx * np.tan(truth.ball.blind_cone_half_angle_rad)
+        dx, dy = np.subtract(outline.centre_px, (truth.intrinsics.cx, truth.intrinsics.cy))
+        centre, radius = f"{dx:+.2f},{dy:+.2f}", f"{outline.radius_px - true_radius:+.2f}"
+    return (
+        env,
+        f"{reflectance:.1f}",
+        d_over_r,
+        f"{offset:.0f}",
+        f"{axis:.4f}",
+        f"{100 * ratio:+.2f}%",
+        centre,
+        radius,
+        str(outline.confident),
+        f"{1e3 * seconds:.0f}",
+    )
+
+
+def _photo(name: str, box: CropBox, repeats: int) -> None:
+    """A real photo's fitted circle against the box its crop margins give."""
+    outline, seconds = _timed(read_image(PHOTOS / name), max(1, repeats // 2))
+    (x, y), r = outline.centre_px, outline.radius_px
+    print(
+        f"{name}: circle x {x - r:.1f}..{x + r:.1f}, y {y - r:.1f}..{y + r:.1f} against the crop box "
+        f"x {box.left}..{box.right}, y {box.top}..{box.bottom} (left {x - r - box.left:+.1f}, right "
+        f"{box.right - x - r:+.1f}, top {y - r - box.top:+.1f}, bottom {box.bottom - y - r:+.1f} px; "
+        f"r / half box {r / box.half_size:.4f}); rms {outline.rms_px:.2f} px, "
+        f"confident {outline.confident}, {seconds:.1f} s"
+    )
+    for warning in outline.warnings:
+        print(f"  {warning}")
 
 
 if __name__ == "__main__":

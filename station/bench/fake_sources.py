@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 
-from station.bench.common import arguments
+from station.bench.common import parse_arguments, print_table
+from station.core.console import progress
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 
 
-def _rate(work, count: int, repeats: int) -> float:
+def _rate(work: Callable[[], object], count: int, repeats: int) -> float:
     rates = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -28,8 +30,8 @@ def _rate(work, count: int, repeats: int) -> float:
 
 
 def main() -> None:
-    repeats = arguments(__doc__, repeats=5).parse_args().repeats
-    cases = {
+    repeats = parse_arguments(__doc__, repeats=5).repeats
+    cases: dict[str, tuple[Callable[[], object], int]] = {
         "fake camera 400x400 10-bit, grab": (FakeMirrorBallCamera().grab, 30),
         "fake camera 360x360 8-bit (fixture), grab": (
             FakeMirrorBallCamera(width=360, height=360, bits=8).grab,
@@ -39,8 +41,13 @@ def main() -> None:
         "fake subject 512x512, clean": (FakeSubject().read, 30),
         "fake subject 512x512, Kinect-like noise": (FakeSubject(noise=True).read, 30),
     }
-    for name, (work, count) in cases.items():
-        print(f"{name:55s} {_rate(work, count, repeats):7.1f} per s (median of {repeats})")
+    rows = []
+    with progress(len(cases), "sources") as bar:
+        for name, (work, count) in cases.items():
+            bar.advance(0, name)
+            rows.append((name, f"{_rate(work, count, repeats):.1f}"))
+            bar.step()
+    print_table(f"simulated sources, median of {repeats}", ("source", "per s"), rows)
 
 
 if __name__ == "__main__":

@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import statistics
 import time
+from functools import partial
 
 import numpy as np
 
-from station.bench.common import arguments
+from station.bench.common import parse_arguments, print_table
+from station.core.console import progress
 from station.core.envmap import latlong_solid_angles
 from station.core.lightset import LightSet, irradiance
 from station.core.material import Material
@@ -45,37 +47,100 @@ MATERIALS = {
 
 
 def main() -> None:
-    repeats = arguments(__doc__, repeats=5).parse_args().repeats
+    repeats = parse_arguments(__doc__, repeats=5).repeats
     maps = evaluation_maps(180)
     solid = latlong_solid_angles(360, 180)
     normals = unit_vectors(2000)
-    start = time.perf_counter()
-    references = {name: exact_irradiance(env, normals) for name, env in maps.items()}
-    reference_ms = (time.perf_counter() - start) * 1e3 / len(maps)
-    print(f"{len(maps)} maps ({', '.join(maps)}); nRMSE of irradiance, median over maps / ms per call")
-    print(f"exact all-pixel float64 reference: {reference_ms:.0f} ms per map for 2000 normals")
-    print(f"{'sampler':14s}" + "".join(f"{n:>18d}" for n in COUNTS))
-    for sampler_name in SAMPLERS:
-        cells = []
-        for count in COUNTS:
-            stage = LightsStage(LightsSettings(sampler_name, count))
-            errors, times = [], []
-            for name, env in maps.items():
-                env_map = EnvironmentMap(env, np.ones(solid.shape, bool), solid, 0)
-                times.append(median_ms(lambda s=stage, e=env_map: s(e), repeats))
-                errors.append(nrmse(irradiance(stage(env_map), normals), references[name]))
-            cells.append(f"{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
-        print(f"{sampler_name:14s}" + "".join(f"{c:>18s}" for c in cells))
+    with progress(len(SAMPLERS) + 4, "lights") as bar:
+        bar.advance(0, "the exact references")
+        start = time.perf_counter()
+        references = {name: exact_irradiance(env, normals) for name, env in maps.items()}
+        reference_ms = (time.perf_counter() - start) * 1e3 / len(maps)
+        print(f"{len(maps)} maps ({', '.join(maps)})")
+        print(f"exact all-pixel float64 reference: {reference_ms:.0f} ms per map for 2000 normals")
+        bar.step()
+        rows: list[tuple[str, ...]] = []
+        for sampler_name in SAMPLERS:
+            bar.advance(0, sampler_name)
+            rows.append(
+                (sampler_name, *_sampler_cells(sampler_name, maps, solid, normals, references, repeats))
+            )
+            bar.step()
+        bar.advance(0, "SH9")
+        rows.append(_sh9_row(maps, solid, normals, references, repeats))
+        print_table(
+            "irradiance nRMSE, median over maps, and ms per call, per light count",
+            ("sampler", *(str(n) for n in COUNTS)),
+            rows,
+        )
+        bar.step("culling")
+        _culling(maps, solid, normals, references)
+        bar.step("diffuse paths")
+        _diffuse_paths(maps, repeats)
+        bar.step()
+
+
+def _sh9_row(
+    maps: dict[str, np.ndarray],
+    solid: np.ndarray,
+    normals: np.ndarray,
+    references: dict[str, np.ndarray],
+    repeats: int,
+) -> tuple[str, ...]:
+    """SH9's irradiance nRMSE and coefficient time, median over maps, in the first count's column."""
     errors, times = [], []
     for name, env in maps.items():
-        times.append(median_ms(lambda env=env: sh9_coefficients(env, solid), repeats))
+        times.append(median_ms(partial(sh9_coefficients, env, solid), repeats))
         errors.append(nrmse(sh9_irradiance(sh9_coefficients(env, solid), normals), references[name]))
-    print(f"{'SH9 (9 coeff.)':14s}{100 * np.median(errors):7.2f}% {statistics.median(times):6.1f}ms")
-    print(
-        "\nculling (point-light specular): lights kept of 128 and irradiance nRMSE, median over maps, "
-        "per threshold"
+    cell = f"{100 * np.median(errors):.2f}% {statistics.median(times):.1f} ms"
+    return ("SH9 (9 coeff.)", cell, *[""] * (len(COUNTS) - 1))
+
+
+def _diffuse_paths(maps: dict[str, np.ndarray], repeats: int) -> None:
+    """Every diffuse path on every map (the report's ``real_probes`` table)."""
+    rows = [
+        (
+            row["map"],
+            row["path"],
+            f"{100 * row['error_diffuse']:.3f}%",
+            f"{row['update_ms']:.2f}",
+            f"{row['exact_ms']:.0f}",
+        )
+        for row in diffuse_paths(maps, repeats)
+    ]
+    print_table(
+        "diffuse paths per map: irradiance nRMSE, ms of one lighting update (median), exact reference ms",
+        ("map", "path", "nRMSE", "update ms", "exact ms"),
+        rows,
     )
-    print(f"  {'':34s}" + "".join(f"{t:>17.1%}" for t in THRESHOLDS))
+
+
+def _sampler_cells(
+    sampler: str,
+    maps: dict[str, np.ndarray],
+    solid: np.ndarray,
+    normals: np.ndarray,
+    references: dict[str, np.ndarray],
+    repeats: int,
+) -> list[str]:
+    """Per light count: the median over maps of the irradiance nRMSE and of the stage's ms."""
+    cells = []
+    for count in COUNTS:
+        stage = LightsStage(LightsSettings(sampler, count))
+        errors, times = [], []
+        for name, env in maps.items():
+            env_map = EnvironmentMap(env, np.ones(solid.shape, bool), solid, 0)
+            times.append(median_ms(partial(stage, env_map), repeats))
+            errors.append(nrmse(irradiance(stage(env_map), normals), references[name]))
+        cells.append(f"{100 * np.median(errors):.2f}% {statistics.median(times):.1f} ms")
+    return cells
+
+
+def _culling(
+    maps: dict[str, np.ndarray], solid: np.ndarray, normals: np.ndarray, references: dict[str, np.ndarray]
+) -> None:
+    """Lights kept of 128 and the irradiance nRMSE, median over maps, per sampler, material and threshold."""
+    rows = []
     for method in ("median-cut", "latlong"):
         sampled = {name: LightSet(*SAMPLERS.call(method, env, solid, 128)) for name, env in maps.items()}
         for label, material in MATERIALS.items():
@@ -86,14 +151,13 @@ def main() -> None:
                     culled = cull_lights(lights, material, threshold, point_specular=True)
                     kept.append(culled.count)
                     errors.append(nrmse(irradiance(culled, normals), references[name]))
-                cells.append(f"{np.median(kept):5.0f} {100 * np.median(errors):6.2f}%")
-            print(f"  {method:11s} {label:22s}" + "".join(f"{c:>17s}" for c in cells))
-    print("\ndiffuse paths per map: irradiance nRMSE, ms of one lighting update (median), exact reference ms")
-    for row in diffuse_paths(maps, repeats):
-        print(
-            f"  {row['map']:10s} {row['path']:26s} {100 * row['error_diffuse']:7.3f}% "
-            f"{row['update_ms']:7.2f} ms {row['exact_ms']:7.0f} ms"
-        )
+                cells.append(f"{np.median(kept):.0f} {100 * np.median(errors):.2f}%")
+            rows.append((method, label, *cells))
+    print_table(
+        "culling (point-light specular): lights kept of 128 and irradiance nRMSE, median over maps",
+        ("sampler", "material", *(f"{t:.1%}" for t in THRESHOLDS)),
+        rows,
+    )
 
 
 if __name__ == "__main__":

@@ -19,18 +19,21 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Sequence
+from functools import partial
 
 import cv2
 import numpy as np
 
-from station.bench.common import arguments
+from station.bench.common import parse_arguments, print_table
 from station.core.checkout import SHARED_DATA
+from station.core.console import ProgressBar, progress
 from station.core.frames import SubjectFrame
 from station.core.imageio import read_image
 from station.core.lens_file import read_lens_file
 from station.core.timing import median_ms
 from station.drivers.depth_image import read_depth_frame
-from station.drivers.fake_subject import FakeSubject
+from station.drivers.fake_subject import FakeSubject, SubjectTruth
 from station.kernels.normals import NormalsKernel
 from station.kernels.runtime import runtime
 from station.report.accuracy import angle_deg, subject_interior
@@ -53,10 +56,10 @@ def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]
     u, v = np.meshgrid(np.arange(width), np.arange(height))  # OpenCV's convention, as ours
     points = np.dstack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, np.zeros_like(z)]).astype(np.float32)
     matrix = np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]])
-    estimator = cv2.RgbdNormals_create(height, width, cv2.CV_32F, matrix, 5, 0, method)
+    estimator = cv2.RgbdNormals.create(height, width, cv2.CV_32F, matrix, 5, 0, method)
     estimator.cache()
     start = time.perf_counter()
-    raw = estimator.apply(points)
+    raw = np.asarray(estimator.apply(points))
     ms = (time.perf_counter() - start) * 1e3
     normals = raw[..., :3] * np.array([1.0, -1.0, -1.0], np.float32)
     normals[~frame.mask] = np.nan
@@ -64,38 +67,57 @@ def opencv_normals(frame: SubjectFrame, method: int) -> tuple[np.ndarray, float]
 
 
 def main() -> None:
-    repeats = arguments(__doc__, repeats=10).parse_args().repeats
-    print(
-        f"{'method':18s} {'clean °':>8s} {'noisy °':>8s} {'numpy ms':>9s} "
-        f"{'OpenCL ms':>10s} {'kernel ms':>10s}"
-    )
+    repeats = parse_arguments(__doc__, repeats=10).repeats
     frames = {noise: FakeSubject(noise=noise, motion=False) for noise in (False, True)}
     read = {noise: (subject.read(), subject.truth) for noise, subject in frames.items()}
-    for name in NORMAL_METHODS:
-        stage = NormalsStage(NormalsSettings(name, backend="numpy"))
-        kernel = NormalsStage(NormalsSettings(name, backend="opencl"))
-        errors = []
-        for frame, truth in read.values():
-            normals = kernel(frame)
-            inner = subject_interior(frame.mask, truth.part) & normals.valid
-            errors.append(angle_deg(normals.normals[inner], truth.normals[inner]).mean())
-        ms = median_ms(lambda s=stage: s(read[True][0]), repeats)
-        stage_ms = median_ms(lambda s=kernel: s(read[True][0]), 5 * repeats)
-        frame = read[True][0]
-        depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
-        call = NormalsKernel(runtime(), kernel.stencil, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE)
-        k = frame.intrinsics
-        call_ms = median_ms(lambda c=call, d=depth, lens=(k.fx, k.fy, k.cx, k.cy): c(d, lens), 5 * repeats)
-        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {ms:9.1f} {stage_ms:10.2f} {call_ms:10.2f}")
-    for name, method in OPENCV.items():
-        errors, times = [], []
-        for frame, truth in read.values():
-            normals, ms = opencv_normals(frame, method)
-            times.append(ms)
-            inner = subject_interior(frame.mask, truth.part) & np.all(np.isfinite(normals), axis=-1)
-            errors.append(angle_deg(normals[inner], truth.normals[inner]).mean())
-        print(f"{name:18s} {errors[0]:8.3f} {errors[1]:8.2f} {statistics.median(times):7.1f}")
-    real_frames(read[True][0], read[True][1].normals)
+    steps = len(NORMAL_METHODS) + len(OPENCV) + (len(NORMAL_METHODS) + 1 if PERSON.is_dir() else 0)
+    with progress(steps, "normals") as bar:
+        rows = [_ours(name, read, repeats, bar) for name in NORMAL_METHODS]
+        rows += [_theirs(name, method, read, bar) for name, method in OPENCV.items()]
+        print_table(
+            f"fake subject 512²: mean angle to the truth, median ms of {repeats}",
+            ("method", "clean °", "noisy °", "numpy ms", "OpenCL ms", "kernel ms"),
+            rows,
+        )
+        real_frames(read[True][0], read[True][1].normals, bar)
+
+
+Truths = dict[bool, tuple[SubjectFrame, SubjectTruth]]
+"""The fake subject's frame and truth, clean (False) and noisy (True)."""
+
+
+def _ours(name: str, read: Truths, repeats: int, bar: ProgressBar) -> tuple[object, ...]:
+    """One of our methods: its error on clean and noisy depth (OpenCL stage), and its times."""
+    bar.advance(0, name)
+    stage = NormalsStage(NormalsSettings(name, backend="numpy"))
+    kernel = NormalsStage(NormalsSettings(name, backend="opencl"))
+    errors = []
+    for frame, truth in read.values():
+        normals = kernel(frame)
+        inner = subject_interior(frame.mask, truth.part) & normals.valid
+        errors.append(angle_deg(normals.normals[inner], truth.normals[inner]).mean())
+    frame = read[True][0]
+    ms = median_ms(partial(stage, frame), repeats)
+    stage_ms = median_ms(partial(kernel, frame), 5 * repeats)
+    depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
+    call = NormalsKernel(runtime(), kernel.stencil, NormalsSettings().edge_threshold, ADAPTIVE_CURVATURE)
+    k = frame.intrinsics
+    call_ms = median_ms(partial(call, depth, (k.fx, k.fy, k.cx, k.cy)), 5 * repeats)
+    bar.step()
+    return name, f"{errors[0]:.3f}", f"{errors[1]:.2f}", f"{ms:.1f}", f"{stage_ms:.2f}", f"{call_ms:.2f}"
+
+
+def _theirs(name: str, method: int, read: Truths, bar: ProgressBar) -> tuple[object, ...]:
+    """One of OpenCV's methods: its error on clean and noisy depth, and its time (once each)."""
+    bar.advance(0, name)
+    errors, times = [], []
+    for frame, truth in read.values():
+        normals, ms = opencv_normals(frame, method)
+        times.append(ms)
+        inner = subject_interior(frame.mask, truth.part) & np.all(np.isfinite(normals), axis=-1)
+        errors.append(angle_deg(normals[inner], truth.normals[inner]).mean())
+    bar.step()
+    return name, f"{errors[0]:.3f}", f"{errors[1]:.2f}", f"{statistics.median(times):.1f}", "", ""
 
 
 def _person() -> list[tuple[SubjectFrame, np.ndarray]]:
@@ -110,35 +132,58 @@ def _person() -> list[tuple[SubjectFrame, np.ndarray]]:
     return frames
 
 
-def real_frames(fake: SubjectFrame, fake_normals: np.ndarray) -> None:
+def real_frames(fake: SubjectFrame, fake_normals: np.ndarray, bar: ProgressBar) -> None:
     """The methods on the real frames, and the real frames' noise beside the fake's."""
     if not PERSON.is_dir():
-        print(f"person frames not present at {PERSON}")
+        print(f"\nreal Kinect frames: skipped, {PERSON} is absent")
         return
     frames, no_reading = zip(*_person(), strict=True)
-    print(f"\n{len(frames)} real Kinect frames: median angle to the reference, to OpenCV FALS")
     references = [reference_normals(frame.depth_m, frame.intrinsics) for frame in frames]
     fals = [opencv_normals(frame, OPENCV["cv2 FALS"])[0] for frame in frames]
+    rows = []
     for name in NORMAL_METHODS:
+        bar.advance(0, f"{name} on the real frames")
         stage = NormalsStage(NormalsSettings(name, backend="numpy"))
-        to_reference, to_fals = [], []
+        to_reference: list[float] = []
+        to_fals: list[float] = []
         for frame, reference, theirs in zip(frames, references, fals, strict=True):
             ours = stage(frame)
             for truth, medians in ((reference, to_reference), (theirs, to_fals)):
                 both = ours.valid & np.all(np.isfinite(truth), axis=-1)
-                medians.append(np.median(angle_deg(ours.normals[both], truth[both])))
-        print(
-            f"  {name:10s} {np.median(to_reference):6.2f}° (frames {min(to_reference):.2f}–"
-            f"{max(to_reference):.2f}°)  {np.median(to_fals):6.2f}°"
-        )
+                medians.append(float(np.median(angle_deg(ours.normals[both], truth[both]))))
+        spread = f"{min(to_reference):.2f}–{max(to_reference):.2f}°"
+        rows.append((name, f"{np.median(to_reference):.2f}°", spread, f"{np.median(to_fals):.2f}°"))
+        bar.step()
+    print_table(
+        f"{len(frames)} real Kinect frames: median angle",
+        ("method", "to the reference", "frames", "to OpenCV FALS"),
+        rows,
+    )
+    bar.advance(0, "noise of the real frames")
+    _noise(frames, no_reading, fake, fake_normals)
+    bar.step()
+
+
+def _noise(
+    frames: Sequence[SubjectFrame],
+    no_reading: Sequence[np.ndarray],
+    fake: SubjectFrame,
+    fake_normals: np.ndarray,
+) -> None:
+    """σ / z², the outline bordering a hole, and σ by depth bin, real beside fake."""
     ks = [sigma_over_z2(frame.depth_m) for frame in frames]
     holes = [silhouette_holes(frame.mask, hole) for frame, hole in zip(frames, no_reading, strict=True)]
     fake_depth = fake.depth_m.astype(np.float64)
     on_body = np.all(np.isfinite(fake_normals), axis=-1)
-    print("\nnoise: σ/z² from 7×7 plane fits (per metre), outline bordering a hole")
-    print(f"  real  {np.median(ks):.3e} (frames {min(ks):.3e}–{max(ks):.3e})  {np.median(holes):.3f}")
     fake_holes = silhouette_holes(np.isfinite(fake_depth), on_body & np.isnan(fake_depth))
-    print(f"  fake  {sigma_over_z2(fake_depth):.3e}  {fake_holes:.3f}")
+    print_table(
+        "noise: σ/z² from 7×7 plane fits (per metre), outline bordering a hole",
+        ("depth", "σ/z²", "frames", "outline on a hole"),
+        [
+            ("real", f"{np.median(ks):.3e}", f"{min(ks):.3e}–{max(ks):.3e}", f"{np.median(holes):.3f}"),
+            ("fake", f"{sigma_over_z2(fake_depth):.3e}", "", f"{fake_holes:.3f}"),
+        ],
+    )
     edges = np.round(np.arange(0.75, 1.5, 0.05), 2)
     by_frame = np.array([sigma_by_depth(frame.depth_m, edges)[0] for frame in frames])
     real_sigma = np.array(
@@ -149,13 +194,14 @@ def real_frames(fake: SubjectFrame, fake_normals: np.ndarray) -> None:
         sigma_by_depth(fake_depth, edges)[0],
         sigma_by_depth(kinect_view.read().depth_m.astype(np.float64), edges)[0],
     )
-    print(
-        "  σ(z) mm by depth bin: "
-        + ", ".join(
-            f"{lo:.2f}–{hi:.2f} m real {r * 1e3:.2f} fake {f * 1e3:.2f}"
+    print_table(
+        "σ(z) by depth bin, mm",
+        ("depth m", "real", "fake"),
+        [
+            (f"{lo:.2f}–{hi:.2f}", f"{r * 1e3:.2f}", f"{f * 1e3:.2f}")
             for lo, hi, r, f in zip(edges[:-1], edges[1:], real_sigma, fake_sigma, strict=True)
             if np.isfinite(r) or np.isfinite(f)
-        )
+        ],
     )
 
 

@@ -1,6 +1,6 @@
 """Response recovery figures against the fake's truth, and Memorial consistency; each method and OpenCV.
 
-    station bench response
+    station bench response   (``--repeats`` is accepted and unused: each fit runs once)
 
 Fake camera (400×400, 10-bit, sky with an 18% grey card), 3 exposures 2 stops apart,
 clean and noisy: the RMS error in stops of log2(recovered inverse response) − log2(true)
@@ -20,8 +20,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from station.bench.common import parse_arguments, print_table
 from station.core.calibration import NoiseModel
 from station.core.checkout import SHARED_DATA
+from station.core.console import ProgressBar, progress
 from station.core.frames import Bracket
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.files import FilesCamera
@@ -58,29 +60,39 @@ def _radiance_error(bracket, response, truth) -> tuple[float, np.ndarray]:
     return float(np.median(relative)), patch / patch[1]
 
 
-def fake_figures() -> None:
+def fake_figures(bar: ProgressBar) -> None:
     for noise in (False, True):
         camera = FakeMirrorBallCamera(width=400, height=400, bits=10, noise=noise, env="sky")
         truth_table = camera.factory_calibration().response.table
         bracket = camera.capture_bracket(TWO_STOPS)
-        print(f"\nfake camera, 3 exposures 2 stops apart, {'noisy' if noise else 'clean'}:")
+        rows: list[tuple[object, ...]] = []
         spans = None
         for method in RESPONSE_METHODS:
+            bar.advance(0, f"{'noisy' if noise else 'clean'} fake, {method}")
             start = time.perf_counter()
             fit = recover_response(bracket, method, grey=GREY)
             seconds = time.perf_counter() - start
             spans = spans or fit.constrained_codes
             stops = _stops_error(fit.response.table, truth_table, fit.constrained_codes)
             error, grey = _radiance_error(bracket, fit.response, camera.truth.radiance)
-            print(
-                f"  {method:10s} stops RMS {np.round(stops, 4)}  radiance median {error:.4f}  "
-                f"grey R/G B/G {grey[0]:.4f} {grey[2]:.4f}  {seconds:.2f} s"
+            rows.append(
+                (method, _stops(stops), f"{error:.4f}", f"{grey[0]:.4f}", f"{grey[2]:.4f}", f"{seconds:.2f}")
             )
+            bar.step()
         for method in OPENCV_CALIBRATORS:
             response = opencv_response(_as_8bit(bracket), method)
             table = response.table[np.round(np.arange(1024) * 255 / 1023).astype(int)]
-            stops = _stops_error(table, truth_table, spans)
-            print(f"  cv2 {method:6s} stops RMS {np.round(stops, 4)}  (on the bracket cut to 8 bits)")
+            stops = _stops_error(table, truth_table, spans or ())
+            rows.append((f"cv2 {method} (8-bit)", _stops(stops), "", "", "", ""))
+        print_table(
+            f"fake camera, 3 exposures 2 stops apart, {'noisy' if noise else 'clean'}",
+            ("method", "stops RMS R G B", "radiance median", "grey R/G", "grey B/G", "fit s"),
+            rows,
+        )
+
+
+def _stops(stops: np.ndarray) -> str:
+    return " ".join(f"{v:.4f}" for v in stops)
 
 
 def _as_8bit(bracket: Bracket) -> Bracket:
@@ -93,20 +105,30 @@ def _as_8bit(bracket: Bracket) -> Bracket:
     )
 
 
-def memorial_figures() -> None:
+def memorial_figures(bar: ProgressBar) -> None:
     if not MEMORIAL.is_dir():
         print(f"\nMemorial: skipped, {MEMORIAL} is absent")
         return
     bracket = FilesCamera(str(MEMORIAL)).capture_bracket()
-    print("\nMemorial, cross-exposure consistency RMS (stops) per channel:")
+    rows = []
     for method in RESPONSE_METHODS:
+        bar.advance(0, f"Memorial, {method}")
         fit = recover_response(bracket, method)
-        print(f"  {method:14s} {np.round(cross_exposure_consistency(bracket, fit.response), 4)}")
+        rows.append((method, _stops(np.asarray(cross_exposure_consistency(bracket, fit.response)))))
+        bar.step()
     for method in OPENCV_CALIBRATORS:
         response = opencv_response(bracket, method)
-        print(f"  cv2 {method:10s} {np.round(cross_exposure_consistency(bracket, response), 4)}")
+        rows.append((f"cv2 {method}", _stops(np.asarray(cross_exposure_consistency(bracket, response)))))
+    print_table("Memorial, cross-exposure consistency RMS (stops) per channel", ("method", "R G B"), rows)
+
+
+def main() -> None:
+    parse_arguments(__doc__, repeats=1)
+    steps = len(RESPONSE_METHODS) * (3 if MEMORIAL.is_dir() else 2)
+    with progress(steps, "response") as bar:
+        fake_figures(bar)
+        memorial_figures(bar)
 
 
 if __name__ == "__main__":
-    fake_figures()
-    memorial_figures()
+    main()

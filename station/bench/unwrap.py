@@ -20,7 +20,8 @@ import time
 
 import numpy as np
 
-from station.bench.common import arguments
+from station.bench.common import parse_arguments, print_table
+from station.core.console import ProgressBar, progress
 from station.core.envmap import latlong_directions, sample_latlong
 from station.core.products import HdrImage
 from station.drivers.environments import SUN_DIRECTION
@@ -33,50 +34,57 @@ SUPERSAMPLING = (1, 2, 3, 4)
 
 
 def main() -> None:
-    repeats = arguments(__doc__, repeats=30).parse_args().repeats
+    repeats = parse_arguments(__doc__, repeats=30).repeats
     normals = unit_vectors(2000)
     sunless = FakeMirrorBallCamera(width=8, height=8, env_height=256, sun=0.0).truth.environment
     sky = sample_latlong(sunless, latlong_directions(360, 180))
-    print(
-        f"{'d/R':>5s}"
-        + "".join(f"{f'k={k}':>18s}" for k in SUPERSAMPLING)
-        + f"{'auto':>10s} {'sun':>8s} {'slip':>16s}"
+    rows = []
+    with progress(len(DISTANCES) * (len(SUPERSAMPLING) + 1), "unwrap") as bar:
+        for d_over_r in DISTANCES:
+            bar.advance(0, f"d/R = {d_over_r}: rendering the ball")
+            rows.append(_distance_row(d_over_r, normals, sky, repeats, bar))
+    print_table(
+        f"unwrap to 360×180: irradiance nRMSE and median ms of {repeats} per supersampling k",
+        ("d/R", *(f"k={k}" for k in SUPERSAMPLING), "auto", "sun", "slip"),
+        rows,
     )
-    for d_over_r in DISTANCES:
-        camera = FakeMirrorBallCamera(width=400, height=400, distance_m=0.05 * d_over_r, env_height=256)
-        truth = camera.truth
-        none = np.zeros(truth.radiance.shape, bool)
-        hdr = HdrImage(truth.radiance, none, none, 0)
-        true_env = truth.environment.copy()
-        height, width = true_env.shape[:2]
-        cone = latlong_directions(width, height) @ truth.ball.axis > np.cos(
-            truth.ball.blind_cone_half_angle_rad
-        )
-        true_env[cone] = 0.0
-        reference = exact_irradiance(true_env, normals)
-        cells = []
-        for k in SUPERSAMPLING:
-            stage = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180, supersample=k))
-            times = []
-            for _ in range(repeats):
-                start = time.perf_counter()
-                env = stage(hdr)
-                times.append((time.perf_counter() - start) * 1e3)
-            seen = np.where(env.valid[..., None], env.radiance, 0.0)
-            error = nrmse(exact_irradiance(seen, normals), reference)
-            cells.append(f"{100 * error:7.2f}% {statistics.median(times):6.2f}ms")
-        auto = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180))
-        sun = sun_error_deg(auto(hdr).radiance, sky, SUN_DIRECTION)
-        k = truth.intrinsics
-        slipped = UnwrapStage(truth.ball, dataclasses.replace(k, cx=k.cx - 0.5, cy=k.cy - 0.5))(hdr)
-        seen = np.where(slipped.valid[..., None], slipped.radiance, 0.0)
-        slip = f"{100 * nrmse(exact_irradiance(seen, normals), reference):.2f}% "
-        slip += f"{sun_error_deg(slipped.radiance, sky, SUN_DIRECTION):.3f}°"
-        print(
-            f"{d_over_r:5d}"
-            + "".join(f"{c:>18s}" for c in cells)
-            + f"{f'k={auto.k}':>10s} {sun:7.3f}° {slip:>16s}"
-        )
+
+
+def _distance_row(
+    d_over_r: int, normals: np.ndarray, sky: np.ndarray, repeats: int, bar: ProgressBar
+) -> tuple[object, ...]:
+    """One ball distance: error and time per k, the default k, its sun angle, and the half-pixel slip."""
+    camera = FakeMirrorBallCamera(width=400, height=400, distance_m=0.05 * d_over_r, env_height=256)
+    truth = camera.truth
+    none = np.zeros(truth.radiance.shape, bool)
+    hdr = HdrImage(truth.radiance, none, none, 0)
+    true_env = truth.environment.copy()
+    height, width = true_env.shape[:2]
+    cone = latlong_directions(width, height) @ truth.ball.axis > np.cos(truth.ball.blind_cone_half_angle_rad)
+    true_env[cone] = 0.0
+    reference = exact_irradiance(true_env, normals)
+    cells = []
+    bar.step()
+    for k in SUPERSAMPLING:
+        bar.advance(0, f"d/R = {d_over_r}, k = {k}")
+        stage = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180, supersample=k))
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            env = stage(hdr)
+            times.append((time.perf_counter() - start) * 1e3)
+        seen = np.where(env.valid[..., None], env.radiance, 0.0)
+        error = nrmse(exact_irradiance(seen, normals), reference)
+        cells.append(f"{100 * error:.2f}% {statistics.median(times):.2f} ms")
+        bar.step()
+    auto = UnwrapStage(truth.ball, truth.intrinsics, EnvmapSettings(360, 180))
+    sun = sun_error_deg(auto(hdr).radiance, sky, SUN_DIRECTION)
+    lens = truth.intrinsics
+    slipped = UnwrapStage(truth.ball, dataclasses.replace(lens, cx=lens.cx - 0.5, cy=lens.cy - 0.5))(hdr)
+    seen = np.where(slipped.valid[..., None], slipped.radiance, 0.0)
+    slip = f"{100 * nrmse(exact_irradiance(seen, normals), reference):.2f}% "
+    slip += f"{sun_error_deg(slipped.radiance, sky, SUN_DIRECTION):.3f}°"
+    return (d_over_r, *cells, f"k={auto.k}", f"{sun:.3f}°", slip)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ never calls :func:`configure` (a test, a benchmark) gets warnings and no bars.
 from __future__ import annotations
 
 import logging
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -58,7 +59,9 @@ def shows_progress() -> bool:
 
 class ProgressBar:
     """One task's bar: ``bar.step("fitting")`` moves it one step and names what runs now;
-    ``bar.advance(n)`` moves it ``n`` without renaming."""
+    ``bar.advance(n)`` moves it ``n`` without renaming, and ``bar.advance(0, "fitting")`` names
+    what starts without moving. In a log (stderr not a terminal) each naming is one line, and a
+    move without a name prints nothing."""
 
     def __init__(self, progress: Progress | None, total: int, label: str) -> None:
         self._progress = progress
@@ -75,7 +78,7 @@ class ProgressBar:
             self._progress.update(self._task, advance=steps)
         else:
             self._progress.update(self._task, advance=steps, what=what)
-        if not console.is_terminal:
+        if what and not console.is_terminal:
             task = self._progress.tasks[self._task]
             console.print(Text(f"{self._label} {task.completed:g}/{task.total:g} {task.fields['what']}"))
 
@@ -94,8 +97,22 @@ def progress(total: int, label: str) -> Iterator[ProgressBar]:
         TimeElapsedColumn(),
         TextColumn("{task.fields[what]}"),
     )
-    with Progress(*columns, console=console, transient=False, disable=not console.is_terminal) as bar:
+    with Progress(
+        *columns,
+        console=console,
+        transient=False,
+        disable=not console.is_terminal,
+        redirect_stdout=_stdout_is_terminal(),
+    ) as bar:
         yield ProgressBar(bar, total, label)
+
+
+def _stdout_is_terminal() -> bool:
+    """Whether results printed while a bar runs may pass through the stderr console: only when
+    stdout is a terminal too (they then appear above the bar); a piped or redirected stdout
+    keeps every result, untouched by the bar."""
+    isatty = getattr(sys.stdout, "isatty", None)
+    return bool(isatty and isatty())
 
 
 class StatusLine:

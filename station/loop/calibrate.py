@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from station.core.calibration import REFERENCE_BAND, Calibration, InverseResponse, Noise, NoiseModel
+from station.core.console import ProgressBar, progress
 from station.core.errors import StationError
 from station.core.frames import Bracket, Intrinsics, check_exposures
 from station.core.imageio import write_image
 from station.core.mirrorball import BallGeometry
 from station.core.plotting import pyplot
-from station.core.progress import Progress
 from station.drivers.camera import Camera
 from station.hdr.merge import merge_reference
 from station.hdr.noise import noise_from_bracket
@@ -34,6 +34,9 @@ from station.probe.ballfit import find_ball
 from station.probe.overlay import write_overlay
 
 __all__ = ["calibrate", "estimate_noise", "locate_ball", "measure_latency", "plot_curves"]
+
+CHANNELS = "RGB"
+"""The channels the response is fitted for, one by one: the bar's steps during the fit."""
 
 
 def measure_latency(
@@ -140,21 +143,14 @@ def calibrate(
     ``lens`` (fx, fy, cx, cy in pixels) defaults to the camera's nominal intrinsics;
     ``ball_circle`` (cx, cy, r in pixels) overrides the outline fit.
     """
-    live = camera.live
     intrinsics = camera.nominal_intrinsics()
-    with Progress((5 if live else 4) + (lens is not None or intrinsics is not None), "calibrate") as bar:
-        latency = None
-        sweep = _sweep(camera.default_exposures() if exposures_s is None else exposures_s)
-        if live:
-            latency = measure_latency(camera, short_s=sweep[0], long_s=sweep[-1])
-            camera.exposure_latency = latency
-            bar.step(f"exposure latency {latency} frames")
-        bracket = camera.capture_bracket(sweep)
-        bar.step(f"captured {len(bracket.frames)} exposures")
-        fit = recover_response(bracket, method, grey=grey)
-        bar.step(f"fitted {method}")
+    steps = camera.live + 1 + len(CHANNELS) + 1 + (lens is not None or intrinsics is not None) + 1
+    sweep = _sweep(camera.default_exposures() if exposures_s is None else exposures_s)
+    with progress(steps, "calibrate") as bar:
+        bracket, latency = _capture(camera, sweep, bar)
+        bar.step(f"fitting {method}, channel {CHANNELS[0]}")
+        fit = recover_response(bracket, method, grey=grey, on_channel=lambda c: bar.step(_after(method, c)))
         noise, how = _measure_noise(camera, bracket, fit.response)
-        bar.step("noise measured")
         consistency = cross_exposure_consistency(bracket, fit.response)
         quality = {
             **fit.quality(),
@@ -166,9 +162,10 @@ def calibrate(
             height, width = bracket.frames[0].pixels.shape[:2]
             intrinsics = Intrinsics(*lens, width, height)
         if intrinsics is not None:
+            bar.step("locating the ball")
             overlay = Path(out).with_name(Path(out).stem + "_ball.png")
             ball, quality["ball"] = locate_ball(bracket, fit, noise, intrinsics, ball_circle, overlay)
-            bar.step(f"ball at d/R = {quality['ball']['d_over_r']:.4g}")
+        bar.step(f"writing {out}")
         calibration = Calibration(
             response=fit.response,
             ball=ball,
@@ -185,6 +182,27 @@ def calibrate(
         plot_curves(Path(out).with_suffix(".png"), fit)
         bar.step(f"wrote {out}")
     return calibration, fit, consistency
+
+
+def _capture(camera: Camera, sweep: tuple[float, ...], bar: ProgressBar) -> tuple[Bracket, int | None]:
+    """The calibration's bracket and, on a live camera, the exposure latency measured first
+    (a step test between the sweep's ends), each a step of ``bar``."""
+    latency = None
+    if camera.live:
+        bar.advance(0, "step test: exposure latency")
+        latency = measure_latency(camera, short_s=sweep[0], long_s=sweep[-1])
+        camera.exposure_latency = latency
+        bar.step(f"latency {latency} frames; capturing {len(sweep)} exposures")
+    else:
+        bar.advance(0, f"capturing {len(sweep)} exposures")
+    return camera.capture_bracket(sweep), latency
+
+
+def _after(method: str, channel: int) -> str:
+    """What the bar names once ``channel``'s fit is done: the next channel's fit, or the noise."""
+    if channel + 1 < len(CHANNELS):
+        return f"fitting {method}, channel {CHANNELS[channel + 1]}"
+    return "measuring the noise"
 
 
 def _measure_noise(camera: Camera, bracket: Bracket, response: InverseResponse) -> tuple[Noise, str]:

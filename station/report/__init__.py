@@ -5,7 +5,8 @@ writes ``DIR/report.md``, one CSV per sweep and one error-against-time
 plot per sweep. ``report.md`` also names the preset ``station run`` uses and why, checks
 the paper's "nearly half the work" claim for the 4-neighbour normals, and lists the
 stability suite's cases (``tests/stability`` and the tests marked ``stability``, in a
-source checkout).
+source checkout). A section that cannot run here (the real data of ``../shared/data``, the
+tests of a source checkout, rows the quick report leaves out) says so and why.
 
 ``--quick`` (for CI) measures fewer light counts, smaller maps and fewer repeats.
 """
@@ -17,9 +18,9 @@ import platform
 import time
 from pathlib import Path
 
-from station.core.checkout import TESTS
+from station.core import checkout
+from station.core.console import progress
 from station.core.errors import StationError
-from station.core.progress import Progress
 from station.kernels.runtime import runtime
 from station.report.output import markdown_table, write_csv, write_plot
 from station.report.scene import Scene
@@ -37,25 +38,15 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     budget = Budget(quick=quick, repeats=3 if quick else 9)
     start = time.perf_counter()
     tables: list[Table] = []
-    with Progress(len(SWEEPS) + 1, "report") as bar:
-        bar.step("scene and references")
+    with progress(len(SWEEPS) + 1, "report") as bar:
+        bar.advance(0, "the scene and its references")
         scene = Scene.sky(64 if quick else 128, 64 if quick else 128)
         timing = RelightTiming(budget)
         for name, sweep in SWEEPS.items():
+            bar.step(f"sweep {name}")
             tables.append(sweep(scene, timing, budget))
-            bar.step(name)
-    sections = []
-    for table in tables:
-        if not table.rows:
-            sections.append(f"## {table.title}\n\n{table.note}\n\n(No rows: skipped in this run.)\n")
-            continue
-        csv_path = write_csv(folder, table)
-        plot = write_plot(folder, table)
-        picture = f"![{table.title}]({plot.name})\n\n" if plot else ""
-        sections.append(
-            f"## {table.title}\n\n{table.note}\n\n{markdown_table(table)}\n\n"
-            f"{picture}Data: [{csv_path.name}]({csv_path.name})\n"
-        )
+        bar.step("writing")
+    sections = [_section(folder, table) for table in tables]
     by_name = {table.name: table for table in tables}
     text = "\n".join(
         [
@@ -69,6 +60,22 @@ def build_report(out: str | Path, *, quick: bool = False) -> Path:
     path = folder / "report.md"
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def _section(folder: Path, table: Table) -> str:
+    """One sweep's section: what it measured, its table, plot and CSV, and what it left out and why."""
+    lines = [f"## {table.title}", "", table.note, ""]
+    if table.left_out is not None:
+        lines += [f"**{'Left out' if table.rows else 'Not run'}:** {table.left_out}", ""]
+    if table.rows:
+        csv_path = write_csv(folder, table)
+        plot = write_plot(folder, table)
+        lines += [markdown_table(table), ""]
+        lines += [f"![{table.title}]({plot.name})", ""] if plot else []
+        lines += [f"Data: [{csv_path.name}]({csv_path.name})"]
+    elif table.left_out is None:
+        lines += ["**Not run:** the sweep measured no rows on this machine."]
+    return "\n".join(lines).rstrip() + "\n"
 
 
 def _header(quick: bool, seconds: float) -> str:
@@ -117,15 +124,19 @@ def _half_the_work(normals: Table) -> str:
 
 def _stability_cases() -> str:
     """Every test of ``tests/stability`` and every test elsewhere marked ``stability``, by file."""
-    if not TESTS.is_dir():
-        return "## Stability suite\n\n(the tests are not in this installation.)\n"
+    tests = checkout.TESTS
+    if not tests.is_dir():
+        return (
+            "## Stability suite\n\n**Not run:** the stability cases are listed from the tests of a "
+            f"source checkout, and this installation has none ({tests} is absent).\n"
+        )
     lines = [
         "## Stability suite",
         "",
         "Each stiff or extreme case is a named test of the default test run: `tests/stability/`, "
         "and the tests elsewhere marked `@pytest.mark.stability`.",
     ]
-    for path in sorted(TESTS.rglob("test_*.py")):
+    for path in sorted(tests.rglob("test_*.py")):
         every = path.parent.name == "stability"
         cases = [
             node
@@ -135,7 +146,7 @@ def _stability_cases() -> str:
             and (every or any("stability" in ast.unparse(d) for d in node.decorator_list))
         ]
         if cases:
-            lines += ["", f"**{path.relative_to(TESTS.parent)}**", ""]
+            lines += ["", f"**{path.relative_to(tests.parent)}**", ""]
         for node in cases:
             doc = ast.get_docstring(node)
             lines.append(f"- `{node.name}`" + (f": {doc.splitlines()[0]}" if doc else ""))

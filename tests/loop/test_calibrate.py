@@ -1,16 +1,19 @@
 """station calibrate and station merge, end to end."""
 
 import json
+import logging
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
 
 from station.cli import main
+from station.core import console
 from station.core.calibration import Calibration
+from station.core.console import configure
 from station.core.imageio import read_image
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.loop.calibrate import estimate_noise, measure_latency
+from station.loop.calibrate import calibrate, estimate_noise, measure_latency
 from tests.conftest import run_station
 
 FAKE = "fake://mirrorball?width=200&height=200&env_height=128&supersample=2&latency=2"
@@ -75,7 +78,7 @@ def test_calibrate_and_merge_memorial(shared_data, tmp_path):
     assert main(["calibrate", "--camera", camera, "--out", str(calib), "--method", "mitsunaga"]) == 0
     assert Calibration.load(calib).latency_frames is None
     out = tmp_path / "radiance.exr"
-    assert main(["merge", "--calib", str(calib), "--out", str(out), camera]) == 0
+    assert main(["merge", "--calib", str(calib), "--out", str(out), "--camera", camera]) == 0
     image = oiio.ImageInput.open(str(out))
     names = image.spec().channelnames
     pixels = image.read_image(oiio.FLOAT)
@@ -96,7 +99,7 @@ def test_calibrate_and_merge_memorial(shared_data, tmp_path):
 
 def test_merge_linear_needs_no_calibration(tmp_path):
     out = tmp_path / "r.exr"
-    assert main(["merge", "--calib", "linear", "--out", str(out), FAKE]) == 0
+    assert main(["merge", "--calib", "linear", "--out", str(out), "--camera", FAKE]) == 0
     assert out.is_file()
 
 
@@ -112,11 +115,11 @@ def test_merge_linear_needs_no_calibration(tmp_path):
         (["calibrate", "--camera", FAKE, "--out", "c.json", "--exposures", "1/100,0"], "must be positive"),
         (["calibrate", "--camera", FAKE, "--out", "c.json", "--exposures", "1/100,1/100"], "twice"),
         (
-            ["merge", "--calib", "none.json", "--out", "r.exr", FAKE],
+            ["merge", "--calib", "none.json", "--out", "r.exr", "--camera", FAKE],
             "calibration file none.json does not exist",
         ),
         (
-            ["merge", "--calib", "linear", "--out", "r.exr", FAKE, "--weights", "flat"],
+            ["merge", "--calib", "linear", "--out", "r.exr", "--camera", FAKE, "--weights", "flat"],
             "invalid choice: 'flat'",
         ),
         (["calibrate", "--camera", "files://nowhere", "--out", "c.json"], "does not exist"),
@@ -141,3 +144,27 @@ def test_calibrate_takes_the_ball_by_hand_with_a_given_lens(tmp_path):
     ball = json.loads(out.read_text())["quality"]["ball"]
     assert ball["how"] == "given" and ball["d_over_r"] == pytest.approx(10, rel=1e-3)
     assert Calibration.load(out).intrinsics.fx == pytest.approx(focal)
+
+
+def test_the_calibration_bar_names_each_step_and_ends_full(tmp_path, capsys, monkeypatch):
+    """In a log each step is one line; the count never stands still across a named step, and
+    the last line is the file written, at the bar's total."""
+    root = logging.getLogger("station")
+    monkeypatch.setattr(root, "handlers", root.handlers[:])
+    monkeypatch.setattr(console, "_show_progress", False)
+    configure(0)
+    try:
+        camera = FakeMirrorBallCamera(width=200, height=200, env_height=128, supersample=1, latency=1)
+        calibrate(camera, tmp_path / "calib.json", exposures_s=(1 / 64, 1 / 16, 1 / 4))
+    finally:
+        monkeypatch.setattr(console, "_show_progress", False)
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("calibrate ")]
+    counts = [tuple(map(int, line.split()[1].split("/"))) for line in lines]
+    total = counts[0][1]
+    assert [done for done, _ in counts] == list(range(total + 1))
+    assert lines[0].endswith("step test: exposure latency") and lines[-1].endswith(
+        f"wrote {tmp_path / 'calib.json'}"
+    )
+    assert any("fitting debevec" in line for line in lines) and any(
+        "locating the ball" in line for line in lines
+    )

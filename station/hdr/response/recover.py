@@ -87,13 +87,15 @@ def recover_response(
     *,
     samples: int | None = None,
     grey: tuple[int, int, int, int] | None = None,
+    on_channel: Callable[[int], None] | None = None,
     **options: object,
 ) -> ResponseFit:
     """Fit the inverse response of ``bracket``'s camera with one of :data:`RESPONSE_METHODS`.
 
     ``options`` are the methods' own (``smoothness`` for debevec, ``max_degree`` and ``degree``
     for mitsunaga, ``iterations``, ``tolerance`` and ``smoothing`` for robertson); the chosen
-    method takes its own and leaves the others'.
+    method takes its own and leaves the others'. ``on_channel(c)`` is called as each channel's
+    fit (0, 1, 2: R, G, B), the work that takes the time, is done: a progress bar moves on it.
     """
     own = RESPONSE_METHODS.options(method, options)
     if len(bracket.frames) < 2:
@@ -103,12 +105,12 @@ def recover_response(
     log_t = np.log(np.array([f.exposure_s * f.gain for f in bracket.frames]))
     flat = np.stack([f.pixels.reshape(-1, 3)[picked] for f in bracket.frames], axis=1)  # (N, P, 3)
     blacks = black_level(bracket)
-    fits = [
-        RESPONSE_METHODS.call(
-            method, ChannelSamples(flat[..., c].astype(np.int64), log_t, max_code, blacks[c]), options=own
-        )
-        for c in range(3)
-    ]
+    fits = []
+    for c in range(3):
+        channel = ChannelSamples(flat[..., c].astype(np.int64), log_t, max_code, blacks[c])
+        fits.append(RESPONSE_METHODS.call(method, channel, options=own))
+        if on_channel is not None:
+            on_channel(c)
     completed = [complete(fit.log_exposure, max_code, black) for fit, black in zip(fits, blacks, strict=True)]
     table = np.stack([table for table, _, _ in completed], axis=1)
     table = balance_at_reference(table)

@@ -7,8 +7,8 @@ from functools import partial
 
 import cv2
 
+from station.core import checkout
 from station.core.calibration import Calibration
-from station.core.checkout import DEMO_FIXTURE
 from station.core.frames import Bracket
 from station.core.imageio import read_image
 from station.core.products import Lighting
@@ -23,15 +23,12 @@ from station.loop.settings import Settings
 from station.probe.unwrap import EnvmapSettings
 from station.report.accuracy import nrmse
 from station.report.scene import Scene
-from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, sweep
+from station.report.sweeps.common import PLASTIC, Budget, NotMeasuredError, Plot, RelightTiming, Rows, sweep
 from station.subject.normals import NormalsSettings
 from station.subject.relight import RelightSettings
 from station.subject.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["DEFAULT_PRESET", "PRESETS", "fixture_sweep", "presets_sweep"]
-
-FIXTURE = DEMO_FIXTURE
-
 
 PRESETS = {
     "fast": Settings(
@@ -48,9 +45,11 @@ PRESETS = {
 }
 """End-to-end presets; ``balanced`` is what ``station run`` uses (the settings' defaults)."""
 DEFAULT_PRESET = "balanced"
+PRESET_PLOT = Plot("frame_ms", "error_interior", label="preset", default=(("preset", DEFAULT_PRESET),))
+"""The presets' Pareto plot: error against frame time, each point a preset, the default ringed."""
 
 
-@sweep("presets", "Whole frame: end-to-end presets", plot=("frame_ms", "error_interior", "preset"))
+@sweep("presets", "Whole frame: end-to-end presets", plot=PRESET_PLOT)
 def presets_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """The whole chain from a bracket of the fake camera (10-bit, noisy, sky with a sun 1e4×)
     through merge, unwrap, lights and specular map, and from the subject's depth through normals and
@@ -103,24 +102,29 @@ def _preset_rows(
         }
 
 
-@sweep(
-    "fixture", "The bundled fixture, end to end, per preset", plot=("frame_ms", "error_interior", "preset")
-)
+@sweep("fixture", "The bundled fixture, end to end, per preset", plot=PRESET_PLOT)
 def fixture_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """fixtures/demo replayed: its first bracket (8-bit) and first 512² subject frame through each
     preset; error against the all-texel render of the fake camera's true environment (area-averaged
     to 128×64) with the recorded analytic normals, at every 4th pixel each way (every 2nd in the
     full report); interior: 2 px off the silhouette."""
-    if not (FIXTURE / "manifest.json").is_file():
-        return
-    with ReplayCamera(str(FIXTURE)) as camera, ReplaySubject(str(FIXTURE)) as subject:
+    fixture = checkout.DEMO_FIXTURE
+    if not (fixture / "manifest.json").is_file():
+        raise NotMeasuredError(
+            f"The bundled fixture is missing ({fixture / 'manifest.json'} is absent); reinstall the package."
+        )
+    with ReplayCamera(str(fixture)) as camera, ReplaySubject(str(fixture)) as subject:
         bracket, frame = camera.capture_bracket(), subject.read()
         calibration = camera.factory_calibration()
         uri = camera.fixture.streams[camera.stream]["uri"]
     source = open_camera(uri)
     if calibration is None or not isinstance(source, FakeMirrorBallCamera):
-        return  # a fixture not recorded from the fake has no truth to compare with
+        raise NotMeasuredError(
+            f"The fixture at {fixture} was not recorded from the fake camera, "
+            "so there is no truth to compare with."
+        )
+
     environment = cv2.resize(source.truth.environment, (128, 64), interpolation=cv2.INTER_AREA)
-    normals = read_image(FIXTURE / Fixture(str(FIXTURE)).streams["subject0"]["frames"][0]["truth_normals"])
+    normals = read_image(fixture / Fixture(str(fixture)).streams["subject0"]["frames"][0]["truth_normals"])
     truth = Scene(environment, frame, normals, stride=4 if budget.quick else 2)
     yield from _preset_rows(truth, bracket, calibration, timing, budget)

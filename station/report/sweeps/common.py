@@ -2,13 +2,17 @@
 timing at the loop's size, and the error of a light set against the scene's reference.
 
 A sweep is a generator of rows declared with :func:`sweep`, which gives it its table's
-name, title and plot; its docstring, which says what it measures, is the table's note.
+name, title and plot; its docstring, which says what it measures, is the table's note. A
+sweep that cannot measure some or all of its rows here (the quick report, data that is not on
+this machine) raises :class:`NotMeasuredError` with the reason, which the report prints beside the
+rows it did measure instead of dropping them silently.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -22,11 +26,41 @@ from station.report.scene import TERMS, Pixels, Scene
 from station.subject.normals import NormalsSettings, NormalsStage
 from station.subject.phong_opencl import OpenClPhong
 
-__all__ = ["PLASTIC", "Budget", "RelightTiming", "Rows", "Sweep", "Table", "errors", "sweep"]
+__all__ = [
+    "PLASTIC",
+    "Budget",
+    "NotMeasuredError",
+    "Plot",
+    "RelightTiming",
+    "Rows",
+    "Sweep",
+    "Table",
+    "absent",
+    "errors",
+    "sweep",
+]
 
 Rows = Iterator[dict]
 PLASTIC = Material()
 """The loop's default material (k_s = 0.05, n = 20): the sweeps' material unless one says otherwise."""
+
+
+@dataclass(frozen=True)
+class Plot:
+    """How a table is drawn: ``y`` (an error) against ``x`` (a time), each point labelled with
+    its setting (the ``label`` column), the points of one value of ``series`` in one colour.
+
+    ``ordered``: each series is a sweep of one ordered knob (a count, a size, a threshold), in
+    the table's order, so its points are joined by a line; points of different methods never
+    are. ``default``: (column, value) pairs that pick the rows of the station's own settings,
+    which the plot marks."""
+
+    x: str
+    y: str
+    series: str | None = None
+    label: str | None = None
+    ordered: bool = False
+    default: tuple[tuple[str, object], ...] = ()
 
 
 @dataclass
@@ -37,8 +71,9 @@ class Table:
     title: str
     note: str
     rows: list[dict] = field(default_factory=list)
-    plot: tuple[str, str, str] | None = None
-    """(x column, y column, series column) for an error-against-time plot."""
+    plot: Plot | None = None
+    left_out: str | None = None
+    """Why some or all rows were not measured in this run, as a sentence; None when none were."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +116,20 @@ class RelightTiming:
         )
 
 
+class NotMeasuredError(Exception):
+    """Raised by a sweep, after the rows it could measure, when it cannot measure the rest here
+    (not a failure: the report prints the message, one sentence saying why, in the section)."""
+
+
+def absent(what: str, path: Path) -> str:
+    """Why rows that need real data were not measured: what they need and where it was looked
+    for. The data (``../shared/data``) sits beside a source checkout; a wheel has none."""
+    return (
+        f"{what} {'are' if what.endswith('s') else 'is'} not on this machine ({path} is absent; "
+        "the real data sits in ../shared/data beside a source checkout, and an installed wheel has none)."
+    )
+
+
 def errors(scene: Scene, lights: LightSet, material: Material, **paths: object) -> dict[str, float]:
     """nRMSE per term; a term the material leaves out (a zero reference) is not reported."""
     estimate, truth = scene.render(lights, material, **paths), scene.reference(material)
@@ -94,15 +143,21 @@ class Sweep:
     name: str
     title: str
     note: str
-    plot: tuple[str, str, str] | None
+    plot: Plot | None
     rows: Callable[[Scene, RelightTiming, Budget], Rows]
 
     def __call__(self, scene: Scene, timing: RelightTiming, budget: Budget) -> Table:
-        return Table(self.name, self.title, self.note, list(self.rows(scene, timing, budget)), self.plot)
+        table = Table(self.name, self.title, self.note, plot=self.plot)
+        try:
+            for row in self.rows(scene, timing, budget):
+                table.rows.append(row)
+        except NotMeasuredError as reason:
+            table.left_out = str(reason)
+        return table
 
 
 def sweep(
-    name: str, title: str, plot: tuple[str, str, str] | None = None
+    name: str, title: str, plot: Plot | None = None
 ) -> Callable[[Callable[[Scene, RelightTiming, Budget], Rows]], Sweep]:
     """Declare a generator of rows, its docstring saying what it measures, as the sweep of table ``name``."""
 

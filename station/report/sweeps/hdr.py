@@ -10,8 +10,8 @@ from functools import partial
 import cv2
 import numpy as np
 
+from station.core import checkout
 from station.core.calibration import InverseResponse, NoiseModel
-from station.core.checkout import SHARED_DATA
 from station.core.frames import Bracket
 from station.core.timing import median_ms
 from station.drivers.fake_camera import FakeMirrorBallCamera
@@ -24,11 +24,9 @@ from station.hdr.response import (
     recover_response,
 )
 from station.report.scene import Scene
-from station.report.sweeps.common import Budget, RelightTiming, Rows, sweep
+from station.report.sweeps.common import Budget, NotMeasuredError, Plot, RelightTiming, Rows, absent, sweep
 
 __all__ = ["memorial_sweep", "merge_sweep"]
-
-MEMORIAL = SHARED_DATA / "memorial"
 
 
 def _fitted(bracket: Bracket, method: str) -> InverseResponse:
@@ -42,7 +40,11 @@ def _radiance_error(radiance: np.ndarray, truth: np.ndarray, measured: np.ndarra
     return float(np.median(np.abs(r * scale - t) / t))
 
 
-@sweep("merge", "Merge: response method × exposures", plot=("ms", "error", "method"))
+@sweep(
+    "merge",
+    "Merge: response method × exposures",
+    plot=Plot("ms", "error", "method", "exposures", ordered=True),
+)
 def merge_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """The fake 8-bit camera (200² probe, noisy), exposures 2 stops apart: the response fitted from
     the bracket by each method (and OpenCV's CalibrateDebevec + MergeDebevec), then merged; median
@@ -98,9 +100,12 @@ def memorial_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """No truth here: the cross-exposure consistency, the RMS in stops of (g(Z_a) − g(Z_b)) −
     log(t_a/t_b) over well-exposed pixel pairs, per channel, for each method and OpenCV; ms of the
     fit. Skipped in the quick report and where ../shared/data/memorial is absent."""
-    if budget.quick or not MEMORIAL.is_dir():
-        return
-    bracket = FilesCamera(str(MEMORIAL)).capture_bracket()
+    memorial = checkout.SHARED_DATA / "memorial"
+    if budget.quick:
+        raise NotMeasuredError("The quick report leaves it out (it fits every method to 16 real frames).")
+    if not memorial.is_dir():
+        raise NotMeasuredError(absent("The real Memorial sequence", memorial))
+    bracket = FilesCamera(str(memorial)).capture_bracket()
     fits: dict[str, Callable[[], InverseResponse]] = {
         method: partial(_fitted, bracket, method) for method in RESPONSE_METHODS
     }

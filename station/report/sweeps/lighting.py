@@ -9,6 +9,7 @@ from functools import partial
 
 import numpy as np
 
+from station.core import checkout
 from station.core.envmap import latlong_solid_angles, sample_latlong
 from station.core.lightset import irradiance
 from station.core.material import Material
@@ -23,7 +24,17 @@ from station.lighting.specular import PhongPrefilter
 from station.probe.unwrap import EnvmapSettings
 from station.report.accuracy import evaluation_maps, exact_irradiance, nrmse, unit_vectors
 from station.report.scene import Scene
-from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, errors, sweep
+from station.report.sweeps.common import (
+    PLASTIC,
+    Budget,
+    NotMeasuredError,
+    Plot,
+    RelightTiming,
+    Rows,
+    absent,
+    errors,
+    sweep,
+)
 from station.subject.relight import RelightSettings
 
 DEFAULT_DIFFUSE = RelightSettings().diffuse
@@ -38,7 +49,18 @@ __all__ = [
 ]
 
 
-@sweep("lights", "Lights: sampler × N", plot=("relight_ms", "error_total", "sampler"))
+@sweep(
+    "lights",
+    "Lights: sampler × N",
+    plot=Plot(
+        "relight_ms",
+        "error_total",
+        "sampler",
+        "count",
+        ordered=True,
+        default=(("sampler", LightsSettings().method), ("count", LightsSettings().count)),
+    ),
+)
 def lights_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """Relit-image nRMSE (diffuse, specular, total) of N point lights for both terms,
     k_s = 0.05, n = 20, against the all-texel render; ms: sampling the map (numpy) and
@@ -60,7 +82,7 @@ def lights_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
 @sweep(
     "specular",
     "Specular path: 128 point lights (lights) against the prefiltered map",
-    plot=("relight_ms", "error_specular", "path"),
+    plot=Plot("relight_ms", "error_specular", "path", "n", ordered=True),
 )
 def specular_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """Specular-term nRMSE (k_s = 0.5) against the all-texel render; ms: building the map (once per
@@ -87,7 +109,14 @@ def specular_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
 @sweep(
     "sh9",
     "Diffuse: the irradiance map and SH9 against point lights",
-    plot=("relight_ms", "error_diffuse", "path"),
+    plot=Plot(
+        "relight_ms",
+        "error_diffuse",
+        "diffuse",
+        "path",
+        ordered=True,
+        default=(("diffuse", DEFAULT_DIFFUSE),),
+    ),
 )
 def sh9_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """Diffuse-term nRMSE (matte, k_s = 0) against the all-texel render; ms: relighting 512²
@@ -97,19 +126,32 @@ def sh9_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
         stage = LightsStage(LightsSettings("median-cut", count), sh9=True, irradiance=True)
         lights = stage(scene.env)
         yield {
+            "diffuse": "lights",
             "path": f"{count} lights",
             **errors(scene, lights, matte),
             "relight_ms": timing.relight_ms(lights, matte),
         }
     for path, label in (("sh9", "SH9"), ("irradiance", "irradiance map")):
         yield {
+            "diffuse": path,
             "path": label,
             **errors(scene, lights, matte, diffuse=path),
             "relight_ms": timing.relight_ms(lights, matte, diffuse=path),
         }
 
 
-@sweep("culling", "Culling threshold", plot=("relight_ms", "error_total", "material"))
+@sweep(
+    "culling",
+    "Culling threshold",
+    plot=Plot(
+        "relight_ms",
+        "error_total",
+        "material",
+        "threshold",
+        ordered=True,
+        default=(("threshold", LightsSettings().cull_threshold),),
+    ),
+)
 def culling_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """128 median-cut lights for both terms (k_s = 0.05, n = 20), culled at each threshold with the
     dropped power folded into the ambient term: lights kept, total nRMSE, and the 512² relight time
@@ -191,5 +233,8 @@ def real_probes_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Ro
     its update time's median over the maps.
     Skipped in the quick report; the fakes alone where the data is absent."""
     if budget.quick:
-        return
-    yield from diffuse_paths(evaluation_maps(EnvmapSettings().height), budget.repeats)
+        raise NotMeasuredError("The quick report leaves it out (it integrates 8 real probes exactly).")
+    probes = checkout.SHARED_DATA / "probes"
+    yield from diffuse_paths(evaluation_maps(EnvmapSettings().height, probes), budget.repeats)
+    if not probes.is_dir():
+        raise NotMeasuredError("The real probes' rows: " + absent("the 8 CC0 probes", probes))

@@ -6,7 +6,7 @@ from functools import partial
 
 import numpy as np
 
-from station.core.checkout import SHARED_DATA
+from station.core import checkout
 from station.core.lens_file import read_lens_file
 from station.core.timing import median_ms
 from station.drivers.depth_image import read_depth_frame
@@ -15,7 +15,16 @@ from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.specular import PhongPrefilter
 from station.report.accuracy import angle_deg, nrmse, subject_interior
 from station.report.scene import Scene
-from station.report.sweeps.common import PLASTIC, Budget, RelightTiming, Rows, sweep
+from station.report.sweeps.common import (
+    PLASTIC,
+    Budget,
+    NotMeasuredError,
+    Plot,
+    RelightTiming,
+    Rows,
+    absent,
+    sweep,
+)
 from station.subject.depth_noise import reference_normals
 from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage
 from station.subject.phong import phong
@@ -23,13 +32,11 @@ from station.subject.phong_opencl import OpenClPhong
 
 __all__ = ["normals_sweep", "precision_sweep"]
 
-PERSON = SHARED_DATA / "person"
-
 
 @sweep(
     "normals",
     "Normals: stencil and smoothing, clean and noisy fake depth, and real Kinect depth",
-    plot=("opencl_ms", "error_deg", "depth"),
+    plot=Plot("opencl_ms", "error_deg", "depth", "method", default=(("method", NormalsSettings().method),)),
 )
 def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
     """Fake subject (512², clean and with its Kinect noise): mean angle (°) to the analytic normals
@@ -53,11 +60,14 @@ def normals_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
                 "numpy_ms": median_ms(partial(numpy_stage, frame), max(2, budget.repeats // 2)),
                 "opencl_ms": median_ms(partial(opencl_stage, frame), budget.repeats),
             }
-    if budget.quick or not PERSON.is_dir():
-        return
+    person = checkout.SHARED_DATA / "person"
+    if budget.quick:
+        raise NotMeasuredError("The real Kinect rows, which the quick report does not measure.")
+    if not person.is_dir():
+        raise NotMeasuredError("The real Kinect rows: " + absent("the Kinect frames", person))
     frames = []
     for index in (0, 4, 8):
-        stem = PERSON / f"{index:010d}"
+        stem = person / f"{index:010d}"
         lens = read_lens_file(f"{stem}_camera.xml")
         frames.append(read_depth_frame(f"{stem}_depth.png", 0.001, lens, mask=f"{stem}_mask.jpg"))
     references = [reference_normals(f.depth_m, f.intrinsics) for f in frames]
