@@ -1,46 +1,108 @@
 """The ``station`` command: one module per command group, each registering its sub-commands.
 
-Every failure caused by input (a bad URI, a missing file, a bad config or value) is
-printed as one sentence on stderr with exit code 2, never as a traceback.
+One grammar: every file or URI a command reads or writes is a named option; the only
+positionals are the sub-command and ``bench NAME``. The old positional spellings still work,
+with a deprecation warning, for one release (:func:`station.cli.arguments.resolve_inputs`).
+Exit codes: 2 for bad input (one sentence on stderr, never a traceback), 1 for a runtime
+failure (an internal error; ``-v`` shows its traceback), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 
-from station.cli import devices, hdr, lighting, live, probe, recordings, subject, tools
-from station.cli.arguments import Parser
+import station
+from station.cli import config, devices, hdr, lighting, live, probe, recordings, subject, tools
+from station.cli.arguments import HelpFormatter, Parser, RawHelpFormatter, resolve_inputs
+from station.core.console import configure
 from station.core.errors import StationError
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "main", "version"]
 
-GROUPS = (devices, recordings, live, hdr, probe, lighting, subject, tools)
+GROUPS = (devices, recordings, live, hdr, probe, lighting, subject, tools, config)
 """The command groups, in the order ``--help`` lists them."""
+
+EPILOG = """\
+grammar: every file or URI a command reads or writes is a named option (--camera, --subject,
+  --image, --probe, --env, --depth, --fixture, --source, --out, ...); the only positionals are
+  the command and `bench NAME`. The positional spellings of before (merge URI, unwrap PROBE,
+  ball IMAGE, record SOURCE... DIR, replay FIXTURE) still work in this release, with a warning.
+
+-v and -q go before or after the command: -v adds debug logs and tracebacks, -q leaves only
+  warnings, -qq only errors. Results go to stdout; logs, warnings and progress to stderr.
+
+exit codes:
+  0    done
+  1    a runtime failure: an internal error (rerun with -v for its traceback)
+  2    bad input or usage, said in one sentence on stderr
+  130  interrupted (Ctrl-C)
+"""
+
+
+def version() -> str:
+    """The installed distribution's version, or the source tree's where it is not installed."""
+    try:
+        return importlib.metadata.version("station")
+    except importlib.metadata.PackageNotFoundError:
+        return station.__version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="station", description="Capture station for real-time image-based relighting.")
-    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    parser = Parser(
+        prog="station",
+        description="Capture station for real-time image-based relighting.",
+        epilog=EPILOG,
+        formatter_class=RawHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    _add_verbosity(parser, "")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="COMMAND")
     for group in GROUPS:
         group.register(commands)
+    for command in commands.choices.values():
+        _add_verbosity(command, "_after")
+        kind = command.formatter_class
+        raw = isinstance(kind, type) and issubclass(kind, argparse.RawDescriptionHelpFormatter)
+        command.formatter_class = RawHelpFormatter if raw else HelpFormatter
     return parser
 
 
+def _add_verbosity(parser: argparse.ArgumentParser, suffix: str) -> None:
+    """``-v``/``-q``, counted apart before and after the command (argparse would let the
+    command's count replace the one before it) and added up by :func:`main`."""
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        dest=f"verbose{suffix}",
+        help="more log lines (repeatable)",
+    )
+    parser.add_argument(
+        "-q", "--quiet", action="count", default=0, dest=f"quiet{suffix}", help="fewer log lines (repeatable)"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    verbosity = 0
     try:
         parser = build_parser()
         args, extra = parser.parse_known_args(argv)
-        if args.command == "record" and not any(e.startswith("-") for e in extra):
-            args.sources += extra  # the output folder may follow --frames N
-        elif extra:
-            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        verbosity = args.verbose + args.verbose_after - args.quiet - args.quiet_after
+        configure(verbosity)
+        resolve_inputs(args, extra)
         return int(args.handler(args))
     except StationError as exc:
         print(f"station: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("station: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader (e.g. `| head`) has gone; that is not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
@@ -48,3 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f" {exc.filename}" if exc.filename else ""
         print(f"station: error: {exc.strerror or exc}{':' if where else ''}{where}", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug, not the input: say so in one sentence, the traceback on -v
+        if verbosity > 0:
+            traceback.print_exc()
+        hint = "" if verbosity > 0 else " (rerun with -v for the traceback)"
+        print(f"station: error: internal error: {type(exc).__name__}: {exc}{hint}", file=sys.stderr)
+        return 1

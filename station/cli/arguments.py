@@ -1,11 +1,17 @@
-"""What every command's parser shares: one-sentence usage errors, and the argument types the
-commands have in common (exposure lists, lens and circle numbers, pixel regions)."""
+"""What every command's parser shares: one-sentence usage errors, help that shows every default,
+the inputs and outputs as named options (their old positional spellings kept, with a warning,
+for one release), and the argument types the commands have in common (exposure lists, lens and
+circle numbers, pixel regions)."""
 
 from __future__ import annotations
 
 import argparse
+import copy
+import logging
 import math
-from collections.abc import Callable
+import weakref
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from typing import NoReturn
 
 from station.core.errors import StationError
@@ -13,7 +19,28 @@ from station.core.frames import parse_seconds
 from station.core.lens_file import read_lens_file
 from station.core.registry import Registry
 
-__all__ = ["LENS_HELP", "Parser", "add_method", "exposures", "grey_patch", "lens", "numbers"]
+__all__ = [
+    "CONFIG_HELP",
+    "LENS_HELP",
+    "HelpFormatter",
+    "Parser",
+    "RawHelpFormatter",
+    "add_input",
+    "add_method",
+    "exposures",
+    "grey_patch",
+    "lens",
+    "numbers",
+    "resolve_inputs",
+]
+
+logger = logging.getLogger(__name__)
+
+CONFIG_HELP = (
+    "TOML file with options, one [section] per stage; `station config --defaults` prints every "
+    "section and key with its default"
+)
+"""The help of every ``--config`` option."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -21,6 +48,122 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         raise StationError(f"{message} (see {self.prog} --help)")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that shows the default of each option that takes a value and has one
+    (``(default: 128)``), and marks a needed input as needed in the usage line, though argparse
+    itself does not require it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if "(default" in text or action.nargs == 0 or default in (None, argparse.SUPPRESS):
+            return text  # a flag (no value) has no default worth saying
+        if isinstance(default, tuple | list):
+            default = ",".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in default)
+        return f"{text} (default: {str(default).replace('%', '%%')})"
+
+    def add_usage(
+        self,
+        usage: str | None,
+        actions: Iterable[argparse.Action],
+        groups: Iterable[argparse._MutuallyExclusiveGroup],
+        prefix: str | None = None,
+    ) -> None:
+        shown = []
+        for action in actions:
+            if action in _NEEDED:
+                action = copy.copy(action)
+                action.required = True
+            shown.append(action)
+        super().add_usage(usage, shown, groups, prefix)
+
+
+class RawHelpFormatter(argparse.RawDescriptionHelpFormatter, HelpFormatter):
+    """:class:`HelpFormatter` that keeps the description's and epilog's own line breaks."""
+
+
+@dataclass(frozen=True)
+class Input:
+    """A file or URI a command reads or writes, given as ``flag``. ``old`` names the hidden
+    positional that spelled it before this grammar; the last of its words goes to the ``last``
+    option where one is named (``record SOURCE… DIR``)."""
+
+    dest: str
+    flag: str
+    metavar: str
+    needed: bool
+    old: str | None
+    repeated: bool
+    last: str | None
+
+
+_NEEDED: weakref.WeakSet[argparse.Action] = weakref.WeakSet()
+"""The options of needed inputs, which :meth:`HelpFormatter.add_usage` shows as required."""
+
+
+def add_input(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    metavar: str,
+    help: str,
+    *,
+    needed: bool = True,
+    old: bool = False,
+    repeated: bool = False,
+    last: str | None = None,
+) -> None:
+    """A file or URI option (``--image IMAGE``, repeatable with ``repeated``). With ``old``, the
+    positional spelling of before is kept, hidden, and :func:`resolve_inputs` moves it here with
+    a warning; a needed input is checked there too, as an old spelling may give it."""
+    dest = flag.lstrip("-").replace("-", "_")
+    action = parser.add_argument(
+        flag, metavar=metavar, help=help, action="append" if repeated else "store", dest=dest
+    )
+    if needed:
+        _NEEDED.add(action)
+    spec = Input(dest, flag, metavar, needed, f"old_{dest}" if old else None, repeated, last)
+    if spec.old:
+        parser.add_argument(spec.old, nargs="*" if repeated else "?", help=argparse.SUPPRESS)
+    parser.set_defaults(inputs=(*(parser.get_default("inputs") or ()), spec))
+
+
+def resolve_inputs(args: argparse.Namespace, extra: Sequence[str]) -> None:
+    """Move each old positional spelling in ``args`` to its option, warning once per spelling,
+    then refuse a needed input that neither gives. ``extra``, the words argparse left over,
+    belong to a repeated old spelling (``record A B --frames 2 DIR``); anything else left over,
+    or an input given both ways, is a usage error."""
+    inputs: tuple[Input, ...] = getattr(args, "inputs", ())
+    repeated = next((spec for spec in inputs if spec.old and spec.repeated), None)
+    if extra and (repeated is None or any(word.startswith("-") for word in extra)):
+        raise StationError(f"unrecognized arguments: {' '.join(extra)} (see station {args.command} --help)")
+    for spec in inputs:
+        if spec.old:
+            _move_old(args, spec, list(extra) if spec is repeated else [])
+    for spec in inputs:
+        if spec.needed and not getattr(args, spec.dest):
+            raise StationError(f"station {args.command} needs {spec.flag} {spec.metavar}")
+
+
+def _move_old(args: argparse.Namespace, spec: Input, extra: list[str]) -> None:
+    """``spec``'s old positional words (and ``extra``) into its option, with the warning."""
+    inputs: tuple[Input, ...] = args.inputs
+    assert spec.old is not None
+    given = getattr(args, spec.old)
+    old = [*given, *extra] if spec.repeated else ([] if given is None else [given])
+    if not old:
+        return
+    if any(getattr(args, dest) for dest in (spec.dest, spec.last) if dest):
+        raise StationError(f"give station {args.command} {spec.flag} once, not also as a positional")
+    new = f"{spec.flag} {spec.metavar}"
+    if spec.last:
+        *old, final = old
+        setattr(args, spec.last, final)
+        last = next(i for i in inputs if i.dest == spec.last)
+        new = f"{new} … {last.flag} {last.metavar}"
+    setattr(args, spec.dest, old if spec.repeated else old[0])
+    logger.warning("station %s with a positional %s is deprecated; write %s", args.command, spec.metavar, new)
 
 
 def exposures(text: str) -> list[float]:

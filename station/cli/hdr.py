@@ -4,14 +4,16 @@ merged into an HDR EXR."""
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import numpy as np
 
-from station.cli.arguments import LENS_HELP, add_method, exposures, grey_patch, lens, numbers
+from station.cli.arguments import LENS_HELP, add_input, add_method, exposures, grey_patch, lens, numbers
 from station.core.calibration import Calibration, InverseResponse
 from station.core.errors import StationError
 from station.core.imageio import write_image
+from station.core.timing import time_stage
 from station.drivers.sources import open_camera
 from station.hdr.merge import AUTO, WEIGHTINGS, MergeSettings, MergeStage
 from station.hdr.response import DEFAULT_METHOD, RESPONSE_METHODS
@@ -19,12 +21,12 @@ from station.loop.calibrate import calibrate
 
 __all__ = ["register"]
 
+logger = logging.getLogger(__name__)
+
 
 def register(commands: argparse._SubParsersAction) -> None:
     cal = commands.add_parser("calibrate", help="fit the camera response on site and write calib.json")
-    cal.add_argument(
-        "--camera", required=True, help="camera URI (a live camera, files://DIR or replay://DIR)"
-    )
+    add_input(cal, "--camera", "URI", "camera URI (a live camera, files://DIR or replay://DIR)")
     cal.add_argument("--out", required=True, help="calib.json to write (a .png plot goes beside it)")
     add_method(cal, "--method", "response method", RESPONSE_METHODS, DEFAULT_METHOD)
     cal.add_argument("--grey", type=grey_patch, help="neutral patch x,y,w,h in pixels, for white balance")
@@ -33,7 +35,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     cal.add_argument("--ball", type=numbers(3, "cx,cy,r"), help="ball outline by hand: cx,cy,r in pixels")
     cal.set_defaults(handler=calibrate_command)
     mer = commands.add_parser("merge", help="merge one bracket into linear HDR radiance (EXR)")
-    mer.add_argument("source", metavar="URI", help="camera URI to take one bracket from")
+    add_input(mer, "--camera", "URI", "camera URI to take one bracket from", old=True)
     mer.add_argument("--calib", required=True, help="calib.json, or 'linear' for RAW/linear data")
     mer.add_argument("--out", required=True, help="EXR to write: R,G,B, variance.R/G/B, flag.R/G/B")
     mer.add_argument(
@@ -78,7 +80,7 @@ def calibrate_command(args: argparse.Namespace) -> int:
             f"radius {ball['radius_px']} px, d/R {ball['d_over_r']} (pixel centres at integers, as OpenCV)"
         )
         for warning in ball.get("warnings", []):
-            print(f"  warning: {warning}")
+            logger.warning(warning)
         if "overlay" in ball:
             print(f"  outline drawn on the probe for checking: {ball['overlay']}")
     else:
@@ -88,14 +90,18 @@ def calibrate_command(args: argparse.Namespace) -> int:
 
 
 def merge_command(args: argparse.Namespace) -> int:
-    with open_camera(args.source) as camera:
+    with open_camera(args.camera) as camera:
         bracket = camera.capture_bracket(args.exposures)
     if args.calib == "linear":
         calibration = Calibration(InverseResponse.linear(bracket.bit_depth), source="linear")
     else:
         calibration = Calibration.load(args.calib)
-    stage = MergeStage(calibration.response, calibration.noise, MergeSettings(weighting=args.weights))
-    hdr = stage(bracket)
+    settings = MergeSettings(weighting=args.weights)
+    hdr, timing = time_stage(
+        "merge",
+        lambda: MergeStage(calibration.response, calibration.noise, settings),
+        lambda stage: stage(bracket),
+    )
     assert hdr.variance is not None  # the merge always measures it
     flags = np.where(hdr.saturated, 1.0, np.where(hdr.dark, 2.0, 0.0)).astype(np.float32)
     layers = np.concatenate([hdr.radiance, hdr.variance, flags], axis=-1).astype(np.float32)
@@ -104,10 +110,13 @@ def merge_command(args: argparse.Namespace) -> int:
     measured = ~(hdr.saturated | hdr.dark)
     span = hdr.radiance[measured]
     print(
-        f"merged {len(bracket.frames)} exposures into {args.out} with {stage.weighting} weights: "
+        f"merged {len(bracket.frames)} exposures into {args.out} with "
+        f"{settings.weighting_for(calibration.noise)} weights: "
         f"{hdr.saturated.mean():.2%} saturated, {hdr.dark.mean():.2%} dark, "
         f"measured radiance {span.min():.4g} to {span.max():.4g}"
         if span.size
         else "nothing measured"
     )
+    build = "OpenCL build and " if settings.backend == "opencl" else ""
+    print(timing.describe(f"{build}weight tables"))
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -12,6 +11,7 @@ from station.core.envmap import latlong_solid_angles
 from station.core.errors import StationError
 from station.core.material import Material
 from station.core.products import EnvironmentMap
+from station.core.timing import time_stage
 from station.drivers.environments import load_environment
 from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.sampling import SAMPLERS
@@ -24,19 +24,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     lig = commands.add_parser("lights", help="reduce a lat-long environment EXR to point lights")
     lig.add_argument("--env", required=True, help="lat-long environment map (EXR or HDR, 2:1)")
     add_method(lig, "--method", "light sampler", SAMPLERS, defaults.method)
-    lig.add_argument(
-        "--count", type=int, default=defaults.count, help=f"number of lights (default {defaults.count})"
-    )
+    lig.add_argument("--count", type=int, default=defaults.count, help="number of lights")
     lig.add_argument("--out", required=True, help="lights.json to write")
     lig.add_argument(
         "--material",
         type=numbers(3, "kd,ks,n"),
-        help="cull for this material: lights it cannot show fold into the ambient term",
+        help="cull for this material: lights it cannot show fold into the ambient term "
+        "(default: none, no culling)",
     )
     lig.add_argument(
         "--cull-threshold",
         type=float,
-        help=f"peak contribution / mean total to keep (default {defaults.cull_threshold})",
+        help=f"peak contribution / mean total to keep, with --material (default: {defaults.cull_threshold})",
     )
     lig.add_argument(
         "--point-specular",
@@ -68,12 +67,10 @@ def lights_command(args: argparse.Namespace) -> int:
     height, width = radiance.shape[:2]
     solid = latlong_solid_angles(width, height)
     env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
-    stage = LightsStage(
-        settings, material, sh9=args.sh9, point_specular=args.point_specular, irradiance=args.irradiance
+    options = {"sh9": args.sh9, "point_specular": args.point_specular, "irradiance": args.irradiance}
+    lights, timing = time_stage(
+        "lights", lambda: LightsStage(settings, material, **options), lambda stage: stage(env)
     )
-    start = time.perf_counter()
-    lights = stage(env)
-    elapsed_ms = (time.perf_counter() - start) * 1e3
     total = (radiance.astype(np.float64) * solid[..., None]).sum(axis=(0, 1))
     kept = lights.power_rgb.sum(axis=0) + 4.0 * np.pi * lights.ambient_rgb
     energy_error = float(np.max(np.abs(kept - total) / np.maximum(total, 1e-300)))
@@ -87,7 +84,9 @@ def lights_command(args: argparse.Namespace) -> int:
         rows = lights.irradiance.shape[0]
         extra = f" and its {2 * rows}×{rows} irradiance map"
     print(
-        f"{lights.count} lights{culled} by {args.method} from {width}×{height} in {elapsed_ms:.1f} ms; "
+        f"{lights.count} lights{culled} by {args.method} from {width}×{height}; "
         f"energy error {energy_error:.2e}; wrote {args.out}{extra}"
     )
+    tables = "the irradiance lobe's spectrum and " if args.irradiance else ""
+    print(timing.describe(f"{tables}the sampler's workspace"))
     return 0

@@ -4,22 +4,26 @@ probe unwrapped into a lat-long environment EXR."""
 from __future__ import annotations
 
 import argparse
+import logging
 
 import numpy as np
 
-from station.cli.arguments import LENS_HELP, lens, numbers
+from station.cli.arguments import LENS_HELP, add_input, lens, numbers
 from station.core.calibration import Calibration
 from station.core.errors import StationError
-from station.core.formats import save_json
+from station.core.formats import save_versioned
 from station.core.frames import Intrinsics
 from station.core.imageio import read_image, write_image
 from station.core.mirrorball import BallGeometry
 from station.core.products import HdrImage
-from station.probe.ballfit import find_ball, radius_prior_px
+from station.core.timing import time_stage
+from station.probe.ballfit import FORMAT, VERSION, find_ball, radius_prior_px
 from station.probe.overlay import write_overlay
 from station.probe.unwrap import EnvmapSettings, UnwrapStage
 
 __all__ = ["register"]
+
+logger = logging.getLogger(__name__)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -31,7 +35,7 @@ def register(commands: argparse._SubParsersAction) -> None:
             "(column i, row j) is at x = i, y = j, in what is printed and in ball.json."
         ),
     )
-    bal.add_argument("image", help="probe image: EXR/HDR radiance or an 8/16-bit photo")
+    add_input(bal, "--image", "IMAGE", "probe image: EXR/HDR radiance or an 8/16-bit photo", old=True)
     bal.add_argument("--intrinsics", type=lens, help=LENS_HELP)
     bal.add_argument(
         "--size",
@@ -41,12 +45,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         "the outline's radius in pixels is then kept within 5%% of what they give",
     )
     bal.add_argument("--overlay", help="PNG to write with the fitted outline drawn on the photo, to check it")
-    bal.add_argument("--out", help="ball.json to write")
+    bal.add_argument("--out", help=f"ball.json to write (format {FORMAT!r}, version {VERSION})")
     bal.set_defaults(handler=ball_command)
     unw = commands.add_parser(
         "unwrap", help="unwrap an HDR mirror-ball image into a lat-long environment EXR"
     )
-    unw.add_argument("probe", help="HDR probe image (EXR), the size the camera gives")
+    add_input(unw, "--probe", "PROBE", "HDR probe image (EXR), the size the camera gives", old=True)
     unw.add_argument("--out", required=True, help="environment EXR to write")
     unw.add_argument("--calib", help="calib.json holding the ball geometry and intrinsics")
     unw.add_argument(
@@ -56,7 +60,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     unw.add_argument("--intrinsics", type=lens, help=LENS_HELP)
     width = EnvmapSettings().width
-    unw.add_argument("--width", type=int, default=width, help=f"map width (height is half; default {width})")
+    unw.add_argument("--width", type=int, default=width, help="map width (height is half)")
     unw.set_defaults(handler=unwrap_command)
 
 
@@ -81,7 +85,7 @@ def ball_command(args: argparse.Namespace) -> int:
         f"over {outline.coverage:.0%} of the rim; pixel (i, j) is centred at (i, j), as in OpenCV"
     )
     for warning in outline.warnings:
-        print(f"  warning: {warning}")
+        logger.warning(warning)
     if intrinsics is not None:
         ball = outline.geometry(intrinsics)
         alpha = np.degrees(ball.blind_cone_half_angle_rad)
@@ -95,7 +99,7 @@ def ball_command(args: argparse.Namespace) -> int:
         write_overlay(args.overlay, pixels, outline)
         print(f"wrote {args.overlay}")
     if args.out:
-        save_json(args.out, result, indent=1)
+        save_versioned(args.out, FORMAT, VERSION, result, indent=1)
         print(f"wrote {args.out}")
     return 0
 
@@ -121,13 +125,17 @@ def unwrap_command(args: argparse.Namespace) -> int:
         )
     if args.width < 8 or args.width % 2:
         raise StationError(f"--width {args.width} must be an even number of at least 8")
-    stage = UnwrapStage(ball, intrinsics, EnvmapSettings(args.width, args.width // 2))
     none = np.zeros(radiance.shape, bool)
-    env = stage(HdrImage(radiance, none, none, 0))
+    hdr = HdrImage(radiance, none, none, 0)
+    settings = EnvmapSettings(args.width, args.width // 2)
+    env, timing = time_stage(
+        "unwrap", lambda: UnwrapStage(ball, intrinsics, settings), lambda stage: stage(hdr)
+    )
     write_image(args.out, env.radiance)
     print(
         f"unwrapped {width}×{height} (d/R = {ball.distance_m / ball.radius_m:.3g}, blind cone "
         f"{np.degrees(ball.blind_cone_half_angle_rad):.2f}°) into {args.width}×{args.width // 2} {args.out}; "
         f"{(~env.valid).mean():.1%} of texels filled"
     )
+    print(timing.describe("unwrap tables"))
     return 0

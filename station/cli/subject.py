@@ -4,7 +4,7 @@ relit with a light set (eq. 4)."""
 from __future__ import annotations
 
 import argparse
-import time
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,7 @@ from station.core.imageio import write_image
 from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.registry import BACKENDS
+from station.core.timing import StageTiming, time_stage
 from station.drivers.depth_image import read_depth_frame
 from station.drivers.environments import load_environment
 from station.drivers.sources import open_subject
@@ -27,8 +28,8 @@ from station.subject.tonemap import auto_exposure, tonemap_srgb8
 __all__ = ["register"]
 
 DEPTH_SCALE_HELP = (
-    "metres per stored depth unit (0.001 for millimetres); needed for an integer (PNG) depth image, "
-    "and a float (EXR) one is metres without it"
+    "metres per stored depth unit, e.g. 0.001 for millimetres; needed for an integer (PNG) depth "
+    "image (default: none: a float (EXR) depth image is read as metres, an integer one is refused)"
 )
 PREVIEWS = (".png", ".jpg", ".jpeg")
 """--out suffixes that get the tone-mapped sRGB image (8-bit) rather than linear data."""
@@ -97,16 +98,15 @@ def normals_command(args: argparse.Namespace) -> int:
         raise StationError(f"--out {args.out} must be an EXR: a normal map is float X, Y, Z and valid")
     frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, mask=args.mask)
     height, width = frame.depth_m.shape
-    stage = NormalsStage(NormalsSettings(args.method, args.edge_threshold, args.backend))
-    start = time.perf_counter()
-    normals = stage(frame)
-    elapsed_ms = (time.perf_counter() - start) * 1e3
+    settings = NormalsSettings(args.method, args.edge_threshold, args.backend)
+    normals, timing = time_stage("normals", lambda: NormalsStage(settings), lambda stage: stage(frame))
     out = np.dstack([np.nan_to_num(normals.normals), normals.valid.astype(np.float32)])
     write_image(args.out, out.astype(np.float32), ["X", "Y", "Z", "valid"])
     print(
         f"normals by {args.method} for {width}×{height}: {int(frame.mask.sum())} pixels with depth, "
-        f"{int(normals.valid.sum())} with a normal, in {elapsed_ms:.1f} ms ({args.backend}); wrote {args.out}"
+        f"{int(normals.valid.sum())} with a normal ({args.backend}); wrote {args.out}"
     )
+    print(timing.describe(startup(args.backend)))
     return 0
 
 
@@ -132,16 +132,23 @@ def relight_command(args: argparse.Namespace) -> int:
     lights = LightSet.load(args.lights)
     kd, ks, shininess = args.material
     material = Material(kd=kd, ks=ks, shininess=shininess)
+    timings: list[tuple[StageTiming, str]] = []
     specular = None
     if args.specular == "prefiltered" and ks > 0:
         env = load_environment(f"file:{args.env}")
-        specular = PhongPrefilter(shininess, env.shape[1], env.shape[0])(env)
-    normals = NormalsStage(NormalsSettings(method=args.normals, backend=args.backend))(frame)
-    stage = RelightStage(material, RelightSettings(backend=args.backend, view=args.view))
-    stage(frame, normals, lights, specular)  # builds the program; the time below is one frame
-    start = time.perf_counter()
-    relit = stage(frame, normals, lights, specular)
-    elapsed_ms = (time.perf_counter() - start) * 1e3
+        make = functools.partial(PhongPrefilter, shininess, env.shape[1], env.shape[0])
+        specular, timing = time_stage("specular map", make, lambda prefilter: prefilter(env))
+        timings.append((timing, "the Phong lobe's spectrum"))
+    settings = NormalsSettings(method=args.normals, backend=args.backend)
+    normals, timing = time_stage("normals", lambda: NormalsStage(settings), lambda stage: stage(frame))
+    timings.append((timing, startup(args.backend)))
+    relight = RelightSettings(backend=args.backend, view=args.view)
+    relit, timing = time_stage(
+        "relight",
+        lambda: RelightStage(material, relight),
+        lambda stage: stage(frame, normals, lights, specular),
+    )
+    timings.append((timing, startup(args.backend)))
     tonemapped = tonemap_srgb8(relit.linear_rgb, auto_exposure(relit.linear_rgb, relit.mask))
     if suffix in PREVIEWS:
         write_image(args.out, tonemapped)
@@ -153,6 +160,13 @@ def relight_command(args: argparse.Namespace) -> int:
         wrote = f"{args.out} (linear) and {preview} (tone-mapped sRGB)"
     print(
         f"relit {int(relit.mask.sum())} pixels with {lights.count} lights ({args.specular} specular, "
-        f"{args.backend}) in {elapsed_ms:.1f} ms; wrote {wrote}"
+        f"{args.backend}); wrote {wrote}"
     )
+    for timing, what in timings:
+        print(timing.describe(what))
     return 0
+
+
+def startup(backend: str) -> str:
+    """What a stage's first call spends beyond its compute, on ``backend``."""
+    return "OpenCL build" if backend == "opencl" else "first call"

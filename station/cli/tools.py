@@ -23,6 +23,7 @@ BENCHMARKS = {
     "response": "response",
     "sources": "fake_sources",
     "loop": "live_loop",
+    "web": "web_wall",
 }
 """``station bench NAME`` → the module ``station.bench.<module>``."""
 
@@ -48,4 +49,5 @@ def report_command(args: argparse.Namespace) -> int:
 def bench_command(args: argparse.Namespace) -> int:
     module = f"station.bench.{BENCHMARKS[args.name]}"
     extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
+    extra += ["-q"] * (args.quiet + args.quiet_after)  # the benchmark's bar and logs follow -q
     return subprocess.run([sys.executable, "-m", module, *extra], check=False).returncode

@@ -1,5 +1,6 @@
-"""How the station times its work: milliseconds per stage in the loop (:class:`StageTimes`), and
-the one rule the benchmarks share, the median of repeated wall-clock runs after a warm-up."""
+"""How the station times its work: milliseconds per stage in the loop (:class:`StageTimes`), the
+one rule the benchmarks share, the median of repeated wall-clock runs after a warm-up, and a
+one-shot command's compute apart from its start-up (:func:`time_stage`)."""
 
 from __future__ import annotations
 
@@ -8,13 +9,15 @@ import threading
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
 
-__all__ = ["StageTimes", "median_ms"]
+__all__ = ["StageTimes", "StageTiming", "duration", "median_ms", "time_stage"]
 
 T = TypeVar("T")
+S = TypeVar("S")
 
 
 def median_ms(work: Callable[[], object], repeats: int) -> float:
@@ -27,6 +30,47 @@ def median_ms(work: Callable[[], object], repeats: int) -> float:
         work()
         times.append((time.perf_counter() - start) * 1e3)
     return statistics.median(times)
+
+
+@dataclass(frozen=True)
+class StageTiming:
+    """One stage of a single command: ``first_ms`` for making it and its first call (start-up and
+    compute), ``compute_ms`` for a second call on the same input (compute alone, as a warm loop
+    sees it)."""
+
+    name: str
+    first_ms: float
+    compute_ms: float
+
+    @property
+    def startup_ms(self) -> float:
+        """What the first call cost beyond the compute: builds, tables, first-touch page faults."""
+        return max(self.first_ms - self.compute_ms, 0.0)
+
+    def describe(self, startup: str) -> str:
+        """``normals: 4.1 ms compute (start-up 1.9 s: OpenCL build)``; ``startup`` says what it was."""
+        start = f"start-up {duration(self.startup_ms)}: {startup}"
+        return f"{self.name}: {duration(self.compute_ms)} compute ({start})"
+
+
+def time_stage(name: str, make: Callable[[], S], call: Callable[[S], T]) -> tuple[T, StageTiming]:
+    """Make a stage and call it twice on the same input: the second call's result, and its time
+    apart from the first's (making it, program builds, tables), so that a single command reports
+    what a frame costs once it runs and, apart, what its start costs."""
+    start = time.perf_counter()
+    stage = make()
+    call(stage)
+    first = time.perf_counter()
+    result = call(stage)
+    end = time.perf_counter()
+    return result, StageTiming(name, (first - start) * 1e3, (end - first) * 1e3)
+
+
+def duration(ms: float) -> str:
+    """Milliseconds as a person reads them: ``4.1 ms``, ``950 ms``, ``1.9 s``."""
+    if ms >= 1e3:
+        return f"{ms / 1e3:.1f} s"
+    return f"{ms:.1f} ms" if ms < 100 else f"{ms:.0f} ms"
 
 
 class StageTimes:

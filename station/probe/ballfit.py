@@ -49,7 +49,12 @@ from station.probe.conics import (
 )
 from station.probe.edges import Pyramid, edge_points, luminance, outer_steps
 
-__all__ = ["BallOutline", "find_ball", "radius_prior_px"]
+__all__ = ["FORMAT", "VERSION", "BallOutline", "find_ball", "radius_prior_px"]
+
+FORMAT = "station-ball"
+VERSION = 1
+"""``ball.json`` (``station ball --out``): a versioned file (:mod:`station.core.formats`) holding
+:meth:`BallOutline.to_dict`, the image, the pixel convention and, with a lens, the geometry."""
 
 COARSE_SIZE = 512
 MIN_COVERAGE = 0.4

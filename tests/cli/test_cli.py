@@ -22,7 +22,7 @@ def test_help_works_as_a_module_and_a_script():
         assert "station" in done.stdout
 
 
-def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
+def test_run_on_fakes_writes_frames_and_a_summary(tmp_path):
     code = main(
         [
             *run_on_fakes(f"files:{tmp_path / 'wall'}", "null:"),
@@ -53,8 +53,7 @@ def test_run_on_fakes_writes_frames_and_a_summary(tmp_path, capsys):
         "tonemap",
         "show files",
     }
-    assert stages <= set(summary["stage_ms"])
-    assert "done: 3 frames" in capsys.readouterr().err
+    assert stages <= set(summary["stage_ms"]) | set(summary.get("first_ms", {}))
 
 
 def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
@@ -91,10 +90,15 @@ def test_demo_writes_frames_summary_and_contact_sheet(tmp_path):
 def test_record_then_replay_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "fx"
     assert (
-        main(["record", SMALL_CAMERA, SMALL_SUBJECT, "--frames", "2", "--exposures", "1/1000,1/60", str(out)])
+        main(
+            [
+                *("record", "--source", SMALL_CAMERA, "--source", SMALL_SUBJECT, "--frames", "2"),
+                *("--exposures", "1/1000,1/60", "--out", str(out)),
+            ]
+        )
         == 0
     )
-    assert main(["replay", str(out)]) == 0
+    assert main(["replay", "--fixture", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "camera0: 2 brackets of 2 exposures" in printed and "subject0: 2 subject frames" in printed
     wall = tmp_path / "wall"
@@ -154,8 +158,13 @@ def _corrupt_copy(tmp_path):
         ),
         (["run", "--config", "none.toml"], "config file none.toml does not exist"),
         (["run", "--frames", "many"], "invalid int value"),
-        (["record", SMALL_CAMERA, "--frames", "1"], "needs at least one SOURCE and an output folder"),
-        (["replay", "no/such/fixture"], "fixture folder no/such/fixture does not exist"),
+        (["record", "--source", SMALL_CAMERA, "--frames", "1"], "station record needs --out DIR"),
+        (["record", "--out", "fx", "--frames", "1"], "station record needs --source SOURCE"),
+        (["replay", "--fixture", "no/such/fixture"], "fixture folder no/such/fixture does not exist"),
+        (["replay"], "station replay needs --fixture DIR"),
+        (["replay", "--fixture", "a", "b"], "give station replay --fixture once"),
+        (["merge", "--calib", "linear", "--out", "r.exr"], "station merge needs --camera URI"),
+        (["lights", "--env", "e.exr", "--out", "l.json", "stray"], "unrecognized arguments: stray"),
         (["demo", "--fixture", "no/such/fixture"], "demo fixture no/such/fixture is missing"),
         (["fly"], "invalid choice"),
     ],
@@ -202,7 +211,8 @@ def test_lights_command_writes_a_light_set(tmp_path, capsys):
         == 0
     )
     assert LightSet.load(out).count == 32
-    assert "32 lights by median-cut" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "32 lights by median-cut" in printed and "lights: " in printed and " compute (start-up " in printed
 
 
 @pytest.mark.parametrize(
@@ -239,6 +249,7 @@ def test_unwrap_command_from_calib_or_from_the_outline(tmp_path):
         main(
             [
                 "unwrap",
+                "--probe",
                 str(tmp_path / "probe.exr"),
                 "--out",
                 str(tmp_path / "a.exr"),
@@ -257,6 +268,7 @@ def test_unwrap_command_from_calib_or_from_the_outline(tmp_path):
         main(
             [
                 "unwrap",
+                "--probe",
                 str(tmp_path / "probe.exr"),
                 "--out",
                 str(tmp_path / "b.exr"),
@@ -305,7 +317,9 @@ def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
     from station.core.imageio import write_image
 
     write_image(tmp_path / "p.exr", np.ones((10, 10, 3), np.float32))
-    done = run_station(["unwrap", str(tmp_path / "p.exr"), "--out", str(tmp_path / "e.exr"), *extra])
+    done = run_station(
+        ["unwrap", "--probe", str(tmp_path / "p.exr"), "--out", str(tmp_path / "e.exr"), *extra]
+    )
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "e.exr").exists()
 
@@ -314,6 +328,6 @@ def test_station_bench_names_every_benchmark_file_and_refuses_others():
     from station.cli.tools import BENCHMARKS
 
     for name, script in BENCHMARKS.items():
-        assert (ROOT / "bench" / f"{script}.py").is_file(), name
+        assert (ROOT / "station" / "bench" / f"{script}.py").is_file(), name
     result = run_station(["bench", "nonsense"])
     assert result.returncode == 2 and "invalid choice: 'nonsense'" in result.stderr

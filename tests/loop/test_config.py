@@ -1,12 +1,14 @@
 """Config files: every key is checked before anything runs."""
 
 import dataclasses
+import tomllib
 
 import pytest
 
 from station.core.errors import StationError
-from station.loop.config import describe, load_config
-from station.loop.settings import Settings
+from station.lighting.lights import LightsSettings
+from station.loop.config import describe, example, load_config, settings_from
+from station.loop.settings import RunSettings, Settings
 
 
 def test_a_good_config_fills_the_settings(tmp_path):
@@ -59,3 +61,25 @@ def test_the_help_lists_every_section_with_the_settings_defaults():
     text = describe()
     assert "[lights] method = 'median-cut', count = 128" in text and "[relight] backend = 'opencl'" in text
     assert text.count("\n") == len(dataclasses.fields(Settings)) - 1
+
+
+def test_the_example_holds_every_key_and_reads_back_to_its_settings():
+    text = example()
+    assert settings_from(tomllib.loads(text)) == Settings()
+    for section in dataclasses.fields(Settings):
+        assert f"\n[{section.name}]  # " in text
+        for key in dataclasses.fields(getattr(Settings(), section.name)):
+            assert f"\n{key.name} = " in text or f"\n# {key.name} = …  (unset; " in text, key.name
+    changed = Settings(
+        lights=LightsSettings(method="rings", count=64), run=RunSettings(frames=3, wall=("a:",))
+    )
+    assert settings_from(tomllib.loads(example(changed))) == changed
+
+
+def test_each_key_has_its_fields_first_sentence_and_choices_by_name():
+    text = example()
+    assert '# One of "latlong" | "rings" | "median-cut" | "variance-min".\nmethod = "median-cut"' in text
+    assert (
+        "# A neighbour whose depth differs by more than this fraction of the pixel's is not used.\n" in text
+    )
+    assert all(len(line) < 200 for line in text.splitlines())

@@ -188,7 +188,9 @@ def test_station_ball_prints_and_writes_d_over_r(tmp_path):
         "--size",
         f"{camera.radius_m},{camera.distance_m}",
     ]
-    result = run_station(["ball", str(image), *lens, "--out", str(out), "--overlay", str(tmp_path / "o.png")])
+    result = run_station(
+        ["ball", "--image", str(image), *lens, "--out", str(out), "--overlay", str(tmp_path / "o.png")]
+    )
     assert result.returncode == 0, result.stderr
     assert "d/R = " in result.stdout
     data = json.loads(out.read_text())
@@ -197,5 +199,5 @@ def test_station_ball_prints_and_writes_d_over_r(tmp_path):
     assert read_image(tmp_path / "o.png").shape == (400, 400, 3)
     flat = tmp_path / "flat.png"
     write_image(flat, np.full((64, 64, 3), 100, np.uint8))
-    result = run_station(["ball", str(flat)])
+    result = run_station(["ball", "--image", str(flat)])
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "outline" in result.stderr
