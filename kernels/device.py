@@ -11,8 +11,8 @@ is printed once per process.
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,9 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from station.core.cache import cache_dir
 from station.core.errors import StationError
 
 __all__ = ["ENV_VAR", "DeviceInfo", "choose_device", "list_devices", "measure_fma_gflops", "select_device"]
+
+logger = logging.getLogger(__name__)
 
 ENV_VAR = "STATION_CL_DEVICE"
 
@@ -115,8 +118,7 @@ def measure_fma_gflops(
 
 
 def _ranking_cache() -> Path:
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "station" / "opencl-rank.json"
+    return cache_dir() / "opencl-rank.json"
 
 
 def cached_gflops(info: DeviceInfo) -> float:
@@ -176,7 +178,7 @@ _selected: dict[str | None, DeviceInfo] = {}
 
 def select_device(preference: str | None = None) -> DeviceInfo:
     """The device for ``preference`` (a piece of a platform or device name, ``:N`` for the N-th
-    match; None picks automatically), chosen once per process and announced on stderr.
+    match; None picks automatically), chosen once per process and logged.
 
     ``STATION_CL_DEVICE``, when set, wins over ``preference``: it is the operator's override
     of whatever a config file asks for.
@@ -184,6 +186,6 @@ def select_device(preference: str | None = None) -> DeviceInfo:
     wanted = os.environ.get(ENV_VAR) or preference or None
     if wanted not in _selected:
         chosen, reason = choose_device(list_devices(), wanted)
-        print(f"OpenCL: {chosen.describe()} ({reason})", file=sys.stderr)
+        logger.info("OpenCL: %s (%s)", chosen.describe(), reason)
         _selected[wanted] = chosen
     return _selected[wanted]

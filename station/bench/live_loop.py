@@ -13,13 +13,16 @@ second, into:
   read, shade, tone-map and drop each frame, one after the other in one thread (its
   latency is its frame time, which holds the bracket's work every 30th frame).
 
-Reported: the median over repeats of fps and of p50/p99 end-to-end latency (subject frame
-read to wall done). ``--soak N`` then runs N frames into ``null:`` and reports the resident
+Reported: the median over repeats of the warm fps (frames after the first relit one, over the
+time after it: :mod:`station.loop.results`), of p50/p99 end-to-end latency (subject frame read
+to wall done) and of the loop's start-up (first lighting and first frame; the peer's is its
+first frame). ``--soak N`` then runs N frames into ``null:`` and reports the resident
 memory after the first 1,000 (the warm-up) and at the end.
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import tempfile
 import threading
@@ -47,7 +50,15 @@ def _pipeline(camera) -> Pipeline:
     return Pipeline(camera.factory_calibration(), SETTINGS)
 
 
-def pipelined(wall_uri: str, frames: int) -> tuple[float, float | None, float | None]:
+Row = tuple[float, float, float, float]
+"""fps, p50 ms, p99 ms, start-up s (NaN where there is none)."""
+
+
+def _number(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def pipelined(wall_uri: str, frames: int) -> Row:
     with open_camera(URI) as camera, open_subject(URI) as subject:
         loop = LiveLoop(
             camera,
@@ -58,18 +69,18 @@ def pipelined(wall_uri: str, frames: int) -> tuple[float, float | None, float | 
             Telemetry(),
         )
         result = loop.run()
-    return result.fps, result.latency_ms["p50"], result.latency_ms["p99"]
+    latency = result.latency_ms
+    return result.fps, _number(latency["p50"]), _number(latency["p99"]), _number(result.startup_s)
 
 
-def sequential(frames: int) -> tuple[float, float | None, float | None]:
-    """The peer's fps and frame-time percentiles (its latency: a frame waits for the bracket
-    work done before it in the same thread)."""
+def sequential(frames: int) -> Row:
+    """The peer's warm fps and frame-time percentiles (its latency: a frame waits for the
+    bracket work done before it in the same thread) and its first frame as start-up."""
     with open_camera(URI) as camera, open_subject(URI) as subject:
         pipeline = _pipeline(camera)
         exposure = None
         frame_ms = []
-        start = time.perf_counter()
-        for index in range(frames):
+        for index in range(frames + 1):
             begin = time.perf_counter()
             if index % 30 == 0:
                 lighting = pipeline.light(camera.capture_bracket())
@@ -78,9 +89,9 @@ def sequential(frames: int) -> tuple[float, float | None, float | None]:
             exposure = exposure or auto_exposure(relit.linear_rgb, relit.mask)
             tonemap_srgb8(relit.linear_rgb, exposure)
             frame_ms.append((time.perf_counter() - begin) * 1e3)
-        fps = frames / (time.perf_counter() - start)
-    latency = percentiles_ms(frame_ms)
-    return fps, latency["p50"], latency["p99"]
+    first_ms, warm_ms = frame_ms[0], frame_ms[1:]
+    latency = percentiles_ms(warm_ms)
+    return frames / (sum(warm_ms) / 1e3), _number(latency["p50"]), _number(latency["p99"]), first_ms / 1e3
 
 
 def _rss_mb() -> float:
@@ -104,6 +115,9 @@ def soak(frames: int) -> None:
             time.sleep(0.2)
         thread.join()
     end = _rss_mb()
+    if warm is None:
+        print(f"soak: {loop.result.frames} frames, too few for the RSS after 1,000")
+        return
     print(
         f"soak: {loop.result.frames} frames at {loop.result.fps:.1f} fps; RSS {warm:.1f} MB after 1,000 "
         f"frames, {end:.1f} MB at the end ({end - warm:+.1f} MB)"
@@ -119,14 +133,14 @@ def measure(frames: int, repeats: int, soak_frames: int) -> None:
             "files: (PNG only)": f"files:{folder}/png?exr=0",
         }
         print(
-            f"{'wall':22s} {'fps':>7s} {'p50 ms':>8s} {'p99 ms':>8s}"
-            f"   (median of {repeats} runs of {frames} frames)"
+            f"{'wall':22s} {'fps':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'start-up s':>10s}"
+            f"   (median of {repeats} runs of {frames} frames; fps of the warm frames)"
         )
         rows = {name: [pipelined(uri, frames) for _ in range(repeats)] for name, uri in cases.items()}
         rows["sequential (peer)"] = [sequential(frames) for _ in range(repeats)]
         for name, runs in rows.items():
-            fps, p50, p99 = (statistics.median(r[k] for r in runs) for k in range(3))
-            print(f"{name:22s} {fps:7.1f} {p50:8.1f} {p99:8.1f}")
+            fps, p50, p99, startup = (statistics.median(r[k] for r in runs) for k in range(4))
+            print(f"{name:22s} {fps:7.1f} {p50:8.1f} {p99:8.1f} {startup:10.2f}")
     if soak_frames:
         soak(soak_frames)
 

@@ -1,24 +1,57 @@
 """``station run`` and ``station demo``: the live loop from options and a config file, and the
-loop on the bundled fixture with a contact sheet."""
+loop on the bundled fixture with a contact sheet.
+
+Both end with the run's summary on stdout (start-up and the warm speed first,
+:meth:`~station.loop.results.RunResult.describe`); the status line and logs go to stderr.
+Ctrl-C ends a run cleanly, outputs finalised, with exit code 130; SIGTERM the same with 0.
+
+The demo loops the fixture for ``--seconds`` past start-up: its first pass is recorded to
+``frames/`` (the files wall takes only those frames, ``[run] record_frames``) while the loop
+goes on into ``null:``, so its fps is the warm loop's, as ``station run`` on the looped
+fixture into ``null:`` measures it, not the files wall's writing speed.
+"""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
 
-from station.cli.arguments import exposures
+from station.cli.arguments import CONFIG_HELP, exposures
 from station.core.checkout import DEMO_FIXTURE
+from station.core.console import StatusLine
 from station.core.errors import StationError
 from station.core.formats import save_json
+from station.drivers.fixture import Fixture
 from station.loop.config import describe, load_config
+from station.loop.results import RunResult
 from station.loop.session import run_session
+from station.loop.settings import Settings
+from station.walls import WALLS
 from station.walls.contact_sheet import write_contact_sheet
 
-__all__ = ["register"]
+__all__ = ["DEMO_SECONDS", "register"]
 
-CONFIG_HELP = "TOML file with options, one [section] per stage (see station.loop.settings)"
+DEMO_SECONDS = 3.0
+"""The demo's warm seconds: ~100 frames here, enough for a steady fps, short enough for CI."""
+
+WALL_SPELLINGS = {
+    "files": "files:DIR",
+    "null": "null:",
+    "video": "video:FILE.mp4",
+    "http": "http://127.0.0.1:PORT",
+    "window": "window:",
+    "faces": "faces:DIR",
+}
+"""How each wall kind's URI is written, for ``--help``; a kind missing here still shows."""
+
+INTERRUPTED = 130
+"""The exit code of a run ended by Ctrl-C (128 + SIGINT, as shells use)."""
+
+
+def wall_kinds() -> str:
+    """Every wall kind :data:`station.walls.WALLS` knows, as its URI is written."""
+    return ", ".join(WALL_SPELLINGS.get(kind, f"{kind}:…") for kind in WALLS)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -32,22 +65,27 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--config", help=CONFIG_HELP)
     run.add_argument("--camera", help="probe camera URI")
     run.add_argument("--subject", help="subject depth+texture URI")
-    run.add_argument(
-        "--wall",
-        action="append",
-        help="wall output URI, repeatable: files:DIR, null:, video:FILE.mp4, http://127.0.0.1:PORT, window:",
-    )
+    run.add_argument("--wall", action="append", help=f"wall output URI, repeatable: {wall_kinds()}")
     run.add_argument("--frames", type=int, help="stop after N subject frames")
+    run.add_argument("--seconds", type=float, help="stop after S seconds past start-up")
     run.add_argument("--calib", help="calib.json; default: the camera's own, if it has one")
     run.add_argument("--exposures", type=exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     run.add_argument("--summary", help="write the run summary JSON here")
     run.add_argument("--telemetry", help="write one JSON line of live stats per second here")
     run.set_defaults(handler=run_command)
-    demo = commands.add_parser("demo", help="run the loop on the bundled fixture and write a contact sheet")
+    demo = commands.add_parser(
+        "demo",
+        help="run the loop on the bundled fixture and write a contact sheet",
+        description="Relight the fixture: its first pass to OUT/frames, then looped into null: for "
+        "a warm fps; writes OUT/summary.json and OUT/contact_sheet.png.",
+    )
     demo.add_argument("--config", help=CONFIG_HELP)
-    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    demo.add_argument("--out", default="out/demo", help="output folder")
     demo.add_argument(
         "--fixture", default=str(DEMO_FIXTURE), help="fixture folder (default: the bundled one)"
+    )
+    demo.add_argument(
+        "--seconds", type=float, default=DEMO_SECONDS, help="seconds to loop the fixture past start-up"
     )
     demo.add_argument("--frames", type=int, help="stop after N subject frames")
     demo.set_defaults(handler=demo_command)
@@ -60,59 +98,66 @@ def run_command(args: argparse.Namespace) -> int:
         "subject": args.subject,
         "wall": None if args.wall is None else tuple(args.wall),
         "frames": args.frames,
+        "seconds": args.seconds,
         "calib": args.calib,
         "exposures_s": None if args.exposures is None else tuple(args.exposures),
     }
     run = replace(settings.run, **{key: value for key, value in given.items() if value is not None})
-    result = run_session(
-        replace(settings, run=run), on_status=status, log=final, telemetry_path=args.telemetry
-    )
-    summary = result.summary()
-    final(f"done: {summary['frames']} frames at {summary['fps']} fps; ms per stage {summary['stage_ms']}")
+    result = _run(replace(settings, run=run), args.telemetry)
+    outputs = {}
     if args.summary:
-        save_json(args.summary, summary, indent=1)
-    return 0
+        save_json(args.summary, result.summary(), indent=1)
+        outputs["summary"] = args.summary
+    if args.telemetry:
+        outputs["telemetry"] = args.telemetry
+    print(result.describe(outputs))
+    return _exit_code(result)
 
 
 def demo_command(args: argparse.Namespace) -> int:
     fixture = Path(args.fixture)
     if not (fixture / "manifest.json").is_file():
         raise StationError(f"demo fixture {fixture} is missing; regenerate it as the README says")
+    recording = Fixture(fixture)
+    first_pass = len(recording.timestamps(recording.pick_stream("subject", None)))
     out = Path(args.out)
-    uri = f"replay://{fixture}"
+    frames = out / "frames"
+    uri = f"replay://{fixture}?loop=1"
     settings = load_config(args.config)
     run = replace(
         settings.run,
         camera=uri,
         subject=uri,
-        wall=(f"files:{out / 'frames'}",),
+        wall=(f"files:{frames}", "null:"),
         frames=args.frames,
+        seconds=args.seconds,
+        record_frames=first_pass,
         calib=None,
         exposures_s=None,
     )
-    result = run_session(replace(settings, run=run), on_status=status, log=final)
-    if result.last is None:
-        raise StationError(f"the fixture {fixture} has no subject frames to relight")
+    result = _run(replace(settings, run=run))
     last = result.last
+    if last is None:
+        if result.interrupted:
+            return _exit_code(result)
+        raise StationError(f"the fixture {fixture} has no subject frames to relight")
     write_contact_sheet(out / "contact_sheet.png", last.lighting, last.normals, last.srgb8)
-    summary = result.summary()
-    save_json(out / "summary.json", summary, indent=1)
-    final(
-        f"demo: {summary['frames']} frames at {summary['fps']} fps into {out / 'frames'}; "
-        f"contact sheet {out / 'contact_sheet.png'}; summary {out / 'summary.json'}"
-    )
-    return 0
+    save_json(out / "summary.json", result.summary(), indent=1)
+    recorded = result.shown.get(f"files:{frames}", 0)
+    outputs = {
+        "wrote": f"{frames} ({recorded} frames: the fixture's first pass)",
+        "contact sheet": str(out / "contact_sheet.png"),
+        "summary": str(out / "summary.json"),
+    }
+    print(result.describe(outputs))
+    return _exit_code(result)
 
 
-def status(line: str) -> None:
-    """The once-a-second status: rewritten in place on a terminal, one line each in a log."""
-    if sys.stderr.isatty():
-        print(f"\r{line}\x1b[K", end="", file=sys.stderr, flush=True)
-    else:
-        print(line, file=sys.stderr, flush=True)
+def _exit_code(result: RunResult) -> int:
+    return INTERRUPTED if result.stopped_by == "interrupt" else 0
 
 
-def final(line: str) -> None:
-    """A line of its own (a warning, a reconnect, the closing summary), replacing a status
-    line left on a terminal."""
-    print("\r\x1b[K" * sys.stderr.isatty() + line, file=sys.stderr, flush=True)
+def _run(settings: Settings, telemetry: str | None = None) -> RunResult:
+    """The session with the status line on stderr and each wall's address on stdout."""
+    with StatusLine() as status:
+        return run_session(settings, on_status=status.show, on_url=print, telemetry_path=telemetry)

@@ -4,7 +4,7 @@ it, and publish the lighting, at most every ``lighting_interval_s``.
 A bracket that fails its checks (:func:`station.hdr.bracket_check.bracket_problem`) or its
 lighting is discarded with a warning, and the last good lighting stays published. A camera
 that disconnects is reopened with exponential backoff while relighting goes on, logged once
-per incident.
+per incident (a warning when it goes, an info line when it is back).
 """
 
 from __future__ import annotations
@@ -46,6 +46,9 @@ class LightingWorker:
         self.latest: Lighting | None = None
         self.exposures: tuple[float, ...] = ()
         self.camera_state = "ok"
+        self.lighting_time: float | None = None
+        """Epoch seconds when the published lighting was last made or confirmed (a reused,
+        unchanged bracket confirms it); None before the first."""
         self.ready = threading.Event()
         """Set once the first good lighting is published."""
         self.done = threading.Event()
@@ -76,13 +79,14 @@ class LightingWorker:
         self.done.set()
 
     def wait_for_first(self, failed: Callable[[], bool]) -> None:
-        """Return once there is a lighting to relight with (or ``failed()``); else say why not."""
+        """Return once there is a lighting to relight with (or ``failed()``, or a stop); else
+        say why not."""
         source = self.camera.source_id
         deadline = time.perf_counter() + self.settings.first_lighting_timeout_s
         while not self.ready.wait(0.05):
-            if failed():
+            if failed() or self.stop.is_set():
                 return
-            if self.done.is_set() or self.stop.is_set():
+            if self.done.is_set():
                 raise StationError(f"{source} gave no usable bracket, so there is nothing to relight with")
             if time.perf_counter() > deadline:
                 raise StationError(
@@ -104,6 +108,7 @@ class LightingWorker:
             self._discard(f"discarded a bracket from {self.camera.source_id}: {error}")
             return False
         self.latest = lighting
+        self.lighting_time = time.time()
         self.exposures = bracket.exposures_s
         self.result.lighting_updates += 1
         self.result.lighting_reused += lighting.reused

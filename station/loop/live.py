@@ -11,9 +11,10 @@ Subject frames are always relit with the latest good lighting, so a slow or fail
 bracket never stalls the wall. Queues are bounded and drop their oldest frame (counted as
 dropped), so a consumer that falls behind sees the newest frame and latency stays bounded.
 :class:`LiveLoop` only starts the workers, joins them and reports: the telemetry once a
-period and the :class:`~station.loop.results.RunResult`. :meth:`LiveLoop.stop` (SIGTERM in the
-CLI) or Ctrl-C ends the run cleanly: every wall shows what it was given, then closes (the
-video is finalised, the last PNG whole).
+period and the :class:`~station.loop.results.RunResult`, with start-up (up to the first relit
+frame) apart from the warm frames after it. :meth:`LiveLoop.stop` (SIGTERM or Ctrl-C in the
+CLI) or a KeyboardInterrupt ends the run cleanly: every wall shows what it was given, then
+closes (the video is finalised, the last PNG whole).
 """
 
 from __future__ import annotations
@@ -48,14 +49,24 @@ class LiveLoop:
         pipeline: Pipeline,
         settings: RunSettings,
         telemetry: Telemetry,
+        *,
+        startup: dict[str, float] | None = None,
+        started_at: float | None = None,
     ) -> None:
+        """``startup``: seconds already spent starting (opening, the pipeline), by step;
+        ``started_at``: the ``time.perf_counter()`` when that began (default: :meth:`run`)."""
         self.pipeline = pipeline
         self.settings = settings
         self.telemetry = telemetry
-        self.result = RunResult()
+        self.result = RunResult(startup=dict(startup or {}))
+        self._started_at = started_at
+        self._began = self._lit_at = 0.0
         self._errors: list[BaseException] = []
         self._stop = threading.Event()
-        self._walls = [WallWorker(wall, self.telemetry, pipeline.times, self._errors) for wall in walls]
+        self._walls = [
+            WallWorker(wall, telemetry, pipeline.times, self._errors, settings.record_frames)
+            for wall in walls
+        ]
         self._lighting = LightingWorker(
             camera, pipeline, self.settings, self.telemetry, self.result, self._stop, self._show_lighting
         )
@@ -70,25 +81,33 @@ class LiveLoop:
                 threading.Thread(target=self._guarded(self._shading.read_ahead), name="subject", daemon=True)
             )
 
-    def stop(self) -> None:
-        """End the run soon, cleanly (safe from a signal handler or another thread)."""
+    def stop(self, reason: str | None = None) -> None:
+        """End the run soon, cleanly (safe from a signal handler or another thread); ``reason``
+        (``"interrupt"``, ``"terminate"``) marks the result as stopped early."""
+        if reason is not None and self.result.stopped_by is None:
+            self.result.stopped_by = reason
         self._stop.set()
 
     def run(self) -> RunResult:
         for wall in self._walls:
             wall.thread.start()
         start = time.perf_counter()
+        self._began = start if self._started_at is None else self._started_at
         try:
             self._threads[0].start()
             self._lighting.wait_for_first(failed=lambda: bool(self._errors))
-            for thread in self._threads[1:]:
-                thread.start()
-            self._shading.run(self._lighting.current, self._tick)
+            self._lit_at = time.perf_counter()
+            if self._lighting.ready.is_set():
+                self.result.startup["first_lighting"] = self._lit_at - start
+            if not self._stop.is_set():
+                for thread in self._threads[1:]:
+                    thread.start()
+                self._shading.run(self._lighting.current, self._tick, self._warm)
         except KeyboardInterrupt:
-            self.result.interrupted = True
+            self.stop("interrupt")
         finally:
             self._join()
-            self.result.elapsed_s = time.perf_counter() - start
+            self.result.elapsed_s = time.perf_counter() - self._began
             self._finish()
         if self._errors:
             raise self._errors[0]
@@ -119,6 +138,13 @@ class LiveLoop:
         for wall in self._walls:
             wall.wall.lighting(lighting)
 
+    def _warm(self, now: float) -> None:
+        """The first frame is relit: start-up ends, and the telemetry's fps counts from here."""
+        startup = self.result.startup
+        startup["first_frame"] = now - self._lit_at
+        startup["total"] = now - self._began
+        self.telemetry.restart(now, self.result.frames)
+
     def _tick(self, now: float) -> None:
         record = self.telemetry.tick(now, self.result.frames, self._snapshot())
         for wall in self._walls:
@@ -127,6 +153,8 @@ class LiveLoop:
     def _snapshot(self) -> dict[str, Any]:
         latest = self._lighting.latest
         lights = latest.lights if latest is not None else None
+        lit = self._lighting.lighting_time
+        age = None if lit is None else max(time.time() - lit, 0.0)
         return {
             "stage_ms": {name: round(ms, 2) for name, ms in self.pipeline.times.medians().items()},
             "lights": lights.count if lights else 0,
@@ -134,6 +162,11 @@ class LiveLoop:
             "exposures_s": list(self._lighting.exposures),
             "lighting_updates": self.result.lighting_updates,
             "camera": self._lighting.camera_state,
+            "lighting_time": lit,
+            "lighting_age_s": None if age is None else round(age, 2),
+            "lighting_stale": age is not None and age > self.settings.stale_after_s,
+            "warm": self._shading.warm_at is not None,
+            "startup_s": None if self.result.startup_s is None else round(self.result.startup_s, 3),
             "dropped": self._dropped(),
         }
 
@@ -148,4 +181,8 @@ class LiveLoop:
         r.shown = {wall.wall.name: wall.shown for wall in self._walls}
         r.latency_ms = self.telemetry.latency_ms()
         r.stage_ms = self.pipeline.times.medians()
+        r.first_ms = dict(self.pipeline.times.first_ms)
         r.warnings = self.telemetry.warning_count
+        warm_at, ended_at = self._shading.warm_at, self._shading.ended_at
+        if warm_at is not None and ended_at is not None:
+            r.warm_frames, r.warm_s = r.frames - 1, ended_at - warm_at

@@ -5,6 +5,10 @@ map or SH9 when the diffuse path wants it) → prefiltered specular map. Every l
 that is not a reuse makes a new irradiance map (1.5 ms at 360×180, bench/lights.py).
 Subject: SubjectFrame → normals → relight.
 
+Each stage's first run is timed apart (:class:`WarmStageTimes`): it holds the OpenCL build and
+the first touch of every buffer, so the medians are of warm runs only. The pipeline's own
+construction is timed too (:attr:`Pipeline.build_s`: the unwrap tables and the other stages).
+
 Temporal reuse: when the new environment differs from the one the current lights and
 specular map came from by less than ``reuse_threshold`` (:func:`probe_change`), those are
 kept and only the HDR probe is new. The comparison is always against the map the lights
@@ -13,6 +17,7 @@ were made from, so a slow drift still adds up to a refresh.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import cv2
@@ -32,7 +37,7 @@ from station.probe.unwrap import UnwrapStage
 from station.subject.normals import NormalsStage
 from station.subject.relight import RelightStage
 
-__all__ = ["Pipeline", "probe_change"]
+__all__ = ["Pipeline", "WarmStageTimes", "probe_change"]
 
 
 def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> float:
@@ -54,6 +59,34 @@ def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> fl
     return float(np.abs(a - b).sum() / max(b.sum(), 1e-300))
 
 
+class WarmStageTimes(StageTimes):
+    """Stage times whose medians leave out each stage's first run, kept in :attr:`first_ms`.
+
+    The first run of a stage builds its OpenCL program (0.1–0.2 s each here) and touches its
+    buffers and caches for the first time, so it is start-up, not what a frame costs; a stage
+    run once (a run with one lighting update) has no warm median yet, only its first run.
+    """
+
+    def __init__(self, window: int = 600) -> None:
+        super().__init__(window)
+        self.first_ms: dict[str, float] = {}
+
+    def add(self, name: str, ms: float) -> None:
+        with self._lock:
+            first = name not in self.first_ms
+            if first:
+                self.first_ms[name] = ms
+        if not first:
+            super().add(name, ms)
+
+    def medians(self) -> dict[str, float]:
+        """Warm medians, in the order the stages first ran (the pipeline's order)."""
+        medians = super().medians()
+        with self._lock:
+            order = list(self.first_ms)
+        return {name: medians[name] for name in order if name in medians}
+
+
 class Pipeline:
     """The relighting stages for one calibration and one set of settings."""
 
@@ -65,8 +98,10 @@ class Pipeline:
                 "geometry yet; add it before running the loop"
             )
         device = s.kernels.device
-        self.merge = MergeStage(calibration.response, calibration.noise, s.merge, device=device)
+        start = time.perf_counter()
         self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.envmap)
+        tables = time.perf_counter()
+        self.merge = MergeStage(calibration.response, calibration.noise, s.merge, device=device)
         self.sample_lights = LightsStage(
             s.lights,
             s.material,
@@ -80,7 +115,9 @@ class Pipeline:
         )
         self.normals = NormalsStage(s.normals, device=device)
         self.relight = RelightStage(s.material, s.relight, device=device)
-        self.times = StageTimes()
+        self.times = WarmStageTimes()
+        self.build_s = {"tables": tables - start, "stages": time.perf_counter() - tables}
+        """Seconds spent making the unwrap tables (cached on disk) and the other stages."""
         self._current: Lighting | None = None
 
     def light(self, bracket: Bracket) -> Lighting:

@@ -1,4 +1,13 @@
-"""What a run of the live loop reports: counts, latencies, stage times and its last frame."""
+"""What a run of the live loop reports: counts, start-up, warm speed, latencies, stage times and
+its last frame, as ``summary.json`` (:meth:`RunResult.summary`) and as lines for a person
+(:meth:`RunResult.describe`).
+
+Start-up is everything before the first relit frame: opening the camera, subject and walls,
+the unwrap tables and the other stages, the first lighting and the first frame (the OpenCL
+builds fall in the last two). ``fps`` counts the frames after it, over the time after it,
+and the stage medians leave out each stage's first run, so a short run reports what the
+loop costs once it runs and, apart, what its start cost.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +18,13 @@ import numpy as np
 
 from station.core.products import Lighting, NormalMap
 
-__all__ = ["LastFrame", "RunResult"]
+__all__ = ["FORMAT", "VERSION", "LastFrame", "RunResult"]
+
+FORMAT = "station-run-summary"
+VERSION = 1
+
+STARTUP_STEPS = ("open", "tables", "stages", "first_lighting", "first_frame")
+"""The parts of start-up, in the order they happen."""
 
 
 @dataclass(frozen=True)
@@ -28,8 +43,18 @@ class RunResult:
     frames: int = 0
     frames_skipped: int = 0
     elapsed_s: float = 0.0
+    """The whole run, start-up included."""
+    startup: dict[str, float] = field(default_factory=dict)
+    """Seconds of each start-up step (:data:`STARTUP_STEPS`) and their ``total``."""
+    warm_frames: int = 0
+    """Frames relit after start-up (all but the first)."""
+    warm_s: float = 0.0
+    """Seconds from the first relit frame to the last."""
     latency_ms: dict[str, float | None] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=dict)
+    """Median milliseconds per stage, each stage's first run left out."""
+    first_ms: dict[str, float] = field(default_factory=dict)
+    """Each stage's first run (start-up: OpenCL builds, first touches)."""
     lighting_updates: int = 0
     lighting_reused: int = 0
     """Of the updates, those whose probe had not changed enough to resample the lights."""
@@ -40,17 +65,34 @@ class RunResult:
     warnings: int = 0
     exposure: float | None = None
     """The tone map's exposure, fixed from the first frame."""
-    interrupted: bool = False
+    stopped_by: str | None = None
+    """What ended the run early: ``"interrupt"`` (Ctrl-C), ``"terminate"`` (SIGTERM) or None."""
     last: LastFrame | None = None
 
     @property
+    def interrupted(self) -> bool:
+        return self.stopped_by is not None
+
+    @property
     def fps(self) -> float:
-        return self.frames / self.elapsed_s if self.elapsed_s > 0 else 0.0
+        """Warm frames per second: the frames after the first, over the time after it."""
+        return self.warm_frames / self.warm_s if self.warm_s > 0 else 0.0
+
+    @property
+    def startup_s(self) -> float | None:
+        """Seconds to the first relit frame; None when there was none."""
+        return self.startup.get("total")
 
     def summary(self) -> dict[str, Any]:
         lights = self.last.lighting.lights if self.last else None
         return {
+            "format": FORMAT,
+            "version": VERSION,
             "frames": self.frames,
+            "startup_s": _rounded(self.startup_s),
+            "startup_steps_s": {name: round(s, 3) for name, s in self.startup.items() if name != "total"},
+            "warm_frames": self.warm_frames,
+            "warm_s": round(self.warm_s, 3),
             "fps": round(self.fps, 2),
             "elapsed_s": round(self.elapsed_s, 3),
             "latency_ms": self.latency_ms,
@@ -62,9 +104,57 @@ class RunResult:
             "dropped": self.dropped,
             "shown": self.shown,
             "stage_ms": {name: round(ms, 3) for name, ms in self.stage_ms.items()},
+            "first_ms": {name: round(ms, 3) for name, ms in self.first_ms.items()},
             "lights": lights.count if lights else 0,
             "lights_sampled": lights.sampled_count if lights else 0,
             "warnings": self.warnings,
             "tonemap_exposure": self.exposure,
             "interrupted": self.interrupted,
         }
+
+    def describe(self, outputs: dict[str, str] | None = None) -> str:
+        """The run in a few aligned lines: start-up and warm speed first, then ``outputs``
+        (what was written where)."""
+        rows = [("start-up", self._startup_text()), ("warm", self._warm_text())]
+        if self.stage_ms:
+            rows.append(("stages (ms)", _stages(self.stage_ms)))
+        if self.first_ms:
+            rows.append(("first runs (ms)", _stages(self.first_ms)))
+        lights = self.last.lighting.lights if self.last else None
+        rows.append(
+            (
+                "lighting",
+                f"{self.lighting_updates} updates ({self.lighting_reused} reused), "
+                f"{self.brackets_discarded} brackets discarded, {self.camera_reconnects} reconnects; "
+                f"{lights.count if lights else 0} of {lights.sampled_count if lights else 0} lights kept",
+            )
+        )
+        dropped = ", ".join(f"{name} {count}" for name, count in self.dropped.items() if count) or "none"
+        rows.append(("frames", f"{self.frames} relit, {self.frames_skipped} skipped; dropped: {dropped}"))
+        rows.append(("warnings", f"{self.warnings}" + (f"; stopped by {self.stopped_by}" * self.interrupted)))
+        rows += list((outputs or {}).items())
+        width = max(len(name) for name, _ in rows)
+        return "\n".join(f"{name:<{width}}  {text}" for name, text in rows)
+
+    def _startup_text(self) -> str:
+        if self.startup_s is None:
+            return "not finished (no frame was relit)"
+        steps = ", ".join(
+            f"{name.replace('_', ' ')} {self.startup[name]:.2f}"
+            for name in STARTUP_STEPS
+            if name in self.startup
+        )
+        return f"{self.startup_s:.2f} s ({steps})"
+
+    def _warm_text(self) -> str:
+        p50, p99 = self.latency_ms.get("p50"), self.latency_ms.get("p99")
+        latency = "" if p50 is None or p99 is None else f", latency p50 {p50:.0f} ms, p99 {p99:.0f} ms"
+        return f"{self.fps:.1f} fps ({self.warm_frames} frames in {self.warm_s:.2f} s){latency}"
+
+
+def _rounded(value: float | None) -> float | None:
+    return None if value is None else round(value, 3)
+
+
+def _stages(ms: dict[str, float]) -> str:
+    return "  ".join(f"{name} {value:.1f}" for name, value in ms.items())

@@ -1,15 +1,20 @@
 """One run of the live loop from its settings: open the camera, the subject and the walls,
 load the calibration, build the pipeline, run until done, and close everything.
 
-SIGTERM ends the run as Ctrl-C does: outputs flushed and finalised, and the result says it
-was interrupted.
+Start-up is timed step by step from here (``open``: camera, subject, calibration and walls;
+``tables`` and ``stages``: the pipeline, :attr:`~station.loop.pipeline.Pipeline.build_s`), and
+the loop adds the first lighting and the first frame (:mod:`station.loop.results`).
+
+Ctrl-C and SIGTERM end the run cleanly, outputs flushed and finalised, and the result says
+which (``stopped_by``: the CLI exits 130 for Ctrl-C and 0 for SIGTERM); a second Ctrl-C
+raises KeyboardInterrupt at once, for a shutdown that hangs.
 """
 
 from __future__ import annotations
 
 import signal
-import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, closing, contextmanager
 from types import FrameType
@@ -31,11 +36,11 @@ def run_session(
     settings: Settings,
     *,
     on_status: Callable[[str], None] | None = None,
-    log: Callable[[str], None] | None = None,
+    on_url: Callable[[str], None] | None = None,
     telemetry_path: str | None = None,
 ) -> RunResult:
     """Run the loop that ``settings.run`` describes; ``on_status`` gets the once-a-second line,
-    ``log`` each warning and the closing lines."""
+    ``on_url`` the address of each wall that has one (the web wall) once it listens."""
     run = settings.run
     if not run.camera or not run.subject:
         raise StationError(
@@ -43,6 +48,7 @@ def run_session(
         )
     if not run.wall:
         raise StationError("station run needs at least one --wall, such as files:out/frames or null:")
+    started_at = time.perf_counter()
     with ExitStack() as stack:
         camera = stack.enter_context(open_camera(run.camera))
         subject = stack.enter_context(open_subject(run.subject))
@@ -51,33 +57,46 @@ def run_session(
             raise StationError(f"{run.camera} has no calibration of its own; pass --calib calib.json")
         if camera.live and calibration.latency_frames is not None:
             camera.exposure_latency = calibration.latency_frames  # what the step test measured
+        opened = time.perf_counter()
         pipeline = Pipeline(calibration, settings)
+        built = time.perf_counter()
         walls = []
         for text in run.wall:  # the loop's wall threads close them; these callbacks cover a failed start
             walls.append(open_wall(text))
             stack.callback(walls[-1].close)
         for wall in walls:
-            if hasattr(wall, "url"):
-                print(f"{wall.name}: open {wall.url} in a browser", file=sys.stderr)
-        telemetry = stack.enter_context(closing(Telemetry(telemetry_path, on_status=on_status, log=log)))
-        loop = LiveLoop(camera, subject, walls, pipeline, run, telemetry)
-        with _stop_on_sigterm(loop):
+            address = getattr(wall, "url", None)
+            if on_url is not None and isinstance(address, str):
+                on_url(address)
+        telemetry = stack.enter_context(closing(Telemetry(telemetry_path, on_status=on_status)))
+        startup = {"open": (opened - started_at) + (time.perf_counter() - built), **pipeline.build_s}
+        loop = LiveLoop(
+            camera, subject, walls, pipeline, run, telemetry, startup=startup, started_at=started_at
+        )
+        with _stop_on_signals(loop):
             return loop.run()
 
 
 @contextmanager
-def _stop_on_sigterm(loop: LiveLoop) -> Iterator[None]:
-    """SIGTERM ends the loop as Ctrl-C does: outputs flushed and finalised, exit 0."""
+def _stop_on_signals(loop: LiveLoop) -> Iterator[None]:
+    """Ctrl-C and SIGTERM stop the loop cleanly (in the main thread only, where signals land)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def stop(signum: int, frame: FrameType | None) -> None:
-        loop.result.interrupted = True
-        loop.stop()
+    def terminate(signum: int, frame: FrameType | None) -> None:
+        loop.stop("terminate")
 
-    previous = signal.signal(signal.SIGTERM, stop)
+    def interrupt(signum: int, frame: FrameType | None) -> None:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C: out at once
+        loop.stop("interrupt")
+
+    previous = {
+        number: signal.signal(number, handler)
+        for number, handler in ((signal.SIGTERM, terminate), (signal.SIGINT, interrupt))
+    }
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)

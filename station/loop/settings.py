@@ -37,6 +37,10 @@ class RunSettings:
     """Wall output URIs."""
     frames: int | None = None
     """Stop after this many relit frames (None: until the subject ends or a stop)."""
+    seconds: float | None = None
+    """Stop after this many seconds past start-up (None: no time limit)."""
+    record_frames: int | None = None
+    """Recording walls (files, video) get only the first N frames while the others go on (None: all)."""
     calib: str | None = None
     """calib.json; None: the camera's own, if it has one."""
     exposures_s: tuple[float, ...] | None = None
@@ -45,6 +49,9 @@ class RunSettings:
     """Shortest time between brackets: a bracket costs the other core ~40 ms here."""
     subject_queue: int = 1
     """Frames of a paced source that may wait for shading (the newest wins)."""
+    stale_lighting_s: float | None = None
+    """The lighting on the wall is stale when no good bracket came for this long (None: the
+    larger of 3 × lighting_interval_s and 3 s)."""
     first_lighting_timeout_s: float = 30.0
     """How long the run waits for its first usable bracket before it gives up."""
     reconnect_first_s: float = 0.1
@@ -55,6 +62,8 @@ class RunSettings:
     def __post_init__(self) -> None:
         if self.frames is not None and self.frames < 1:
             raise StationError(f"--frames {self.frames} must be at least 1")
+        if self.record_frames is not None and self.record_frames < 1:
+            raise StationError(f"record_frames = {self.record_frames} must be at least 1")
         if self.exposures_s is not None:
             object.__setattr__(self, "exposures_s", check_exposures(self.exposures_s))
         interval = self.lighting_interval_s
@@ -62,12 +71,25 @@ class RunSettings:
             raise StationError(
                 f"lighting_interval_s = {interval} must be a finite number of seconds, 0 or more"
             )
-        for name in ("first_lighting_timeout_s", "reconnect_first_s", "reconnect_max_s"):
+        for name in (
+            "seconds",
+            "stale_lighting_s",
+            "first_lighting_timeout_s",
+            "reconnect_first_s",
+            "reconnect_max_s",
+        ):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            if value is not None and not (math.isfinite(value) and value > 0):
                 raise StationError(f"{name} = {value} must be a finite, positive number of seconds")
         if self.subject_queue < 1:
             raise StationError(f"subject_queue = {self.subject_queue} must be at least 1")
+
+    @property
+    def stale_after_s(self) -> float:
+        """Seconds without a good bracket after which the lighting on the wall is stale."""
+        if self.stale_lighting_s is not None:
+            return self.stale_lighting_s
+        return max(3.0 * self.lighting_interval_s, 3.0)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,9 @@ read ahead would only wait in a queue (60 ms p50 latency at 62 fps, against 16 m
 demand). A frame whose shading fails (NaN, no depth) is skipped with a warning, so NaN never
 reaches a wall. The tone map's exposure is fixed from the first frame, so brightness changes
 on the wall are the lighting's, not the tone mapper's.
+
+The first relit frame ends start-up (:attr:`ShadingWorker.warm_at`): its normals and relight
+build their OpenCL programs. ``seconds`` in the settings counts from there.
 """
 
 from __future__ import annotations
@@ -49,6 +52,10 @@ class ShadingWorker:
         self.subject, self.pipeline, self.settings = subject, pipeline, settings
         self.telemetry, self.result, self.stop, self.walls = telemetry, result, stop, walls
         self.queue: DropOldestQueue[tuple[SubjectFrame, float]] = DropOldestQueue(settings.subject_queue)
+        self.warm_at: float | None = None
+        """``time.perf_counter()`` when the first frame was relit (the end of start-up)."""
+        self.ended_at: float | None = None
+        """... and when the last one was."""
 
     def read_ahead(self) -> None:
         """The reader thread's body, for a paced source."""
@@ -60,19 +67,35 @@ class ShadingWorker:
             self.queue.put(item)
         self.queue.close()
 
-    def run(self, lighting: Callable[[], Lighting], tick: Callable[[float], None]) -> None:
-        """Shade with the newest ``lighting()``; ``tick(now)`` when the telemetry is due."""
-        frames = self.settings.frames
-        while not self.stop.is_set() and (frames is None or self.result.frames < frames):
+    def run(
+        self,
+        lighting: Callable[[], Lighting],
+        tick: Callable[[float], None],
+        warm: Callable[[float], None],
+    ) -> None:
+        """Shade with the newest ``lighting()``; ``warm(now)`` once the first frame is relit,
+        ``tick(now)`` when the telemetry is due."""
+        while not (self.stop.is_set() or self._enough()):
             try:
                 item = self._next()
             except Closed:
                 break
-            if item is not None:
-                self._shade(*item, lighting())
+            if item is not None and self._shade(*item, lighting()):
+                self.ended_at = done = time.perf_counter()
+                if self.warm_at is None:
+                    self.warm_at = done
+                    warm(done)
             now = time.perf_counter()
             if self.telemetry.due(now):
                 tick(now)
+
+    def _enough(self) -> bool:
+        """Whether the settings' frame count or warm seconds are reached."""
+        frames, seconds = self.settings.frames, self.settings.seconds
+        if frames is not None and self.result.frames >= frames:
+            return True
+        warm_at = self.warm_at
+        return seconds is not None and warm_at is not None and time.perf_counter() - warm_at >= seconds
 
     def _read(self) -> tuple[SubjectFrame, float]:
         frame = self.pipeline.times.run("subject", self.subject.read)
@@ -88,13 +111,14 @@ class ShadingWorker:
                 raise Closed from None
         return self.queue.get(timeout_s=0.25)
 
-    def _shade(self, frame: SubjectFrame, captured_s: float, lighting: Lighting) -> None:
+    def _shade(self, frame: SubjectFrame, captured_s: float, lighting: Lighting) -> bool:
+        """Relight one frame and hand it to the walls; False when it was skipped."""
         try:
             normals, relit = self.pipeline.shade(frame, lighting)
         except StationError as error:
             self.result.frames_skipped += 1
             self.telemetry.warn(f"skipped subject frame {frame.sequence}: {error}")
-            return
+            return False
         exposure = self.result.exposure
         if exposure is None:
             exposure = self.result.exposure = auto_exposure(relit.linear_rgb, relit.mask)
@@ -104,3 +128,4 @@ class ShadingWorker:
             wall.put(shown)
         self.result.frames += 1
         self.result.last = LastFrame(lighting, normals, srgb8)
+        return True

@@ -1,16 +1,21 @@
-"""The live loop's once-a-second record: JSON lines to ``--telemetry FILE`` and a status line.
+"""The live loop's once-a-second record: JSON lines to ``--telemetry FILE``, each wall's
+:meth:`~station.walls.Wall.stats` and the status line.
 
-Each record holds ``fps`` over the last second, p50 and p99 end-to-end latency (subject
-frame in to wall done) over the last second, milliseconds per stage (medians over the
-stage window), the lights kept, the exposures of the latest good bracket, dropped frames
-and the warnings raised since the last record. Warnings also go to the log at once, each
-distinct message once per incident (:meth:`Telemetry.warn` with a key ends an incident
-when :meth:`Telemetry.resolve` is called).
+Each record carries ``format`` and ``version`` and holds ``fps`` over the last second (from the
+end of start-up, :meth:`Telemetry.restart`), p50 and p99 end-to-end latency (subject frame in
+to wall done) over the last second, milliseconds per stage (warm medians over the stage
+window), the lights kept, the exposures of the latest good bracket, dropped frames and the
+warnings raised since the last record, with what the loop adds (:meth:`LiveLoop._snapshot
+<station.loop.live.LiveLoop>`): the camera's state, the lighting's time, age and staleness,
+``warm`` and ``startup_s``. Warnings also go to the log at once (``logging``), each distinct
+message once per incident (:meth:`Telemetry.warn` with a key opens an incident and
+:meth:`Telemetry.resolve` ends it, logging how it ended).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 import time
 from collections import deque
@@ -20,7 +25,12 @@ from typing import IO
 
 import numpy as np
 
-__all__ = ["Telemetry", "percentiles_ms"]
+__all__ = ["FORMAT", "VERSION", "Telemetry", "percentiles_ms", "status_line"]
+
+FORMAT = "station-telemetry"
+VERSION = 1
+
+logger = logging.getLogger(__name__)
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float | None]:
@@ -36,12 +46,10 @@ class Telemetry:
         path: str | Path | None = None,
         *,
         on_status: Callable[[str], None] | None = None,
-        log: Callable[[str], None] | None = None,
         period_s: float = 1.0,
     ) -> None:
         self.period_s = period_s
         self.on_status = on_status
-        self.log = log or (lambda message: None)
         self._file: IO[str] | None = open(path, "w", encoding="utf-8") if path else None  # noqa: SIM115
         self._lock = threading.Lock()
         self._latest_ms: deque[float] = deque(maxlen=100_000)
@@ -67,7 +75,7 @@ class Telemetry:
                 self._open_incidents.add(key)
             self._warnings.append(message)
             self.warning_count += 1
-        self.log(f"warning: {message}")
+        logger.warning(message)
 
     def resolve(self, key: str, message: str | None = None) -> None:
         """End an incident (the next warning with ``key`` is logged again)."""
@@ -75,12 +83,17 @@ class Telemetry:
             was_open = key in self._open_incidents
             self._open_incidents.discard(key)
         if was_open and message:
-            self.log(message)
+            logger.info(message)
 
     def latency_ms(self) -> dict[str, float | None]:
         """p50 and p99 over the whole run (its last 20,000 frames)."""
         with self._lock:
             return percentiles_ms(list(self._all_ms))
+
+    def restart(self, now: float, frames: int) -> None:
+        """Start the next record's period at ``now`` with ``frames`` counted (the end of
+        start-up), so the first warm record's fps holds no start-up."""
+        self._last_tick, self._frames_at_last_tick = now, frames
 
     def due(self, now: float) -> bool:
         return now - self._last_tick >= self.period_s
@@ -94,6 +107,8 @@ class Telemetry:
         fps = (frames - self._frames_at_last_tick) / elapsed if elapsed > 0 else 0.0
         self._last_tick, self._frames_at_last_tick = now, frames
         record = {
+            "format": FORMAT,
+            "version": VERSION,
             "time": round(time.time(), 3),
             "frames": frames,
             "fps": round(fps, 2),
@@ -116,13 +131,24 @@ class Telemetry:
 
 
 def status_line(record: dict) -> str:
+    """One record as the live status line: frames, fps, latency, lights, the lighting's age
+    (stale or a camera away said in words), drops, then the stage medians."""
     latency = record["latency_ms"]
     stages = " ".join(f"{name} {ms:.1f}" for name, ms in record.get("stage_ms", {}).items())
     p50 = "–" if latency["p50"] is None else f"{latency['p50']:.0f}"
     p99 = "–" if latency["p99"] is None else f"{latency['p99']:.0f}"
     dropped = record.get("dropped", {})
+    age = record.get("lighting_age_s")
+    lighting = (
+        ""
+        if age is None
+        else f", lighting {age:.1f} s old" + (" (STALE)" * record.get("lighting_stale", False))
+    )
+    camera = record.get("camera", "ok")
+    state = "" if camera == "ok" else f", camera {camera}"
+    warming = "" if record.get("warm", True) else " (starting)"
     return (
-        f"{record['frames']} frames, {record['fps']:.1f} fps, latency p50 {p50} p99 {p99} ms, "
-        f"{record.get('lights', 0)} lights, dropped {sum(dropped.values()) if dropped else 0} | "
-        f"ms: {stages}"
+        f"{record['frames']} frames{warming}, {record['fps']:.1f} fps, latency p50 {p50} p99 {p99} ms, "
+        f"{record.get('lights', 0)} lights{lighting}{state}, "
+        f"dropped {sum(dropped.values()) if dropped else 0} | ms: {stages}"
     )

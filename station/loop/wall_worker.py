@@ -1,5 +1,9 @@
 """One wall behind its own bounded queue and thread, so a slow wall (files, video) never holds
-up the others or the shading; the thread closes the wall when its queue is done."""
+up the others or the shading; the thread closes the wall when its queue is done.
+
+A recording wall may be limited to the run's first frames (``record_frames``): the demo
+records the fixture's first pass to files and keeps looping for a warm speed figure, which
+the files wall would otherwise hold to its writing speed."""
 
 from __future__ import annotations
 
@@ -20,9 +24,15 @@ class WallWorker:
     a bug anywhere else lands in ``errors`` and stops the loop."""
 
     def __init__(
-        self, wall: Wall, telemetry: Telemetry, times: StageTimes, errors: list[BaseException]
+        self,
+        wall: Wall,
+        telemetry: Telemetry,
+        times: StageTimes,
+        errors: list[BaseException],
+        record_frames: int | None = None,
     ) -> None:
         self.wall = wall
+        self.limit = record_frames if wall.records_every_frame else None
         self.times = times
         self.stage = f"show {wall.name.split(':')[0]}"
         self.queue: DropOldestQueue[WallFrame] = DropOldestQueue(wall.queue_size)
@@ -34,7 +44,10 @@ class WallWorker:
 
     def put(self, frame: WallFrame) -> None:
         """Hand a frame over: a recording waits for room (even when stopping: it was shaded);
-        a live wall drops its oldest waiting frame."""
+        a live wall drops its oldest waiting frame. A recording past its ``record_frames``
+        takes no more."""
+        if self.limit is not None and frame.index >= self.limit:
+            return
         if self.wall.records_every_frame:
             self.queue.put_wait(frame, self.finished)
         else:

@@ -12,6 +12,10 @@ Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
 point falls outside the image are invalid; they are filled with the mean radiance
 of the valid texels bordering them, so the map stays finite and energy stays
 close to the visible surround, and the mask says which texels were filled.
+
+The tables (:func:`unwrap_tables`) depend only on the geometry, the lens and the map's size,
+so they are cached on disk beside the OpenCL binaries (:mod:`station.core.cache`): ~1 s of
+start-up the first time, a few milliseconds after.
 """
 
 from __future__ import annotations
@@ -21,13 +25,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from station.core.cache import cached_arrays
 from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry, ball_points_for_directions
 from station.core.products import EnvironmentMap, HdrImage
 
-__all__ = ["EnvmapSettings", "UnwrapStage"]
+__all__ = ["TABLES_VERSION", "EnvmapSettings", "UnwrapStage", "unwrap_tables"]
 
 
 @dataclass(frozen=True)
@@ -64,19 +69,8 @@ class UnwrapStage:
         self.intrinsics = intrinsics
         self.k = k = supersample
         # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.
-        points, visible = ball_points_for_directions(latlong_directions(k * width, k * height), ball)
-        pixels = intrinsics.project(points)
-        # Pixel centres sit at integers (OpenCV's convention), so the image spans −0.5 to size − 0.5
-        # and the projected points are cv2.remap's maps as they are.
-        inside = (
-            (pixels[..., 0] >= -0.5)
-            & (pixels[..., 0] <= intrinsics.width - 0.5)
-            & (pixels[..., 1] >= -0.5)
-            & (pixels[..., 1] <= intrinsics.height - 0.5)
-        )
-        sub_valid = visible & inside
-        self.map_x = pixels[..., 0].astype(np.float32)
-        self.map_y = pixels[..., 1].astype(np.float32)
+        tables = unwrap_tables(ball, intrinsics, k * width, k * height)
+        self.map_x, self.map_y, sub_valid = tables["map_x"], tables["map_y"], tables["valid"]
         # Each sub-sample counts by its solid angle; invalid ones not at all.
         sub_weight = (latlong_solid_angles(k * width, k * height) * sub_valid).astype(np.float32)
         self.sub_weight = np.ascontiguousarray(np.repeat(sub_weight[..., None], 3, axis=2))
@@ -129,6 +123,50 @@ class UnwrapStage:
         return EnvironmentMap(
             radiance=env, valid=self.valid, solid_angle_sr=self.solid_angle_sr, sequence=hdr.sequence
         )
+
+
+TABLES_VERSION = 1
+"""The unwrap tables' cache format; bump it whenever :func:`unwrap_tables` computes differently."""
+
+
+def unwrap_tables(
+    ball: BallGeometry, intrinsics: Intrinsics, width: int, height: int
+) -> dict[str, np.ndarray]:
+    """Where each texel of a ``width``×``height`` lat-long map sees the ball in the image:
+    ``map_x`` and ``map_y`` (float32, cv2.remap's maps) and ``valid`` (outside the blind cone,
+    inside the image).
+
+    They depend only on these inputs, so they are kept on disk (:mod:`station.core.cache`):
+    the bisection costs ~1 s at 720×360 here, a cached entry a few milliseconds.
+    """
+    key = {
+        "version": TABLES_VERSION,
+        "ball": ball.to_dict(),
+        "intrinsics": intrinsics.to_dict(),
+        "map": [width, height],
+        "dtype": "float32",
+    }
+    return cached_arrays("unwrap", key, lambda: _compute_tables(ball, intrinsics, width, height))
+
+
+def _compute_tables(
+    ball: BallGeometry, intrinsics: Intrinsics, width: int, height: int
+) -> dict[str, np.ndarray]:
+    points, visible = ball_points_for_directions(latlong_directions(width, height), ball)
+    pixels = intrinsics.project(points)
+    # Pixel centres sit at integers (OpenCV's convention), so the image spans −0.5 to size − 0.5
+    # and the projected points are cv2.remap's maps as they are.
+    inside = (
+        (pixels[..., 0] >= -0.5)
+        & (pixels[..., 0] <= intrinsics.width - 0.5)
+        & (pixels[..., 1] >= -0.5)
+        & (pixels[..., 1] <= intrinsics.height - 0.5)
+    )
+    return {
+        "map_x": pixels[..., 0].astype(np.float32),
+        "map_y": pixels[..., 1].astype(np.float32),
+        "valid": visible & inside,
+    }
 
 
 def _block_mean(values: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -79,7 +79,7 @@ def test_run_reads_options_from_a_config_file(tmp_path, monkeypatch):
 
 
 def test_demo_writes_frames_summary_and_contact_sheet(tmp_path):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--out", str(tmp_path), "--seconds", "0.5"]) == 0
     assert len(list((tmp_path / "frames").glob("*.png"))) >= 2
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["frames"] >= 2 and summary["fps"] > 0
@@ -173,7 +173,7 @@ def test_bad_input_is_one_sentence_and_exit_code_2(argv, message, tmp_path):
     done = run_station(argv, tmp_path)
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr
-    lines = [line for line in done.stderr.strip().splitlines() if not line.startswith("OpenCL:")]
+    lines = [line for line in done.stderr.strip().splitlines() if "OpenCL:" not in line]
     assert len(lines) == 1 and lines[0].startswith("station: error:"), done.stderr
     assert message in lines[0]
 

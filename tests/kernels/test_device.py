@@ -52,13 +52,14 @@ def test_no_device_is_a_clear_error():
         choose_device([], None)
 
 
-def test_the_choice_is_announced_once(monkeypatch, capsys):
+def test_the_choice_is_logged_once(monkeypatch, caplog):
     monkeypatch.setattr(device, "_selected", {})
     monkeypatch.setattr(device, "list_devices", lambda: [PIP_POCL, GPU])
     monkeypatch.delenv(device.ENV_VAR, raising=False)
-    assert device.select_device() == GPU
-    assert device.select_device() == GPU
-    assert capsys.readouterr().err.count("OpenCL:") == 1
+    with caplog.at_level("INFO", logger="station.kernels.device"):
+        assert device.select_device() == GPU
+        assert device.select_device() == GPU
+    assert sum("OpenCL:" in record.getMessage() for record in caplog.records) == 1
 
 
 def test_the_environment_variable_overrides(monkeypatch):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import threading
 import time
 
@@ -109,19 +110,43 @@ def test_loop_relights_every_frame_with_telemetry_once_a_period(tmp_path):
     assert result.latency_ms["p50"] is not None and result.latency_ms["p99"] >= result.latency_ms["p50"]
 
 
-def test_a_camera_dropout_keeps_the_wall_lit_and_is_logged_once():
-    logged: list[str] = []
+@pytest.fixture
+def station_log(caplog):
+    """The station's log records, caught on its own logger (which the CLI's ``configure``
+    keeps from propagating to the root, where caplog listens)."""
+    logger = logging.getLogger("station")
+    propagate = logger.propagate
+    logger.addHandler(caplog.handler)
+    logger.propagate = False
+    caplog.set_level(logging.DEBUG, logger="station")
+    yield caplog
+    logger.removeHandler(caplog.handler)
+    logger.propagate = propagate
+
+
+def _logged(caplog) -> list[str]:
+    return [record.getMessage() for record in caplog.records]
+
+
+def test_a_camera_dropout_keeps_the_wall_lit_and_is_logged_once(station_log):
+    caplog = station_log
     wall = RecordingWall()
     camera = open_camera(f"{SMALL_CAMERA}&dropout_at_s=0.3&dropout_s=2.0")
     with camera, open_subject(SMALL_SUBJECT) as subject:
-        loop = _loop(camera, subject, [wall], Telemetry(log=logged.append), lighting_interval_s=0.05)
+        telemetry = Telemetry(period_s=0.1)
+        loop = _loop(camera, subject, [wall], telemetry, lighting_interval_s=0.05, stale_lighting_s=0.5)
         _stop_after(loop, 3.5)
         start = time.perf_counter()
         result = loop.run()
     assert result.camera_reconnects == 1
-    disconnects = [line for line in logged if "disconnected" in line]
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    disconnects = [line for line in warnings if "disconnected" in line]
     assert len(disconnects) == 1 and "last good lighting" in disconnects[0]
-    assert any("reconnected after" in line for line in logged)
+    infos = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert any("reconnected after" in line for line in infos)
+    # The wall heard of the outage: the camera away and, past 0.5 s of it, the lighting stale.
+    away = [r for r in wall.stat_records if r["camera"] == "disconnected"]
+    assert away and any(r["lighting_stale"] for r in away)
     # Frames kept coming all through the 2 s outage (from 0.3 s after the first grab).
     during = [t - start for t in wall.shown_at if 0.6 < t - start < 2.2]
     assert len(during) >= 10 and np.max(np.diff([0.6, *during, 2.2])) < 0.5
@@ -159,16 +184,15 @@ class _SometimesSaturated(Camera):
         return bracket
 
 
-def test_bad_brackets_are_discarded_with_a_warning():
-    logged: list[str] = []
+def test_bad_brackets_are_discarded_with_a_warning(station_log):
     wall = RecordingWall()
     with open_camera(SMALL_CAMERA) as inner, open_subject(SMALL_SUBJECT) as subject:
         camera = _SometimesSaturated(inner)
-        loop = _loop(camera, subject, [wall], Telemetry(log=logged.append), lighting_interval_s=0.02)
+        loop = _loop(camera, subject, [wall], lighting_interval_s=0.02)
         _stop_after(loop, 1.5)
         result = loop.run()
     assert result.brackets_discarded >= 1 and result.lighting_updates >= 1
-    assert any("saturated almost everywhere" in line for line in logged)
+    assert any("saturated almost everywhere" in line for line in _logged(station_log))
     assert wall.frames and all(np.isfinite(f.linear_rgb).all() for f in wall.frames)
 
 
@@ -182,16 +206,9 @@ class _Repeating(_SometimesSaturated):
         return self.first if self.count <= 2 else self.inner.capture_bracket(exposures_s)
 
 
-def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again():
-    logged: list[str] = []
+def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again(station_log):
     with open_camera(SMALL_CAMERA) as inner, open_subject(SMALL_SUBJECT) as subject:
-        loop = _loop(
-            _Repeating(inner),
-            subject,
-            [RecordingWall()],
-            Telemetry(log=logged.append),
-            lighting_interval_s=0.02,
-        )
+        loop = _loop(_Repeating(inner), subject, [RecordingWall()], lighting_interval_s=0.02)
         light, calls = loop.pipeline.light, []
 
         def light_failing_once(bracket):
@@ -203,6 +220,7 @@ def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again():
         loop.pipeline.light = light_failing_once
         _stop_after(loop, 1.5)
         result = loop.run()
+    logged = _logged(station_log)
     assert any("the first lighting failed" in line for line in logged)
     assert any("repeats frames of the previous bracket (stale)" in line for line in logged)
     assert result.brackets_discarded >= 2 and result.lighting_updates >= 1

@@ -90,7 +90,9 @@ def test_the_whole_chain_gives_a_finite_frame_on_numpy_without_touching_a_device
     normals, relit = pipeline.shade(frame, lighting)
     assert np.array_equal(relit.mask, normals.valid) and relit.mask.any()
     assert np.all(np.isfinite(relit.linear_rgb)) and relit.linear_rgb[relit.mask].max() > 0
-    assert {"merge", "unwrap", "lights", "specular", "normals", "relight"} <= set(pipeline.times.medians())
+    assert {"merge", "unwrap", "lights", "specular", "normals", "relight"} <= set(
+        pipeline.times.first_ms
+    )  # each run once
 
 
 def test_a_calibration_without_the_ball_is_refused():
