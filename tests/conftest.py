@@ -28,6 +28,16 @@ def run_on_fakes(*walls: str) -> list[str]:
     ]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def own_cache_folder(tmp_path_factory: pytest.TempPathFactory):
+    """The run's own station cache (``$STATION_CACHE_DIR``): the suite neither reads nor fills
+    the user's ~/.cache/station (PoCL keeps its kernel cache where it was); tests that need an
+    empty one set their own."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("STATION_CACHE_DIR", str(tmp_path_factory.mktemp("station-cache")))
+        yield
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data``; tests using it skip, saying why, where it is absent."""

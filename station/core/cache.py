@@ -1,4 +1,5 @@
-"""The station's on-disk cache: ``$XDG_CACHE_HOME/station/`` (``~/.cache/station/`` by default).
+"""The station's on-disk cache: ``$STATION_CACHE_DIR`` where set, else ``$XDG_CACHE_HOME/station/``
+(``~/.cache/station/`` by default).
 
 What start-up spends longest on and depends only on its inputs is kept here between runs:
 the OpenCL platform ranking (:mod:`station.kernels.device`) and the unwrap tables
@@ -38,7 +39,11 @@ _KEY = "__key__"
 
 
 def cache_dir() -> Path:
-    """``$XDG_CACHE_HOME/station``, or ``~/.cache/station`` when the variable is unset or empty."""
+    """``$STATION_CACHE_DIR`` (a run's own cache, as the tests use), else ``$XDG_CACHE_HOME/station``,
+    or ``~/.cache/station`` when both are unset or empty."""
+    own = os.environ.get("STATION_CACHE_DIR")
+    if own:
+        return Path(own)
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "station"
 

@@ -20,21 +20,37 @@ texels are under an eighth of the lobe's width √(2/n) rad, capped at the map's
 holds the band-limited result exactly (the spectrum is cut at its Nyquist frequency and
 shifted by the half-texel offset between the grids). When the lobe is narrower than half
 a texel of the map, S_n is the mirror reflection L(r).
+
+The spectrum depends only on the exponent and the two row counts, and is the prefilter's whole
+start-up (0.6–1 s for a 1024×512 map at n = 20 here, 20–30 ms from the cache), so it is kept on disk
+(:mod:`station.core.cache`) up to :data:`MAX_CACHED_BYTES`; the irradiance map's n = 1
+spectrum (:mod:`station.lighting.irradiance`) goes the same way.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from station.core.cache import cached_arrays
 from station.core.envmap import latlong_elevations, latlong_solid_angles
 from station.core.errors import StationError
 from station.core.products import SpecularMap
 
-__all__ = ["PhongPrefilter"]
+__all__ = ["PhongPrefilter", "lobe_spectrum"]
 
 TEXELS_PER_LOBE = 8.0
 """Output texels across one lobe width √(2/n): bilinear lookup stays well under 1% there."""
 MIN_HEIGHT = 32
+SPECTRUM_VERSION = 1
+"""The lobe spectrum's cache format; bump it whenever :func:`_lobe_spectrum` computes differently."""
+MAX_CACHED_BYTES = 32 * 2**20
+"""Largest spectrum kept on disk. Entries are float64 (a cached spectrum is bit-identical to a
+fresh one): 9 MB for 360×180 at n = 20, 27 MB for 1024×512 at n = 20, 66 MB at n = 50; with
+:data:`station.core.cache.KEEP` entries that bounds the spectra at 512 MiB. Larger ones (1024×512
+maps past n ≈ 25) are computed each time."""
+CHUNK_BYTES = 4 * 2**20
+"""Lobe samples computed at once: a few output rows, not the whole (h_out, h_in, w_in) lobe and its
+temporaries (335 MB each for 1024×512 at n = 20), whose fresh pages made a first call 2–4× slower."""
 
 
 class PhongPrefilter:
@@ -60,7 +76,7 @@ class PhongPrefilter:
                 raise StationError(f"a prefiltered map of {height} rows is too small; it needs 2 or more")
             self.mirror, self.height = False, int(height)
         if not self.mirror:
-            self.spectrum = _lobe_spectrum(self.shininess, self.height, env_height)
+            self.spectrum = lobe_spectrum(self.shininess, self.height, env_height)
             # Output texel centres sit half an output texel past −π, input ones half an input texel.
             frequencies = np.arange(self.spectrum.shape[0])
             offset = np.pi / (2 * self.height) - np.pi / env_width
@@ -90,28 +106,47 @@ class PhongPrefilter:
         return SpecularMap(np.maximum(filtered, 0.0).astype(np.float32), self.shininess, sequence)
 
 
+def lobe_spectrum(shininess: float, out_height: int, in_height: int) -> np.ndarray:
+    """:func:`_lobe_spectrum`, from the disk cache when it was computed before and is not too
+    large to keep (:data:`MAX_CACHED_BYTES`)."""
+    bands = min(out_height, in_height) + 1
+    if bands * out_height * in_height * np.dtype(np.float64).itemsize > MAX_CACHED_BYTES:
+        return _lobe_spectrum(shininess, out_height, in_height)
+    key = {
+        "version": SPECTRUM_VERSION,
+        "shininess": float(shininess),
+        "rows": [int(out_height), int(in_height)],
+        "numpy": np.__version__,  # its FFT and ufuncs decide the last bits
+    }
+    arrays = cached_arrays(
+        "phong-spectrum", key, lambda: {"spectrum": _lobe_spectrum(shininess, out_height, in_height)}
+    )
+    return arrays["spectrum"]
+
+
 def _lobe_spectrum(shininess: float, out_height: int, in_height: int) -> np.ndarray:
     """The lobe's azimuthal spectrum between every output and input row: (f, h_out, h_in), real.
 
     K[i, j, m] = max(0, d_i(0) · d_j(m))^n Ω_j, with the output direction at azimuth 0 and
     the input texel m steps of the input grid away; the output on the input's azimuth grid is
     then Σ_j Σ_l K[i, j, k − l] L[j, l]. Only the frequencies both grids hold are kept; the
-    lobe has no energy above them at TEXELS_PER_LOBE.
+    lobe has no energy above them at TEXELS_PER_LOBE. The output rows go a few at a time
+    (:data:`CHUNK_BYTES`); each row's values are the same as computed all at once.
     """
     in_width = 2 * in_height
-
-    def elevations(height: int) -> tuple[np.ndarray, np.ndarray]:
-        theta = latlong_elevations(height)
-        return np.cos(theta), np.sin(theta)
-
-    (cos_o, sin_o), (cos_i, sin_i) = elevations(out_height), elevations(in_height)
-    delta = 2.0 * np.pi * np.arange(in_width) / in_width
-    cosine = (
-        cos_o[:, None, None] * cos_i[None, :, None] * np.cos(delta)[None, None, :]
-        + sin_o[:, None, None] * sin_i[None, :, None]
-    )
-    lobe = np.where(cosine > 0, np.exp(shininess * np.log(np.maximum(cosine, 1e-300))), 0.0)
-    lobe *= latlong_solid_angles(in_width, in_height)[:, 0][None, :, None]
+    theta_o, theta_i = latlong_elevations(out_height), latlong_elevations(in_height)
+    cos_o, sin_o = np.cos(theta_o)[:, None, None], np.sin(theta_o)[:, None, None]
+    cos_i, sin_i = np.cos(theta_i)[None, :, None], np.sin(theta_i)[None, :, None]
+    cos_delta = np.cos(2.0 * np.pi * np.arange(in_width) / in_width)[None, None, :]
+    solid_angles = latlong_solid_angles(in_width, in_height)[:, 0][None, :, None]
     bands = min(out_height, in_height) + 1
-    # The lobe is even in azimuth (it depends on cos δ), so its spectrum is real.
-    return np.fft.rfft(lobe, axis=2)[:, :, :bands].real.transpose(2, 0, 1).copy()
+    spectrum = np.empty((bands, out_height, in_height))
+    rows = max(1, CHUNK_BYTES // (in_height * in_width * np.dtype(np.float64).itemsize))
+    for start in range(0, out_height, rows):
+        block = slice(start, start + rows)
+        cosine = cos_o[block] * cos_i * cos_delta + sin_o[block] * sin_i
+        lobe = np.where(cosine > 0, np.exp(shininess * np.log(np.maximum(cosine, 1e-300))), 0.0)
+        lobe *= solid_angles
+        # The lobe is even in azimuth (it depends on cos δ), so its spectrum is real.
+        spectrum[:, block] = np.fft.rfft(lobe, axis=2)[:, :, :bands].real.transpose(2, 0, 1)
+    return spectrum

@@ -17,6 +17,13 @@ from station.report.accuracy import evaluation_maps, exact_lobe, nrmse, unit_vec
 REFLECTIONS = unit_vectors(2000, seed=1)
 
 
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    """The lobe spectra go to the test's own cache folder, not the user's (``$XDG_CACHE_HOME``)."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
+
+
 @pytest.mark.parametrize("shininess, limit", [(10, 0.005), (50, 0.025)])
 def test_prefiltered_lobe_is_within_the_issue_limits(shininess, limit):
     prefilter = PhongPrefilter(shininess)

@@ -19,6 +19,7 @@ BALL = BallGeometry((0.0, 0.0, -0.5), 0.05)
 def cache_home(tmp_path, monkeypatch):
     """A cache folder of the test's own (``$XDG_CACHE_HOME``), and a count of the bisections run."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
     computed = []
     compute = unwrap._compute_tables
 
@@ -114,6 +115,7 @@ def test_an_unwritable_cache_folder_is_no_failure(tmp_path, monkeypatch, caplog)
     blocked = tmp_path / "file"
     blocked.write_text("a file where the cache folder would go")
     monkeypatch.setenv("XDG_CACHE_HOME", str(blocked))
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
     with caplog.at_level(logging.DEBUG, logger="station.core.cache"):
         tables = unwrap_tables(BALL, LENS, 64, 32)
     assert tables["valid"].any()
@@ -122,8 +124,10 @@ def test_an_unwritable_cache_folder_is_no_failure(tmp_path, monkeypatch, caplog)
 
 def test_the_cache_folder_follows_xdg_cache_home(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
     assert cache.cache_dir() == tmp_path / "station"
     monkeypatch.setenv("XDG_CACHE_HOME", "")
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
     assert cache.cache_dir().parts[-2:] == (".cache", "station")
 
 
