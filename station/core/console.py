@@ -124,7 +124,14 @@ class StatusLine:
 
     def __enter__(self) -> StatusLine:
         if _show_progress and console.is_terminal:
-            self._live = Live(Text(""), console=console, auto_refresh=False, transient=True)
+            self._live = Live(
+                Text(""),
+                console=console,
+                auto_refresh=False,
+                transient=True,
+                redirect_stdout=_stdout_is_terminal(),
+                redirect_stderr=False,
+            )
             self._live.start()
         return self
 

@@ -30,7 +30,7 @@ __all__ = ["CULL_THRESHOLD", "check_cull_threshold", "cull_lights"]
 
 CULL_THRESHOLD = 0.003
 """On the sky with a sun 1e5× (128 lat-long lights, matte) this kept 77 lights at 0.39%
-irradiance nRMSE (0.22% with all 128); 1% kept 48 at 2.5% (bench/lights.py)."""
+irradiance nRMSE (0.22% with all 128); 1% kept 48 at 2.5% (``station bench lights``)."""
 
 
 def check_cull_threshold(threshold: float) -> float:

@@ -5,7 +5,7 @@ map is :class:`~station.lighting.specular.PhongPrefilter`'s azimuthal-FFT convol
 n = 1, times π (that prefilter holds (n + 1)/2π · the integral). Every texel of the
 environment takes part, whatever the light count, so what is left is the lookup's error:
 0.04–0.16% on the 8 real probes and the fakes, where 128 median-cut lights were 0.24–1.31%
-(``station report``'s ``real_probes`` sweep, bench/lights.py). The cosine lobe ends at the
+(``station report``'s ``real_probes`` sweep, ``station bench lights``). The cosine lobe ends at the
 horizon, so, unlike a sharp Phong lobe, nothing below the surface is counted.
 
 The map is looked up by the normal in the probe's frame (bilinear). Its size is fixed,

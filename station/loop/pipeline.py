@@ -2,7 +2,7 @@
 
 Lighting: Bracket → merge → unwrap → lights (culled for the material, with the irradiance
 map or SH9 when the diffuse path wants it) → prefiltered specular map. Every lighting update
-that is not a reuse makes a new irradiance map (1.5 ms at 360×180, bench/lights.py).
+that is not a reuse makes a new irradiance map (1.5 ms at 360×180, ``station bench lights``).
 Subject: SubjectFrame → normals → relight.
 
 Each stage's first run is timed apart (:class:`WarmStageTimes`): it holds the OpenCL build and

@@ -78,4 +78,5 @@ class WallWorker:
             return
         self.shown += 1
         self.telemetry.resolve(self.wall.name, f"{self.wall.name} shows frames again")
-        self.telemetry.frame_shown((time.perf_counter() - frame.captured_s) * 1e3)
+        if frame.index > 0:  # the first frame's latency holds the OpenCL builds: start-up, not warm
+            self.telemetry.frame_shown((time.perf_counter() - frame.captured_s) * 1e3)

@@ -21,7 +21,7 @@ chrome ball) makes at the rim has the same size in bright and dark surroundings:
 
 A prior on the radius (:func:`radius_prior_px`, from the ball's size and distance and the
 lens) keeps the chosen outline within it; rivals outside it still lower the confidence.
-On the fake's rim decoys (``band:FROM,TO``, bench/ball.py) the rim is recovered where the
+On the fake's rim decoys (``band:FROM,TO``, ``station bench ball``) the rim is recovered where the
 ring lies 5 px or more inside a 180-px rim; nearer, or with no step at the rim, the fit
 lands on the ring and says it is not confident.
 

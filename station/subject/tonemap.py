@@ -7,7 +7,7 @@ so brightness changes on the wall are the lighting's, not the tone mapper's.
 The curve is looked up rather than computed: a table indexed by the top 19 bits of the
 scaled float32 (sign, exponent and 10 mantissa bits, so every bin is 0.1% wide in value)
 holds the code of each bin's centre. It is within one code of the exact curve, off by
-one in 0.8% of values, and 3× faster than evaluating the power (``bench/live_loop.py``);
+one in 0.8% of values, and 3× faster than evaluating the power (``station bench loop``);
 NaN and negative values land in bins that hold 0, +inf in one that holds 255.
 """
 

@@ -62,6 +62,7 @@ class HttpWall(Wall):
         self._lighting_time: float | None = None
         self._streams = 0
         self._closed = False
+        self._close_lock = threading.Lock()
         self._page = resources.files("station.walls").joinpath("page.html").read_bytes()
         self._encoder = ThreadPoolExecutor(max_workers=2, thread_name_prefix="http-wall-jpeg")
         self._loop = asyncio.new_event_loop()
@@ -116,9 +117,10 @@ class HttpWall(Wall):
         self._record = stats
 
     def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
+        with self._close_lock:  # the wall's thread and a failed start's clean-up may both close
+            if self._closed:
+                return
+            self._closed = True
         try:
             asyncio.run_coroutine_threadsafe(self._shut_down(), self._loop).result(START_TIMEOUT_S)
         finally:
@@ -193,7 +195,8 @@ class HttpWall(Wall):
                     await self._next_frame()
                     continue
                 jpeg = await self.frame.jpeg(self._encoder)
-                if jpeg is None or jpeg[0] == shown:
+                if jpeg is None or jpeg[0] == shown:  # nothing new to send: wait, never spin
+                    await self._next_frame()
                     continue
                 shown = jpeg[0]
                 head = f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg[1])}\r\n\r\n"

@@ -47,8 +47,8 @@ def choose_writer(suffix: str) -> tuple[str, str]:
     if not _warned_fallback:
         _warned_fallback = True
         log.warning(
-            "video: no H.264 encoder here (install PyAV: pip install av), so %s files are "
-            "MPEG-4 Part 2 (mp4v), which browsers will not play",
+            "video: neither this PyAV's FFmpeg (libx264) nor OpenCV has an H.264 encoder here, so %s "
+            "files are MPEG-4 Part 2 (mp4v), which browsers will not play",
             suffix,
         )
     return "opencv", "mp4v"

@@ -7,7 +7,7 @@ import pytest
 from rich.console import Console
 
 from station.core import console as console_module
-from station.core.console import configure, progress
+from station.core.console import StatusLine, configure, progress
 
 
 @pytest.fixture
@@ -52,3 +52,15 @@ def test_results_printed_under_a_live_bar_stay_on_a_piped_stdout(configured, cap
         bar.step("done")
     assert capsys.readouterr().out == "the table\n"
     assert "the table" not in terminal.getvalue() and "job" in terminal.getvalue()
+
+
+def test_results_printed_under_the_status_line_stay_on_a_piped_stdout(configured, capsys, monkeypatch):
+    """The web wall's URL is printed while the live loop's status line is up."""
+    terminal = io.StringIO()
+    monkeypatch.setattr(console_module, "console", Console(file=terminal, force_terminal=True, width=80))
+    monkeypatch.setattr(console_module, "_show_progress", True)
+    with StatusLine() as status:
+        status.show("12 frames, 30.0 fps")
+        print("http://127.0.0.1:8080/")
+    assert capsys.readouterr().out == "http://127.0.0.1:8080/\n"
+    assert "127.0.0.1" not in terminal.getvalue()

@@ -1,7 +1,7 @@
 """Prefiltered Phong specular maps against the exact all-pixel lobe integral.
 
 The issue asks for ≤ 2.5% nRMSE at n = 50 and ≤ 0.5% at n = 10 (median over the maps of
-:func:`station.report.accuracy.evaluation_maps`); bench/specular.py measured 0.20% and 0.21%.
+:func:`station.report.accuracy.evaluation_maps`); ``station bench specular`` measured 0.20% and 0.21%.
 """
 
 import numpy as np

@@ -3,7 +3,7 @@
 Errors are means over the subject's interior: off the silhouette ring and off the creases
 where two ellipsoids meet (there the true normal jumps, and any stencil straddles it).
 Measured (this machine): clean four 0.036°, eight 0.047°, adaptive 0.036°, smoothed 1.09°; on
-the fake Kinect noise four 36.9°, eight 26.6°, adaptive 27.2°, smoothed 2.77° (bench/normals.py).
+the fake Kinect noise four 36.9°, eight 26.6°, adaptive 27.2°, smoothed 2.77° (``station bench normals``).
 """
 
 import numpy as np
