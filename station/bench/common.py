@@ -20,7 +20,15 @@ from collections.abc import Iterable, Sequence
 from station.core.console import configure
 from station.kernels.device import ENV_VAR, list_devices
 
-__all__ = ["arguments", "format_table", "on_every_device", "parse_arguments", "print_table"]
+__all__ = [
+    "arguments",
+    "format_table",
+    "on_every_device",
+    "parse",
+    "parse_arguments",
+    "print_table",
+    "verbosity_flags",
+]
 
 _NUMBER = re.compile(r"^[-+]?(\d|\.\d)")
 """A cell that starts like a number (``12.5 ms``, ``-0.3%``, ``48%``) is right-aligned."""
@@ -28,11 +36,12 @@ _NUMBER = re.compile(r"^[-+]?(\d|\.\d)")
 
 def arguments(doc: str, repeats: int, *, per_device: bool = False) -> argparse.ArgumentParser:
     """The script's parser: its docstring's first line, ``--repeats`` (default ``repeats``),
-    ``-q`` (no progress bar; twice, no log either) and, for a script measured on every device,
-    ``--here`` (this process's device only)."""
+    ``-q`` (no progress bar; twice, no log either), ``-v`` (debug logs too) and, for a script
+    measured on every device, ``--here`` (this process's device only)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=repeats)
     parser.add_argument("-q", "--quiet", action="count", default=0, help="no progress bar (twice: no log)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="debug logs too")
     if per_device:
         parser.add_argument(
             "--here", action="store_true", help="measure only the device this process selects"
@@ -42,9 +51,20 @@ def arguments(doc: str, repeats: int, *, per_device: bool = False) -> argparse.A
 
 def parse_arguments(doc: str, repeats: int, *, per_device: bool = False) -> argparse.Namespace:
     """The arguments of :func:`arguments`, parsed, with the stderr console set up for them."""
-    args = arguments(doc, repeats, per_device=per_device).parse_args()
-    configure(-args.quiet)
+    return parse(arguments(doc, repeats, per_device=per_device))
+
+
+def parse(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    """The command line parsed by ``parser`` (one of :func:`arguments`, with a script's own
+    options added), with the stderr console set up for its ``-v``/``-q``."""
+    args = parser.parse_args()
+    configure(args.verbose - args.quiet)
     return args
+
+
+def verbosity_flags(args: argparse.Namespace) -> list[str]:
+    """The ``-q``/``-v`` of ``args`` again, for a script's own processes (one per device)."""
+    return ["-q"] * args.quiet + ["-v"] * args.verbose
 
 
 def format_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> str:

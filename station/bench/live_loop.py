@@ -27,10 +27,13 @@ import statistics
 import tempfile
 import threading
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
-from station.bench.common import arguments, on_every_device
+from station.bench.common import arguments, on_every_device, parse, print_table, verbosity_flags
 from station.core.checkout import DEMO_FIXTURE
+from station.core.console import progress
 from station.drivers.sources import open_camera, open_subject
 from station.kernels.runtime import runtime
 from station.lighting.lights import LightsSettings
@@ -125,38 +128,45 @@ def soak(frames: int) -> None:
 
 
 def measure(frames: int, repeats: int, soak_frames: int) -> None:
-    print(f"\n{runtime().device.describe()}")
-    with tempfile.TemporaryDirectory() as folder:
-        cases = {
-            "null:": "null:",
-            "files: (PNG + EXR)": f"files:{folder}/both",
-            "files: (PNG only)": f"files:{folder}/png?exr=0",
+    """The table of the three walls and the peer on this process's device, then the soak."""
+    with tempfile.TemporaryDirectory() as folder, progress(4 * repeats + bool(soak_frames), "loop") as bar:
+        cases: dict[str, Callable[[], Row]] = {
+            "null:": partial(pipelined, "null:", frames),
+            "files: (PNG + EXR)": partial(pipelined, f"files:{folder}/both", frames),
+            "files: (PNG only)": partial(pipelined, f"files:{folder}/png?exr=0", frames),
+            "sequential (peer)": partial(sequential, frames),
         }
-        print(
-            f"{'wall':22s} {'fps':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'start-up s':>10s}"
-            f"   (median of {repeats} runs of {frames} frames; fps of the warm frames)"
+        rows = []
+        for name, case in cases.items():
+            bar.advance(0, name)
+            runs = []
+            for _ in range(repeats):
+                runs.append(case())
+                bar.step()
+            fps, p50, p99, startup = (statistics.median(run[k] for run in runs) for k in range(4))
+            rows.append((name, f"{fps:.1f}", f"{p50:.1f}", f"{p99:.1f}", f"{startup:.2f}"))
+        print_table(
+            f"{runtime().device.describe()}: median of {repeats} runs of {frames} frames, "
+            "fps of the warm frames",
+            ("wall", "fps", "p50 ms", "p99 ms", "start-up s"),
+            rows,
         )
-        rows = {name: [pipelined(uri, frames) for _ in range(repeats)] for name, uri in cases.items()}
-        rows["sequential (peer)"] = [sequential(frames) for _ in range(repeats)]
-        for name, runs in rows.items():
-            fps, p50, p99, startup = (statistics.median(r[k] for r in runs) for k in range(4))
-            print(f"{name:22s} {fps:7.1f} {p50:8.1f} {p99:8.1f} {startup:10.2f}")
-    if soak_frames:
-        soak(soak_frames)
+        if soak_frames:
+            bar.advance(0, f"soak, {soak_frames} frames")
+            soak(soak_frames)
+            bar.step()
 
 
 def main() -> None:
     parser = arguments(__doc__, repeats=3, per_device=True)
-    parser.add_argument("--frames", type=int, default=600)
+    parser.add_argument("--frames", type=int, default=600, help="frames per run")
     parser.add_argument("--soak", type=int, default=0, help="frames of the memory soak (0: none)")
-    args = parser.parse_args()
+    args = parse(parser)
     if args.here:
         measure(args.frames, args.repeats, args.soak)
     else:
-        on_every_device(
-            __spec__.name,
-            ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)],
-        )
+        flags = ["--frames", str(args.frames), "--repeats", str(args.repeats), "--soak", str(args.soak)]
+        on_every_device(__spec__.name, [*flags, *verbosity_flags(args)])
 
 
 if __name__ == "__main__":

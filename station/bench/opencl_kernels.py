@@ -23,7 +23,7 @@ from functools import partial
 
 import numpy as np
 
-from station.bench.common import on_every_device, parse_arguments, print_table
+from station.bench.common import on_every_device, parse_arguments, print_table, verbosity_flags
 from station.core.console import ProgressBar, progress
 from station.core.envmap import latlong_solid_angles
 from station.core.frames import SubjectFrame
@@ -196,7 +196,7 @@ def main() -> None:
     if args.here:
         measure(args.repeats)
     else:
-        on_every_device(__spec__.name, ["--repeats", str(args.repeats), *["-q"] * args.quiet])
+        on_every_device(__spec__.name, ["--repeats", str(args.repeats), *verbosity_flags(args)])
 
 
 if __name__ == "__main__":

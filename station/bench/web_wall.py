@@ -1,8 +1,7 @@
 """The web wall under load: many MJPEG viewers and stats pollers against a wall fed at 30 fps.
 
-    station bench web_wall [--repeats 1]
-    python -m station.bench.web_wall [--clients 50] [--slow 5] [--pollers 10] [--seconds 10]
-                                     [--against REV]
+    station bench web [--repeats 1] [--clients 50] [--slow 5] [--pollers 10] [--seconds 10]
+                      [--against REV]
 
 Each server is measured in a process of its own: it opens an ``http://127.0.0.1:0`` wall,
 feeds it 512² frames (about 40 kB of JPEG each) at 30 fps from a thread, as the loop's wall
@@ -36,8 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from station.bench.common import arguments
+from station.bench.common import arguments, parse, print_table
 from station.core.checkout import CHECKOUT
+from station.core.console import progress
 from station.core.errors import StationError
 from station.walls import WallFrame
 from station.walls.http import HttpWall
@@ -46,18 +46,18 @@ FPS = 30.0
 SIZE = 512
 MARKER = b"--station-frame"
 COLUMNS = (
-    ("server", "{:>10s}"),
-    ("viewer fps", "{:>10.1f}"),
-    ("slowest", "{:>8.1f}"),
-    ("slow fps", "{:>8.1f}"),
-    ("stats p50 ms", "{:>12.1f}"),
-    ("p99 ms", "{:>7.1f}"),
-    ("show µs", "{:>8.1f}"),
-    ("p99 µs", "{:>8.1f}"),
-    ("CPU %", "{:>6.0f}"),
-    ("peak RSS MiB", "{:>12.0f}"),
-    ("threads", "{:>7d}"),
+    ("viewer fps", "viewer_fps", "{:.1f}"),
+    ("slowest", "slowest_fps", "{:.1f}"),
+    ("slow fps", "slow_fps", "{:.1f}"),
+    ("stats p50 ms", "stats_p50_ms", "{:.1f}"),
+    ("p99 ms", "stats_p99_ms", "{:.1f}"),
+    ("show µs", "show_us", "{:.1f}"),
+    ("p99 µs", "show_p99_us", "{:.1f}"),
+    ("CPU %", "cpu_percent", "{:.0f}"),
+    ("peak RSS MiB", "rss_mib", "{:.0f}"),
+    ("threads", "threads", "{:d}"),
 )
+"""The table's columns after the server's: heading, key of a server's figures, cell format."""
 
 
 def _frames(count: int = 30) -> list[np.ndarray]:
@@ -133,7 +133,7 @@ def serve_one(kind: str, options: argparse.Namespace) -> dict:
     time.sleep(1.0)  # warm: the first encodes, the first stats
     cpu0, wall0, first = _process_figures()[0], time.perf_counter(), len(samples)
     load = subprocess.run(
-        [sys.executable, "-m", "station.bench.web_wall", "--load", wall.url, *_load_flags(options)],
+        [sys.executable, "-m", __spec__.name, "--load", wall.url, *_load_flags(options)],
         stdout=subprocess.PIPE,
         text=True,
         check=True,
@@ -215,13 +215,9 @@ async def _load(url: str, options: argparse.Namespace) -> dict:
     }
 
 
-def _table(rows: list[tuple[str, dict]]) -> None:
-    print("  ".join(name.rjust(len(fmt.format(*([""] if "s}" in fmt else [0])))) for name, fmt in COLUMNS))
-    keys = "viewer_fps slowest_fps slow_fps stats_p50_ms stats_p99_ms show_us show_p99_us cpu_percent"
-    keys += " rss_mib threads"
-    for server, figures in rows:
-        values = [server, *(figures[key] for key in keys.split())]
-        print("  ".join(fmt.format(value) for (_, fmt), value in zip(COLUMNS, values, strict=True)))
+def _table(title: str, rows: list[tuple[str, dict]]) -> None:
+    cells = [[server, *(fmt.format(figures[key]) for _, key, fmt in COLUMNS)] for server, figures in rows]
+    print_table(title, ("server", *(heading for heading, _, _ in COLUMNS)), cells)
 
 
 def _median_figures(runs: list[dict]) -> dict:
@@ -237,39 +233,41 @@ def main() -> None:
     parser.add_argument("--against", metavar="REV", help="also measure station/walls/http.py at REV")
     parser.add_argument("--load", metavar="URL", help=argparse.SUPPRESS)  # the load process
     parser.add_argument("--serve", metavar="KIND", help=argparse.SUPPRESS)  # one server's process
-    options = parser.parse_args()
+    options = parse(parser)
     if options.load:
         print(json.dumps(asyncio.run(_load(options.load, options))))
-        return
-    if options.serve:
+    elif options.serve:
         print(json.dumps(serve_one(options.serve, options)))
-        return
-    print(
+    else:
+        if options.against:
+            try:
+                _http_wall_at(options.against)
+            except StationError as error:
+                parser.error(str(error))
+        measure(options)
+
+
+def measure(options: argparse.Namespace) -> None:
+    """Each server (the one at ``--against``, then this checkout's) in processes of its own,
+    ``--repeats`` times, and the table of their medians."""
+    kinds = ([options.against] if options.against else []) + ["now"]
+    rows = []
+    with progress(len(kinds) * options.repeats, "web") as bar:
+        for kind in kinds:
+            bar.advance(0, f"the wall {'of this checkout' if kind == 'now' else f'at {kind}'}")
+            runs = []
+            for _ in range(options.repeats):
+                command = [sys.executable, "-m", __spec__.name, f"--serve={kind}", *_load_flags(options)]
+                done = subprocess.run(command, capture_output=True, text=True, check=True)
+                runs.append(json.loads(done.stdout))
+                bar.step()
+            rows.append((kind, _median_figures(runs)))
+    _table(
         f"{options.clients} MJPEG viewers ({options.slow} slow) and {options.pollers} stats pollers for "
         f"{options.seconds:g} s against a wall fed {SIZE}² frames at {FPS:g} fps; "
-        f"medians of {options.repeats}"
+        f"medians of {options.repeats}",
+        rows,
     )
-    if options.against:
-        try:
-            _http_wall_at(options.against)
-        except StationError as error:
-            parser.error(str(error))
-    rows = []
-    for kind in ([options.against] if options.against else []) + ["now"]:
-        runs = []
-        for _ in range(options.repeats):
-            command = [
-                sys.executable,
-                "-m",
-                "station.bench.web_wall",
-                f"--serve={kind}",
-                *_load_flags(options),
-            ]
-            runs.append(
-                json.loads(subprocess.run(command, capture_output=True, text=True, check=True).stdout)
-            )
-        rows.append((kind, _median_figures(runs)))
-    _table(rows)
 
 
 if __name__ == "__main__":

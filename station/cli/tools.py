@@ -38,6 +38,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     ben.add_argument("name", choices=list(BENCHMARKS), help="which benchmark")
     ben.add_argument("--repeats", type=int, help="repeats per measurement (each benchmark has its default)")
+    ben.add_argument(
+        "options",
+        nargs=argparse.REMAINDER,
+        metavar="OPTION",
+        help="what follows NAME goes to the benchmark as given: --repeats, -q, -v and its own "
+        "options (station bench NAME --help lists them)",
+    )
     ben.set_defaults(handler=bench_command)
 
 
@@ -47,7 +54,11 @@ def report_command(args: argparse.Namespace) -> int:
 
 
 def bench_command(args: argparse.Namespace) -> int:
+    """Run ``python -m station.bench.MODULE`` with the ``--repeats``, ``-q`` and ``-v`` given
+    before NAME and, after them, every word after NAME; the benchmark's parser refuses what it
+    does not know (exit code 2)."""
     module = f"station.bench.{BENCHMARKS[args.name]}"
     extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
-    extra += ["-q"] * (args.quiet + args.quiet_after)  # the benchmark's bar and logs follow -q
-    return subprocess.run([sys.executable, "-m", module, *extra], check=False).returncode
+    extra += ["-q"] * (args.quiet + args.quiet_after)  # the benchmark's bar and logs follow -q and -v
+    extra += ["-v"] * (args.verbose + args.verbose_after)
+    return subprocess.run([sys.executable, "-m", module, *extra, *args.options], check=False).returncode
