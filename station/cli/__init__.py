@@ -3,8 +3,9 @@
 One grammar: every file or URI a command reads or writes is a named option; the only
 positionals are the sub-command and ``bench NAME``. The old positional spellings still work,
 with a deprecation warning, for one release (:func:`station.cli.arguments.resolve_inputs`).
-Exit codes: 2 for bad input (one sentence on stderr, never a traceback), 1 for a runtime
-failure (an internal error; ``-v`` shows its traceback), 130 on Ctrl-C.
+Exit codes: 2 for bad input (one sentence on stderr, never a traceback: a StationError, or
+a file that is missing, refused or of the wrong kind), 1 for a runtime failure (a device, the
+disk, or an internal error; ``-v`` shows its traceback), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ __all__ = ["build_parser", "main", "version"]
 GROUPS = (devices, recordings, live, hdr, probe, lighting, subject, tools, config)
 """The command groups, in the order ``--help`` lists them."""
 
+INPUT_ERRORS = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError)
+"""The OSErrors that are the input's fault (exit code 2); any other (a full disk, an I/O error)
+is a runtime failure (exit code 1)."""
+
 EPILOG = """\
 grammar: every file or URI a command reads or writes is a named option (--camera, --subject,
   --image, --probe, --env, --depth, --fixture, --source, --out, ...); the only positionals are
@@ -38,7 +43,7 @@ grammar: every file or URI a command reads or writes is a named option (--camera
 
 exit codes:
   0    done
-  1    a runtime failure: an internal error (rerun with -v for its traceback)
+  1    a runtime failure (a device, the disk, or an internal error: rerun with -v for its traceback)
   2    bad input or usage, said in one sentence on stderr
   130  interrupted (Ctrl-C)
 """
@@ -107,9 +112,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as exc:
-        where = f" {exc.filename}" if exc.filename else ""
-        print(f"station: error: {exc.strerror or exc}{':' if where else ''}{where}", file=sys.stderr)
-        return 2
+        bad_input = isinstance(exc, INPUT_ERRORS)
+        if verbosity > 0 and not bad_input:
+            traceback.print_exc()
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"station: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2 if bad_input else 1
     except Exception as exc:  # a bug, not the input: say so in one sentence, the traceback on -v
         if verbosity > 0:
             traceback.print_exc()

@@ -53,7 +53,8 @@ class Parser(argparse.ArgumentParser):
 class HelpFormatter(argparse.HelpFormatter):
     """Help that shows the default of each option that takes a value and has one
     (``(default: 128)``), and marks a needed input as needed in the usage line, though argparse
-    itself does not require it."""
+    itself does not require it. A default of None shows nothing: such an option's help says
+    what leaving it out means."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
@@ -147,20 +148,24 @@ def resolve_inputs(args: argparse.Namespace, extra: Sequence[str]) -> None:
 
 
 def _move_old(args: argparse.Namespace, spec: Input, extra: list[str]) -> None:
-    """``spec``'s old positional words (and ``extra``) into its option, with the warning."""
+    """``spec``'s old positional words (and ``extra``) into its option, with the warning. The
+    last word goes to the ``last`` option unless that option was given itself; an input given
+    both as its option and as old words is refused."""
     inputs: tuple[Input, ...] = args.inputs
     assert spec.old is not None
     given = getattr(args, spec.old)
     old = [*given, *extra] if spec.repeated else ([] if given is None else [given])
     if not old:
         return
-    if any(getattr(args, dest) for dest in (spec.dest, spec.last) if dest):
+    if getattr(args, spec.dest):
         raise StationError(f"give station {args.command} {spec.flag} once, not also as a positional")
     new = f"{spec.flag} {spec.metavar}"
-    if spec.last:
+    if spec.last and not getattr(args, spec.last):  # the last word is the ``last`` option's
+        last = next(i for i in inputs if i.dest == spec.last)
+        if len(old) == 1:
+            raise StationError(f"station {args.command} needs {last.flag} {last.metavar}")
         *old, final = old
         setattr(args, spec.last, final)
-        last = next(i for i in inputs if i.dest == spec.last)
         new = f"{new} … {last.flag} {last.metavar}"
     setattr(args, spec.dest, old if spec.repeated else old[0])
     logger.warning("station %s with a positional %s is deprecated; write %s", args.command, spec.metavar, new)

@@ -32,5 +32,5 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def config_command(args: argparse.Namespace) -> int:
-    print(example(None if args.defaults else load_config(args.config)), end="")
+    print(example() if args.defaults else example(load_config(args.config), args.config), end="")
     return 0

@@ -28,9 +28,11 @@ from station.subject.tonemap import auto_exposure, tonemap_srgb8
 __all__ = ["register"]
 
 DEPTH_SCALE_HELP = (
-    "metres per stored depth unit, e.g. 0.001 for millimetres; needed for an integer (PNG) depth "
-    "image (default: none: a float (EXR) depth image is read as metres, an integer one is refused)"
+    "metres per stored depth unit, e.g. 0.001 for millimetres; a 16-bit PNG depth image needs it, "
+    "an EXR is read as metres without it"
 )
+"""The help of both ``--depth-scale`` options; it says what leaving it out means, so the help shows
+no default (the formatter shows none for an option whose default is None)."""
 PREVIEWS = (".png", ".jpg", ".jpeg")
 """--out suffixes that get the tone-mapped sRGB image (8-bit) rather than linear data."""
 

@@ -99,7 +99,8 @@ class MergeSettings:
     """``[merge]``: how a bracket becomes radiance."""
 
     weighting: str = AUTO
-    """``auto`` or one of :data:`WEIGHTINGS`."""
+    """How a bracket's codes are weighted: "auto" (noise where the calibration measured the
+    camera's noise, else hat) or one of :data:`WEIGHTINGS`."""
     backend: str = "opencl"
     """One of :data:`~station.core.registry.BACKENDS`."""
 

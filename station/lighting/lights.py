@@ -33,11 +33,12 @@ class LightsSettings:
 
     method: str = "median-cut"
     """One of :data:`~station.lighting.sampling.SAMPLERS`: 128 median-cut lights gave 0.35%
-    irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (bench/lights.py).
+    irradiance error in 2.0 ms against the lat-long grid's 0.57% in 2.4 ms (``station bench lights``).
     The default diffuse path no longer sums them (the irradiance map, see
     :class:`~station.subject.relight.RelightSettings`): they light the point-light paths,
     the culling and the walls' view of the lights."""
     count: int = 128
+    """How many lights the map is cut into."""
     cull_threshold: float = CULL_THRESHOLD
     """A light whose largest contribution is under this share of the mean total folds into the
     ambient term."""

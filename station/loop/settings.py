@@ -36,28 +36,28 @@ class RunSettings:
     wall: tuple[str, ...] = ()
     """Wall output URIs."""
     frames: int | None = None
-    """Stop after this many relit frames (None: until the subject ends or a stop)."""
+    """Stop after this many relit frames (unset: when the subject ends or on a stop)."""
     seconds: float | None = None
-    """Stop after this many seconds past start-up (None: no time limit)."""
+    """Stop after this many seconds past start-up (unset: no time limit)."""
     record_frames: int | None = None
-    """Recording walls (files, video) get only the first N frames while the others go on (None: all)."""
+    """Recording walls (files, video) get only the first N frames while the others go on (unset: all)."""
     calib: str | None = None
-    """calib.json; None: the camera's own, if it has one."""
+    """The camera's calib.json (unset: the camera's own, if it has one)."""
     exposures_s: tuple[float, ...] | None = None
-    """Bracket times; None: the camera's own bracket."""
+    """Bracket times in seconds (unset: the camera's own bracket)."""
     lighting_interval_s: float = 1.0
     """Shortest time between brackets: a bracket costs the other core ~40 ms here."""
     subject_queue: int = 1
     """Frames of a paced source that may wait for shading (the newest wins)."""
     stale_lighting_s: float | None = None
-    """The lighting on the wall is stale when no good bracket came for this long (None: the
+    """The lighting on the wall is stale when no good bracket came for this long (unset: the
     larger of 3 × lighting_interval_s and 3 s)."""
     first_lighting_timeout_s: float = 30.0
     """How long the run waits for its first usable bracket before it gives up."""
     reconnect_first_s: float = 0.1
-    """The first wait before a lost camera is reopened; each failed try doubles it ..."""
+    """The first wait before a lost camera is reopened; each failed try doubles it, up to reconnect_max_s."""
     reconnect_max_s: float = 2.0
-    """... up to this."""
+    """The longest wait between tries to reopen a lost camera."""
 
     def __post_init__(self) -> None:
         if self.frames is not None and self.frames < 1:
@@ -98,7 +98,7 @@ class KernelSettings:
 
     device: str | None = None
     """A piece of the platform or device name, ``:N`` for the N-th match (as ``STATION_CL_DEVICE``,
-    which wins when both are set); None: a GPU first, then the fastest CPU platform."""
+    which wins when both are set); unset: a GPU first, then the fastest CPU platform."""
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,14 @@ texels. One tap per texel undersamples the ball's centre when the ball's image i
 large against the map (several pixels per texel): a 360-pixel ball unwrapped to 360×180
 with one tap per texel was 1.4–2.3% off in irradiance, as a pixel-wide sun was caught or
 missed; 2×2 taps 0.11–0.29%, 3×3 0.03–0.28%, at 0.3, 1.1–2.0 and 2.7–4.1 ms here
-(bench/unwrap.py). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4.
+(``station bench unwrap``). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4.
 Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
 point falls outside the image are invalid; they are filled with the mean radiance
 of the valid texels bordering them, so the map stays finite and energy stays
 close to the visible surround, and the mask says which texels were filled.
 
 The tables (:func:`unwrap_tables`) depend only on the geometry, the lens and the map's size,
-so they are cached on disk beside the OpenCL binaries (:mod:`station.core.cache`): ~1 s of
+so they are cached on disk beside the OpenCL platform ranking (:mod:`station.core.cache`): ~1 s of
 start-up the first time, a few milliseconds after.
 """
 
@@ -40,9 +40,11 @@ class EnvmapSettings:
     """``[envmap]``: the environment map's size and the unwrap's supersampling."""
 
     width: int = 360
+    """Map width in texels, twice the height (360° of longitude)."""
     height: int = 180
+    """Map height in texels, at least 4; 180 is one texel per degree of latitude."""
     supersample: int | None = None
-    """Taps per texel side; None picks ⌈ball diameter / map height⌉ (1 is fastest)."""
+    """Taps per texel side; unset picks ⌈ball diameter / map height⌉ (1 is fastest)."""
 
     def __post_init__(self) -> None:
         if self.width != 2 * self.height or self.height < 4:

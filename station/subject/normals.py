@@ -216,12 +216,14 @@ class NormalsSettings:
     """``[normals]``: the stencil, where a depth jump cuts it, and where it runs."""
 
     method: str = SMOOTHED
-    """One of :data:`NORMAL_METHODS`. ``smoothed`` by default, since real depth is noisy: on the
+    """One of :data:`NORMAL_METHODS`, ``smoothed`` by default since real depth is noisy: on the
     Kinect frames of ``../shared/data/person`` it is 5.1° (median) from the reference normal map
     against 19–22° for the 3×3 stencils, and 0.03–0.3° from the truth on clean fake depth."""
     edge_threshold: float = 0.05
     """A neighbour whose depth differs by more than this fraction of the pixel's is not used."""
     backend: str = "opencl"
+    """Where the normals run: one of :data:`~station.core.registry.BACKENDS` (numpy is the float64
+    reference)."""
 
     def __post_init__(self) -> None:
         NORMAL_METHODS.check(self.method)

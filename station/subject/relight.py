@@ -36,13 +36,16 @@ class RelightSettings:
     """``[relight]``: where and by which paths eq. 4 is evaluated."""
 
     backend: str = "opencl"
+    """Where eq. 4 is evaluated: one of :data:`~station.core.registry.BACKENDS` (numpy is the float64
+    reference)."""
     view: str = "perspective"
-    """One of :data:`~station.subject.phong.VIEW_MODELS`."""
+    """One of :data:`~station.subject.phong.VIEW_MODELS`: V towards the camera per pixel, or one V for
+    all (cheaper)."""
     diffuse: str = "irradiance"
     """One of :data:`~station.subject.phong.DIFFUSE_PATHS`: the irradiance map (the loop makes
     one per probe) was 0.04–0.16% off on the 8 real probes and the fakes in 1.1–1.7 ms, where
     128 median-cut lights were 0.24–1.31% and variance minimisation 0.07–0.30% in ~17 ms
-    (``station report``'s ``real_probes`` sweep, bench/lights.py). A light set without a map
+    (``station report``'s ``real_probes`` sweep, ``station bench lights``). A light set without a map
     takes the lights (:func:`~station.subject.phong.diffuse_path`)."""
     specular: str = "prefiltered"
     """One of :data:`~station.subject.phong.SPECULAR_PATHS`: the loop builds a prefiltered map

@@ -2,6 +2,7 @@
 spellings still work with a warning; --version, -v/-q, exit codes, defaults in --help,
 ``station config``, ball.json's format, and single commands' compute apart from start-up."""
 
+import errno
 import json
 import logging
 import tomllib
@@ -60,6 +61,42 @@ def test_each_old_positional_spelling_still_works_and_warns(command, probe, caps
     error = capsys.readouterr().err
     warnings = [line for line in error.splitlines() if "deprecated" in line]
     assert len(warnings) == 1 and warnings[0].startswith("station: warning: ") and new in warnings[0], error
+
+
+@pytest.mark.parametrize(
+    "argv, said",
+    [
+        ([SMALL_SUBJECT, "--frames", "1"], "station: error: station record needs --out DIR"),
+        (
+            ["--source", SMALL_SUBJECT, SMALL_SUBJECT, "--frames", "1", "--out", "{dir}/x"],
+            "station: error: give station record --source once, not also as a positional",
+        ),
+        (
+            ["--source", SMALL_SUBJECT, "--frames", "1", "{dir}/x"],
+            "station: error: give station record --source once, not also as a positional",
+        ),
+    ],
+)
+def test_record_mixing_old_and_new_spellings_says_what_is_missing_or_doubled(
+    argv, said, probe, capsys, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)  # where a source taken for the folder would be written
+    assert main(["record", *(word.format(dir=probe["dir"]) for word in argv)]) == 2
+    error = capsys.readouterr().err
+    assert error == said + "\n", error  # one sentence, and no deprecation warning before it
+
+
+@pytest.mark.parametrize("sources", [[SMALL_SUBJECT], [SMALL_CAMERA, SMALL_SUBJECT]])
+def test_old_positional_sources_with_the_new_out_option_all_go_to_sources(sources, probe, capsys):
+    out = f"{probe['dir']}/mixed{len(sources)}"
+    assert main(["record", *sources, "--out", out, "--frames", "1"]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "deprecated" in line]
+    assert len(warnings) == 1 and warnings[0].endswith("write --source SOURCE"), warnings
+    assert main(["replay", "--fixture", out]) == 0
+    replayed = capsys.readouterr().out
+    assert "subject0: 1 subject frames" in replayed and ("camera0: 1 brackets" in replayed) == (
+        len(sources) == 2
+    )
 
 
 def test_record_takes_its_sources_as_options_and_its_old_folder_after_the_options(probe, capsys):
@@ -127,10 +164,41 @@ def test_a_runtime_failure_is_exit_1_and_ctrl_c_130(failure, code, said, monkeyp
 
 
 @pytest.mark.parametrize(
+    "failure, code, said",
+    [
+        (OSError(errno.ENOSPC, "No space left on device", "out.exr"), 1, "No space left on device: out.exr"),
+        (OSError(errno.EIO, "Input/output error"), 1, "Input/output error"),
+        (
+            FileNotFoundError(errno.ENOENT, "No such file or directory", "in.exr"),
+            2,
+            "No such file or directory: in.exr",
+        ),
+        (PermissionError(errno.EACCES, "Permission denied", "/root/x"), 2, "Permission denied: /root/x"),
+        (IsADirectoryError(errno.EISDIR, "Is a directory", "d"), 2, "Is a directory: d"),
+    ],
+)
+def test_a_file_the_input_names_wrongly_is_exit_2_and_a_failing_disk_exit_1(
+    failure, code, said, monkeypatch, capsys
+):
+    def broken(args):
+        raise failure
+
+    monkeypatch.setattr(station.cli.devices, "devices", broken)
+    assert main(["devices"]) == code
+    assert capsys.readouterr().err == f"station: error: {said}\n"
+    assert main(["devices", "-v"]) == code
+    error = capsys.readouterr().err
+    assert error.endswith(f"station: error: {said}\n") and ("Traceback" in error) == (code == 1)
+
+
+@pytest.mark.parametrize(
     "command, defaults",
     [
         (["lights"], ["(default: median-cut)", "(default: 128)", "(default: 0.003)"]),
-        (["normals"], ["(default: smoothed)", "(default: 0.05)", "(default: opencl)", "(default: none"]),
+        (
+            ["normals"],
+            ["(default: smoothed)", "(default: 0.05)", "(default: opencl)", "an EXR is read as metres"],
+        ),
         (["relight"], ["(default: smoothed)", "(default: prefiltered)", "(default: 0.3183,0.05,20)"]),
         (["unwrap"], ["(default: 360)"]),
         (["merge"], ["(default: auto)"]),
@@ -142,7 +210,7 @@ def test_every_default_shows_in_the_help(command, defaults, capsys):
         main([*command, "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert all(default in text for default in defaults), text
-    assert "(default: None)" not in text and "(default: False)" not in text
+    assert "(default: None)" not in text and "(default: False)" not in text and "(default: none:" not in text
 
 
 def test_config_defaults_is_the_shipped_example_and_reads_back_to_the_defaults(capsys):
