@@ -1,12 +1,18 @@
 """Image files through OpenImageIO: EXR for float, PNG/TIFF for integer codes.
 
-Writes go to a temporary name in the same folder and are renamed into place, so a
-reader never sees a half-written file. Read failures name the file.
+Writes go to a temporary name in the same folder and are renamed into place only once the
+encoder reported no error, so a reader never sees a half-written file and a full disk leaves
+none (OpenImageIO's ``write_image`` returns True on a short write; only its error queue says
+so): a failed write raises :class:`WriteError`. Reads check the header against
+:data:`MAX_PIXELS` and :data:`MAX_CHANNELS` before decoding, so a small file that declares a
+huge image is refused before it takes the memory. Read failures name the file.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,7 +22,43 @@ import OpenImageIO as oiio
 
 from station.core.errors import StationError
 
-__all__ = ["atomic_path", "read_image", "write_image"]
+__all__ = [
+    "MAX_CHANNELS",
+    "MAX_PIXELS",
+    "WriteError",
+    "atomic_path",
+    "max_pixels",
+    "read_image",
+    "write_image",
+]
+
+MAX_PIXELS = 16384 * 8192
+"""The most pixels (width × height) an image read may have, 134 MP: a 16K lat-long HDRI fits, a
+20000 × 20000 PNG (1.3 MB on disk, 10.7 GB of memory in ``station ball``) does not.
+``$STATION_MAX_PIXELS`` overrides it (:func:`max_pixels`)."""
+MAX_CHANNELS = 64
+"""The most channels an image read may have (a merged EXR has 9)."""
+FULL_DISK_BYTES = 1 << 20
+"""Under this much free space a failed write is reported as a full disk."""
+MAX_PIXELS_VARIABLE = "STATION_MAX_PIXELS"
+"""The environment variable that overrides :data:`MAX_PIXELS` for every command that reads images."""
+
+
+class WriteError(OSError):
+    """A file could not be written whole (a full disk, an I/O error): a runtime failure, exit
+    code 1, not bad input; nothing is left under the file's name. The message is one sentence."""
+
+    @classmethod
+    def of(cls, what: str, path: str | os.PathLike, reason: str, tmp: Path) -> WriteError:
+        """``cannot write {what} {path}: {why}``: a full disk where it is (the encoders name only
+        a short write, or the temporary file ``tmp``), else ``reason`` with the file's own name."""
+        free = shutil.disk_usage(tmp.parent).free
+        if free < FULL_DISK_BYTES:
+            why = f"the disk is full ({free} bytes free)"
+        else:
+            why = reason.replace(str(tmp), str(path)) or "a short write"
+        return cls(f"cannot write {what} {path}: {why}")
+
 
 _OIIO_TYPES = {
     np.dtype(np.uint8): oiio.UINT8,
@@ -27,7 +69,9 @@ _OIIO_TYPES = {
 
 
 class atomic_path:  # noqa: N801 - used like a function: `with atomic_path(p) as tmp:`
-    """Context manager yielding a temporary sibling path that is renamed to ``path`` on success."""
+    """Context manager yielding a temporary sibling path that is renamed to ``path`` on success
+    and removed on failure; an OSError on the temporary file (ENOSPC; a write's carries no
+    file name) becomes a :class:`WriteError` that names ``path``."""
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
@@ -43,12 +87,22 @@ class atomic_path:  # noqa: N801 - used like a function: `with atomic_path(p) as
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
-            os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
+            try:
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
+                os.replace(self.tmp, self.path)
+                return
+            except BaseException:
+                self.tmp.unlink(missing_ok=True)
+                raise
+        self.tmp.unlink(missing_ok=True)
+        if (
+            isinstance(exc, OSError)
+            and not isinstance(exc, WriteError)
+            and exc.filename in (None, str(self.tmp))
+        ):
+            raise WriteError.of("file", self.path, exc.strerror or str(exc), self.tmp) from None
 
 
 def write_image(
@@ -70,12 +124,16 @@ def write_image(
         spec.attribute("compression", "zip")
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
-            raise StationError(f"cannot write image {path}: {_first_line(oiio.geterror())}")
-        ok = out.write_image(array)
-        out.close()
-        if not ok:
-            raise StationError(f"cannot write image {path}: {_first_line(out.geterror())}")
+        if out is None:
+            reason = _first_line(oiio.geterror()) or "unknown format"
+            raise StationError(f"cannot write image {path}: {reason}")
+        if not out.open(str(tmp), spec):
+            raise WriteError.of("image", path, _first_line(out.geterror()) or "it will not open", tmp)
+        written = out.write_image(array)
+        closed = out.close()
+        reason = _first_line(out.geterror())
+        if not (written and closed) or reason:
+            raise WriteError.of("image", path, reason, tmp)
 
 
 def read_image(path: str | os.PathLike, dtype: type | None = None) -> np.ndarray:
@@ -88,6 +146,7 @@ def read_image(path: str | os.PathLike, dtype: type | None = None) -> np.ndarray
         raise StationError(f"cannot read image {path}: {_first_line(oiio.geterror()) or 'unknown format'}")
     try:
         spec = image.spec()
+        _check_size(path, spec)
         fmt = oiio.TypeDesc(spec.format) if dtype is None else _OIIO_TYPES[np.dtype(dtype)]
         pixels = image.read_image(fmt)
         if pixels is None or image.has_error:
@@ -96,6 +155,32 @@ def read_image(path: str | os.PathLike, dtype: type | None = None) -> np.ndarray
     finally:
         image.close()
     return np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)
+
+
+def max_pixels() -> int:
+    """:data:`MAX_PIXELS`, or ``$STATION_MAX_PIXELS`` where it is set (a whole number, ``1e9`` allowed)."""
+    text = os.environ.get(MAX_PIXELS_VARIABLE, "").strip()
+    if not text:
+        return MAX_PIXELS
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 1 and value == int(value)):
+        raise StationError(f"{MAX_PIXELS_VARIABLE}={text!r} must be a whole number of pixels, such as 4e8")
+    return int(value)
+
+
+def _check_size(path: Path, spec: oiio.ImageSpec) -> None:
+    """Refuse, from the header alone, an image larger than the stated limits."""
+    pixels, limit = spec.width * spec.height * max(spec.depth, 1), max_pixels()
+    if pixels > limit:
+        raise StationError(
+            f"image {path} is {spec.width} x {spec.height} ({pixels / 1e6:.0f} MP), over the limit of "
+            f"{limit / 1e6:.0f} MP; set {MAX_PIXELS_VARIABLE}={pixels} to read it anyway"
+        )
+    if spec.nchannels > MAX_CHANNELS:
+        raise StationError(f"image {path} has {spec.nchannels} channels, more than {MAX_CHANNELS}")
 
 
 def _first_line(message: str) -> str:

@@ -64,7 +64,7 @@ class LiveLoop:
         self._errors: list[BaseException] = []
         self._stop = threading.Event()
         self._walls = [
-            WallWorker(wall, telemetry, pipeline.times, self._errors, settings.record_frames)
+            WallWorker(wall, telemetry, pipeline.times, self._errors, self._stop, settings.record_frames)
             for wall in walls
         ]
         self._lighting = LightingWorker(

@@ -7,7 +7,8 @@ the loop adds the first lighting and the first frame (:mod:`station.loop.results
 
 Ctrl-C and SIGTERM end the run cleanly, outputs flushed and finalised, and the result says
 which (``stopped_by``: the CLI exits 130 for Ctrl-C and 0 for SIGTERM); a second Ctrl-C
-raises KeyboardInterrupt at once, for a shutdown that hangs.
+raises KeyboardInterrupt at once, for a shutdown that hangs. Before the loop runs (imports,
+opening, the pipeline's builds) :mod:`station.entry` handles them, with the same exit codes.
 """
 
 from __future__ import annotations

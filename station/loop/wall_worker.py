@@ -21,7 +21,8 @@ __all__ = ["WallWorker"]
 
 class WallWorker:
     """Shows the frames put in :attr:`queue` on one wall; a frame the wall refuses is a warning,
-    a bug anywhere else lands in ``errors`` and stops the loop."""
+    anything else (a write that failed: :class:`~station.core.imageio.WriteError`, or a bug)
+    ends this wall, lands in ``errors`` and sets ``stop``, which ends the run."""
 
     def __init__(
         self,
@@ -29,9 +30,11 @@ class WallWorker:
         telemetry: Telemetry,
         times: StageTimes,
         errors: list[BaseException],
+        stop: threading.Event,
         record_frames: int | None = None,
     ) -> None:
         self.wall = wall
+        self.stop = stop
         self.limit = record_frames if wall.records_every_frame else None
         self.times = times
         self.stage = f"show {wall.name.split(':')[0]}"
@@ -61,14 +64,18 @@ class WallWorker:
                 except Closed:
                     return
                 self._show(frame)
-        except BaseException as error:  # a bug: stop the loop and let the caller see it
-            self.errors.append(error)
+        except BaseException as error:  # a failed write or a bug: stop the run, the caller raises it
+            self._fail(error)
         finally:
             self.finished.set()
             try:
                 self.wall.close()
             except BaseException as error:
-                self.errors.append(error)
+                self._fail(error)
+
+    def _fail(self, error: BaseException) -> None:
+        self.errors.append(error)
+        self.stop.set()
 
     def _show(self, frame: WallFrame) -> None:
         try:

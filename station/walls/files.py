@@ -5,7 +5,9 @@ Files are written by a small pool of threads (OpenImageIO lets go of the GIL whi
 encodes), up to ``IN_FLIGHT`` frames at once: a frame's PNG and EXR took 17.7 ms one after
 the other here, 11.7 ms side by side, and the loop then keeps both cores busy. ``show``
 returns once the frame is handed to the pool; ``close`` waits for every file, and the
-first write that failed is raised by the next ``show`` or by ``close``.
+first write that failed (:class:`~station.core.imageio.WriteError`: a full disk) is raised
+by the next ``show`` or by ``close``, which ends the run. A failed file leaves nothing under
+its name.
 """
 
 from __future__ import annotations
@@ -41,8 +43,9 @@ class FilesWall(Wall):
         self.written = 0
 
     def show(self, frame: WallFrame) -> None:
-        while len(self._writing) >= (2 if self.exr else 1) * IN_FLIGHT:
-            self._writing.popleft().result()
+        limit = (2 if self.exr else 1) * IN_FLIGHT
+        while self._writing and (self._writing[0].done() or len(self._writing) >= limit):
+            self._writing.popleft().result()  # raises the write's failure
         stem = self.folder / f"frame_{frame.index:06d}"
         self._writing.append(self._pool.submit(write_image, stem.with_suffix(".png"), frame.srgb8))
         if self.exr:

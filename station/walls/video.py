@@ -9,11 +9,15 @@ before the whole file has loaded. Without PyAV or an H.264 encoder in it, OpenCV
 
 The file is written to a temporary name beside the target and renamed on close, once the
 encoder is flushed and the container finalised, so an interrupted run (SIGTERM: the loop
-closes its walls) leaves a complete, playable video, and a crash leaves none.
+closes its walls) leaves a complete, playable video, and a crash leaves none. A write that
+fails (a full disk) removes the temporary file and raises
+:class:`~station.core.imageio.WriteError`, which stops the run (exit code 1): nothing
+unplayable is renamed into place.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -22,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from station.core.errors import StationError
+from station.core.imageio import WriteError
 from station.walls.base import Wall, WallFrame
 from station.walls.video_writers import OpenCvWriter, PyAvWriter, VideoWriter, h264_encoder, opencv_writes
 
@@ -75,9 +80,14 @@ class VideoWall(Wall):
         self.frames = 0
 
     def show(self, frame: WallFrame) -> None:
-        if self._writer is None:
-            self._writer = self._open(*frame.srgb8.shape[:2])
-        self._writer.write(np.ascontiguousarray(frame.srgb8))
+        try:
+            if self._writer is None:
+                self._writer = self._open(*frame.srgb8.shape[:2])
+            self._writer.write(np.ascontiguousarray(frame.srgb8))
+        except OSError as error:
+            failure = self._failure(error)  # before the file goes: the free space is the disk's state
+            self._abandon()
+            raise failure from None
         self.frames += 1
 
     def _open(self, height: int, width: int) -> VideoWriter:
@@ -86,7 +96,25 @@ class VideoWall(Wall):
         return OpenCvWriter(self._partial, self.codec, self.fps, width, height)
 
     def close(self) -> None:
-        if self._writer is not None:
-            writer, self._writer = self._writer, None
+        """Finish the file and rename it into place; a failure removes it and raises WriteError."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
             writer.close()
             os.replace(self._partial, self.path)
+        except OSError as error:
+            failure = self._failure(error)
+            self._partial.unlink(missing_ok=True)
+            raise failure from None
+
+    def _abandon(self) -> None:
+        """Drop the half-written file after a failed write (its encoder may fail again closing)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            with contextlib.suppress(OSError):
+                writer.close()
+        self._partial.unlink(missing_ok=True)
+
+    def _failure(self, error: OSError) -> WriteError:
+        return WriteError.of("video", self.path, error.strerror or str(error), self._partial)

@@ -1,0 +1,54 @@
+"""The ``station`` command's entry point (and ``python -m station``'s): signals are handled from
+its first instruction, before the command line's heavy imports (numpy, OpenCV, PyOpenCL take
+about 2.5 s cold), which a SIGTERM would otherwise end with −15 and no clean-up.
+
+SIGTERM raises :class:`Terminated` in the main thread until the live loop takes the signal over
+(:mod:`station.loop.session` stops the loop cleanly instead); it unwinds like any exception, so
+a file being written is removed (:class:`~station.core.imageio.atomic_path`) and walls close,
+and the command exits 0: a stop the operator asked for, with nothing half-written. Ctrl-C
+raises KeyboardInterrupt (Python's own handler) and exits 130, even during the imports. Once
+the command has returned, a SIGTERM is ignored: the work is done, and Python's shutdown would
+otherwise put back the default action and end the process with −15 after all.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+
+__all__ = ["INTERRUPTED", "TERMINATED", "Terminated", "main"]
+
+TERMINATED = 0
+"""The exit code of a command ended by SIGTERM: a clean stop, as the live loop's."""
+INTERRUPTED = 130
+"""The exit code of a command ended by Ctrl-C (128 + SIGINT, as shells use)."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwind and exit :data:`TERMINATED` (a BaseException, so that no
+    ``except Exception`` on the way takes it for a failure)."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    """Start the clean stop once: a second SIGTERM must not cut the clean-up short."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Install the signal handling, then import and run the command line."""
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        from station.cli import main as cli_main
+
+        return cli_main(argv)
+    except Terminated:
+        print("station: terminated", file=sys.stderr)
+        return TERMINATED
+    except KeyboardInterrupt:  # during the imports; the command line catches it after them
+        print("station: interrupted", file=sys.stderr)
+        return INTERRUPTED
+    finally:  # done: Python's shutdown would restore the default (-15) while PoCL and threads end
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
