@@ -4,23 +4,33 @@ A fixture is a folder holding ``manifest.json`` and image files:
 
 - codes as 8- or 16-bit PNG (the raw code values, whatever the sensor's bit depth);
 - depth, texture and radiance as float32 EXR (NaN kept as NaN), true normals as half EXR;
-- masks as 8-bit PNG (0 or 255).
+- masks as 8-bit PNG (0 or 255);
+- ``calib.json``, a calibration, where the first camera knew one.
 
 The manifest (``format`` "station-fixture", ``version`` 1) lists the streams in
 recording order. A camera stream holds brackets of frame records (file, exposure_s,
 gain, timestamp_s, sequence, bit_depth, source_id); a subject stream holds frame
 records (depth, texture, mask, timestamp_s, sequence, and truth_normals when the
 source knew them) and the intrinsics. Each stream may carry a ``truth`` object.
-Every file's size and SHA-256 are listed, so a truncated or altered file is caught
-by name. The writer fills a hidden sibling folder and renames it into place, so a
-failed recording leaves nothing behind.
+Every file's size and SHA-256 are listed, ``calib.json``'s included, so a truncated or
+altered file is caught by name.
+
+A manifest is untrusted input: :func:`~.fixture_manifest.check_manifest` checks all of it
+when the fixture is opened, and every file is read through :mod:`~.confined`, so no name
+in it reaches outside the fixture's folder, through ``..``, an absolute path or a symbolic
+link (the manifest itself included). A fixture recorded before ``calib.json`` was
+checksummed is refused when its calibration is read, with a sentence saying to re-record it.
+
+The writer fills a hidden sibling folder and renames it into place; a recording that fails
+or is interrupted removes that folder, so it leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import secrets
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -31,37 +41,16 @@ from station.core.errors import FixtureError, StationError
 from station.core.formats import load_versioned, save_versioned
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
 from station.core.imageio import read_image, write_image
+from station.drivers.confined import Refused, digest_inside, size_inside
+from station.drivers.fixture_manifest import MANIFEST_BYTES_PER_BRACKET, MAX_BRACKETS, check_manifest
 
-__all__ = ["CALIBRATION_FILE", "FORMAT", "VERSION", "Fixture", "FixtureWriter"]
+__all__ = ["CALIBRATION_FILE", "FORMAT", "MAX_BRACKETS", "VERSION", "Fixture", "FixtureWriter"]
 
 FORMAT = "station-fixture"
 VERSION = 1
 MANIFEST = "manifest.json"
 CALIBRATION_FILE = "calib.json"
 """A camera calibration recorded beside the streams (for fakes, their ground truth)."""
-
-
-_NUMBER = (int, float)
-_RECORD_FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
-    "camera": {
-        "file": str,
-        "exposure_s": _NUMBER,
-        "gain": _NUMBER,
-        "timestamp_s": _NUMBER,
-        "sequence": int,
-        "bit_depth": int,
-        "source_id": str,
-    },
-    "subject": {
-        "depth": str,
-        "texture": str,
-        "mask": str,
-        "timestamp_s": _NUMBER,
-        "sequence": int,
-        "source_id": str,
-    },
-}
-"""The fields every frame record carries, by stream kind."""
 
 
 class FixtureWriter:
@@ -74,31 +63,60 @@ class FixtureWriter:
         self.overwrite = overwrite
         self.streams: dict[str, dict[str, Any]] = {}
         self.files: dict[str, dict[str, Any]] = {}
+        self._replaced: Path | None = None
+        """Where an overwritten fixture waits while the new one is renamed into place."""
 
     def __enter__(self) -> FixtureWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.work = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
-        self.work.chmod(0o755)
+        # The name is chosen before the folder exists, so an interruption at any instruction
+        # after the mkdir still knows what to remove.
+        self.work = self.path.parent / f".{self.path.name}.{secrets.token_hex(4)}"
+        try:
+            self.work.mkdir(mode=0o755)
+        except OSError:
+            raise  # nothing was made, so there is nothing to remove
+        except BaseException:  # interrupted as the folder was made: it is ours
+            shutil.rmtree(self.work, ignore_errors=True)
+            raise
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
-            shutil.rmtree(self.work, ignore_errors=True)
-            return
+        """Put the finished folder in place; on any exception (Ctrl-C included) remove it."""
+        try:
+            if exc_type is None:
+                self._finish()
+        finally:
+            shutil.rmtree(self.work, ignore_errors=True)  # gone already after a finish
+            if self._replaced is not None and self.path.is_dir():
+                shutil.rmtree(self._replaced, ignore_errors=True)
+
+    def _finish(self) -> None:
+        """Write the manifest, then swap the folder in (an overwritten one is set aside first)."""
         save_versioned(
             self.work / MANIFEST, FORMAT, VERSION, {"streams": self.streams, "files": self.files}, indent=1
         )
         if self.path.exists() and self.overwrite:
-            shutil.rmtree(self.path)
-        self.work.rename(self.path)
+            self._replaced = self.path.parent / f".{self.path.name}.old.{secrets.token_hex(4)}"
+            self.path.rename(self._replaced)
+        try:
+            self.work.rename(self.path)
+        except BaseException:
+            if self._replaced is not None:
+                self._replaced.rename(self.path)
+                self._replaced = None
+            raise
 
     def _write(self, relative: str, pixels: np.ndarray) -> str:
         target = self.work / relative
         target.parent.mkdir(mode=0o755, exist_ok=True)
         write_image(target, pixels)
-        data = target.read_bytes()
-        self.files[relative] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+        self._list(relative)
         return relative
+
+    def _list(self, relative: str) -> None:
+        """Enter a written file's size and checksum in the manifest's files table."""
+        data = (self.work / relative).read_bytes()
+        self.files[relative] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
     def add_stream(self, name: str, kind: str, uri: str, **info: Any) -> None:
         if name in self.streams:
@@ -143,6 +161,7 @@ class FixtureWriter:
 
     def add_calibration(self, calibration: Calibration) -> None:
         calibration.save(self.work / CALIBRATION_FILE)
+        self._list(CALIBRATION_FILE)
 
     def add_truth_image(self, stream: str, name: str, pixels: np.ndarray) -> str:
         """Store a ground-truth image for ``stream`` and return its path in the fixture."""
@@ -151,50 +170,39 @@ class FixtureWriter:
 
 
 class Fixture:
-    """A fixture folder opened for reading; every file is checked against the manifest as it is read."""
+    """A fixture folder opened for reading: its manifest is checked whole on opening, and every
+    file is confined to the folder and checked against its size and checksum as it is read.
 
-    def __init__(self, path: str | Path) -> None:
+    ``max_brackets`` (default :data:`MAX_BRACKETS`) bounds each stream's brackets or frames."""
+
+    def __init__(self, path: str | Path, *, max_brackets: int = MAX_BRACKETS) -> None:
         self.path = Path(path)
-        manifest_path = self.path / MANIFEST
+        if max_brackets < 1:
+            raise StationError(
+                f"a bracket limit of {max_brackets} (--max-brackets, or max_brackets= in a replay:// URI) "
+                "is not at least 1"
+            )
         if not self.path.is_dir():
             raise FixtureError(f"fixture folder {self.path} does not exist")
-        if not manifest_path.is_file():
-            raise FixtureError(f"fixture {self.path} has no {MANIFEST}")
-        manifest = load_versioned(manifest_path, FORMAT, VERSION, "fixture manifest", FixtureError)
+        self.root = self.path.resolve()  # the folder itself may be reached through a link
+        self.manifest_path = self.path / MANIFEST
         try:
-            self.streams: dict[str, dict[str, Any]] = dict(manifest["streams"])
-            self.files: dict[str, dict[str, Any]] = dict(manifest["files"])
-        except (KeyError, TypeError, ValueError):
-            raise FixtureError(f"{manifest_path} lacks its streams or files table") from None
-        self.manifest_path = manifest_path
-        for name, stream in self.streams.items():
-            self._check_stream(name, stream)
-
-    def _check_stream(self, name: str, stream: Any) -> None:
-        """Refuse a manifest whose records lack a field or hold the wrong type, naming the record."""
-        where = f"{self.manifest_path}: stream {name!r}"
-        kind = stream.get("kind") if isinstance(stream, dict) else None
-        if kind not in _RECORD_FIELDS:
-            raise FixtureError(f"{where} has unknown kind {kind!r}")
-        key = "brackets" if kind == "camera" else "frames"
-        records = stream.get(key)
-        if not isinstance(records, list):
-            raise FixtureError(f"{where} has no {key!r} list")
-        if kind == "subject":
-            if records:
-                Intrinsics.from_dict(stream.get("intrinsics", {}))
-        else:
-            if not all(isinstance(b, list) and b for b in records):
-                raise FixtureError(f"{where}: every bracket must be a non-empty list of frames")
-            records = [frame for bracket in records for frame in bracket]
-        for index, record in enumerate(records):
-            for field, kinds in _RECORD_FIELDS[kind].items():
-                value = record.get(field) if isinstance(record, dict) else None
-                if not isinstance(value, kinds) or isinstance(value, bool):
-                    raise FixtureError(f"{where}: record {index} lacks a valid {field!r}")
+            size = size_inside(self.root, MANIFEST)
+        except Refused as exc:
+            if exc.missing:
+                raise FixtureError(f"fixture {self.path} has no {MANIFEST}") from None
+            raise FixtureError(f"fixture {self.path}: {MANIFEST} {exc.reason}") from None
+        limit = max_brackets * MANIFEST_BYTES_PER_BRACKET
+        if size > limit:
+            raise FixtureError(
+                f"{self.manifest_path} is over {limit} bytes ({MANIFEST_BYTES_PER_BRACKET} per allowed "
+                f"bracket); pass a larger --max-brackets to read it"
+            )
+        manifest = load_versioned(self.manifest_path, FORMAT, VERSION, "fixture manifest", FixtureError)
+        self.streams, self.files = check_manifest(manifest, str(self.manifest_path), max_brackets)
 
     def stream_names(self, kind: str) -> list[str]:
-        return [name for name, s in self.streams.items() if s.get("kind") == kind]
+        return [name for name, s in self.streams.items() if s["kind"] == kind]
 
     def pick_stream(self, kind: str, name: str | None) -> str:
         """The stream called ``name``, or the only stream of ``kind``."""
@@ -211,26 +219,44 @@ class Fixture:
             raise StationError(f"fixture {self.path} has {kind} streams {names}; pick one with ?stream=NAME")
         return names[0]
 
-    def read(self, relative: str, dtype: type | None = None) -> np.ndarray:
-        """An image of the fixture, verified against its recorded size and checksum."""
-        path = self.path / relative
+    def verified(self, relative: str) -> Path:
+        """The path of a listed file, once its size and checksum match the manifest."""
         expected = self.files.get(relative)
         if expected is None:
-            raise FixtureError(f"fixture file {path} is not listed in {self.manifest_path}")
-        if not path.is_file():
-            raise FixtureError(f"fixture file {path} is missing")
-        data = path.read_bytes()
-        if len(data) != expected["bytes"]:
+            raise FixtureError(f"fixture file {relative!r} is not listed in {self.manifest_path}")
+        path = self.path / relative
+        try:
+            size, digest = digest_inside(self.root, relative, expected["bytes"] + 1)
+        except Refused as exc:
+            raise FixtureError(f"fixture file {path} {exc.reason}") from None
+        if size != expected["bytes"]:
             raise FixtureError(
-                f"fixture file {path} is truncated or altered "
-                f"({len(data)} bytes, expected {expected['bytes']})"
+                f"fixture file {path} is truncated or altered (it is not the {expected['bytes']} bytes "
+                "its manifest lists)"
             )
-        if hashlib.sha256(data).hexdigest() != expected["sha256"]:
+        if digest != expected["sha256"]:
             raise FixtureError(f"fixture file {path} is corrupt (its checksum does not match the manifest)")
+        return self.root / relative
+
+    def read(self, relative: str, dtype: type | None = None) -> np.ndarray:
+        """An image of the fixture, verified against its recorded size and checksum."""
+        path = self.verified(relative)
         try:
             return read_image(path, dtype)
         except StationError as exc:
             raise FixtureError(str(exc)) from None
+
+    def calibration(self) -> Calibration | None:
+        """The fixture's checked ``calib.json``, or None when the recording kept none."""
+        if CALIBRATION_FILE in self.files:
+            return Calibration.load(self.verified(CALIBRATION_FILE))
+        if os.path.lexists(self.root / CALIBRATION_FILE):  # the name itself, never a link's target
+            raise FixtureError(
+                f"fixture {self.path} holds a {CALIBRATION_FILE} its manifest does not checksum (it was "
+                f"recorded before calibrations were checked); re-record it with `station record`, "
+                f"or delete its {CALIBRATION_FILE} to replay it without a calibration"
+            )
+        return None
 
     def bracket(self, stream: str, index: int) -> Bracket:
         records = self._field(stream, "brackets")[index]

@@ -22,7 +22,7 @@ from station.drivers.camera import Camera, DepthSource
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 from station.drivers.files import FilesCamera
-from station.drivers.fixture import Fixture
+from station.drivers.fixture import MAX_BRACKETS, Fixture
 from station.drivers.replay import ReplayCamera, ReplaySubject
 from station.drivers.v4l2 import V4L2Camera, open_capture
 
@@ -101,7 +101,8 @@ def open_source(text: str) -> Camera | DepthSource:
     if uri.scheme == "fake":
         return open_subject(text) if uri.target == "subject" else open_camera(text)
     if uri.scheme == "replay" and uri.target:
-        fixture = Fixture(uri.target)
+        limit = keyword_arguments(uri, ReplayCamera).get("max_brackets", MAX_BRACKETS)
+        fixture = Fixture(uri.target, max_brackets=limit)
         stream = uri.params.get("stream")
         kinds = (
             {fixture.streams[stream]["kind"]}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 
 from station.cli.arguments import add_input, exposures
+from station.drivers.fixture import MAX_BRACKETS
+from station.drivers.replay import MAX_GAP_S
 from station.loop.recording import record, verify_fixture
 
 __all__ = ["register"]
@@ -21,7 +23,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     rec.set_defaults(handler=record_command)
     rep = commands.add_parser("replay", help="check a fixture by reading every frame, and describe it")
     add_input(rep, "--fixture", "DIR", "fixture folder", old=True)
-    rep.add_argument("--pace", action="store_true", help="read at the recorded pace")
+    rep.add_argument(
+        "--pace",
+        action="store_true",
+        help=f"read at the recorded pace (gaps over {MAX_GAP_S:g} s play as {MAX_GAP_S:g} s)",
+    )
+    rep.add_argument(
+        "--max-brackets",
+        type=int,
+        default=MAX_BRACKETS,
+        metavar="N",
+        help="most brackets (or subject frames) a stream may list",
+    )
     rep.set_defaults(handler=replay_command)
 
 
@@ -39,6 +52,6 @@ def record_command(args: argparse.Namespace) -> int:
 
 
 def replay_command(args: argparse.Namespace) -> int:
-    for line in verify_fixture(args.fixture, pace=args.pace):
+    for line in verify_fixture(args.fixture, pace=args.pace, max_brackets=args.max_brackets):
         print(line)
     return 0

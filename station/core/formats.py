@@ -40,7 +40,7 @@ def load_versioned(
         raise error(f"{what} {path} does not exist")
     try:
         data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):  # nested past Python's stack
         raise error(f"{what} {path} is truncated or not valid JSON") from None
     if not isinstance(data, dict) or data.get("format") != format_name:
         raise error(f"{path} is not a station {what}")

@@ -4,6 +4,11 @@ A camera source records ``frames`` brackets; a subject source records ``frames``
 frames. Sources that know their ground truth (the fakes) also store it: the true
 radiance image and response of a camera, the analytic normals of a subject, and a
 ``calib.json`` built from the first camera's truth.
+
+A recording stopped by Ctrl-C or SIGTERM (which :mod:`station.entry` turns into an
+exception from the first instruction), or failing, leaves nothing: the fixture writer
+removes its hidden work folder as the exception unwinds. Checking a fixture reads one
+bracket or frame at a time, so its memory does not grow with the recording's length.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import numpy as np
 
 from station.core.errors import EndOfStream, StationError
 from station.drivers.camera import Camera
-from station.drivers.fixture import Fixture, FixtureWriter
+from station.drivers.fixture import MAX_BRACKETS, Fixture, FixtureWriter
 from station.drivers.replay import ReplayCamera, ReplaySubject
 from station.drivers.sources import open_source
 
@@ -91,36 +96,51 @@ def _record_subject(writer: FixtureWriter, name: str, uri: str, source, frames: 
         writer.add_subject_frame(name, frame, None if truth is None else truth.normals)
 
 
-def verify_fixture(path: str | Path, *, pace: bool = False) -> list[str]:
-    """Read every frame of every stream (checking each file) and describe each stream in a line."""
-    fixture = Fixture(path)
+def verify_fixture(path: str | Path, *, pace: bool = False, max_brackets: int = MAX_BRACKETS) -> list[str]:
+    """Read every frame of every stream, the truth images and ``calib.json`` (checking each
+    file) and describe each stream in a line, then the calibration."""
+    fixture = Fixture(path, max_brackets=max_brackets)
     lines = []
     for name, stream in fixture.streams.items():
         describe = _describe_camera if stream["kind"] == "camera" else _describe_subject
-        lines.append(f"{name}: {describe(fixture, name, pace)}, from {stream.get('uri')}")
+        lines.append(f"{name}: {describe(fixture, name, pace, max_brackets)}, from {stream.get('uri')}")
+        for field in ("radiance", "ball_mask"):
+            if field in stream.get("truth", {}):
+                fixture.read(stream["truth"][field])
+    calibration = fixture.calibration()
+    if calibration is not None:
+        lines.append(f"calib.json: {calibration.response.bit_depth}-bit response, from {calibration.source}")
     return lines
 
 
-def _describe_camera(fixture: Fixture, name: str, pace: bool) -> str:
-    camera = ReplayCamera(str(fixture.path), stream=name, pace=pace)
-    brackets = [camera.capture_bracket() for _ in range(fixture.count(name))]
-    if not brackets:
+def _describe_camera(fixture: Fixture, name: str, pace: bool, max_brackets: int) -> str:
+    """One bracket at a time: only the first bracket's shape and the exposure times are kept."""
+    camera = ReplayCamera(str(fixture.path), stream=name, pace=pace, max_brackets=max_brackets)
+    count = fixture.count(name)
+    if not count:
         return "no brackets"
-    first = brackets[0]
-    times = sorted({t for b in brackets for t in b.exposures_s})
+    first = camera.capture_bracket()
+    times = set(first.exposures_s)
+    for _ in range(count - 1):
+        times.update(camera.capture_bracket().exposures_s)
     height, width = first.frames[0].pixels.shape[:2]
     return (
-        f"{len(brackets)} brackets of {len(first.frames)} exposures ({times[0]:.3g} to {times[-1]:.3g} s), "
+        f"{count} brackets of {len(first.frames)} exposures ({min(times):.3g} to {max(times):.3g} s), "
         f"{first.bit_depth}-bit {width}×{height}"
     )
 
 
-def _describe_subject(fixture: Fixture, name: str, pace: bool) -> str:
-    subject = ReplaySubject(str(fixture.path), stream=name, pace=pace)
-    frames = [subject.read() for _ in range(fixture.count(name))]
-    if not frames:
+def _describe_subject(fixture: Fixture, name: str, pace: bool, max_brackets: int) -> str:
+    """One frame at a time: only the first frame's shape and the last timestamp are kept."""
+    subject = ReplaySubject(str(fixture.path), stream=name, pace=pace, max_brackets=max_brackets)
+    count = fixture.count(name)
+    if not count:
         return "no subject frames"
-    span = frames[-1].timestamp_s - frames[0].timestamp_s
-    rate = (len(frames) - 1) / span if span > 0 else 0.0
-    height, width = frames[0].depth_m.shape
-    return f"{len(frames)} subject frames, {width}×{height}, recorded at {rate:.1f} fps"
+    first = subject.read()
+    last_s = first.timestamp_s
+    for _ in range(count - 1):
+        last_s = subject.read().timestamp_s
+    span = last_s - first.timestamp_s
+    rate = (count - 1) / span if span > 0 else 0.0
+    height, width = first.depth_m.shape
+    return f"{count} subject frames, {width}×{height}, recorded at {rate:.1f} fps"

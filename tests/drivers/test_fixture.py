@@ -85,7 +85,7 @@ def test_record_command_stores_truth_and_calibration(tmp_path):
     truth = fixture.streams["camera0"]["truth"]
     radiance = fixture.read(truth["radiance"])
     assert radiance.shape == (96, 96, 3) and radiance.dtype == np.float32
-    assert (out / "calib.json").is_file()
+    assert (out / "calib.json").is_file() and "calib.json" in fixture.files  # checksummed like the frames
     assert ReplayCamera(str(out)).factory_calibration().response.bit_depth == 10
     lines = verify_fixture(out)
     assert lines[0].startswith("camera0: 1 brackets of 2 exposures")

@@ -10,7 +10,6 @@ import cv2
 from station.core import checkout
 from station.core.calibration import Calibration
 from station.core.frames import Bracket
-from station.core.imageio import read_image
 from station.core.products import Lighting
 from station.core.timing import median_ms
 from station.drivers.fake_camera import FakeMirrorBallCamera
@@ -125,6 +124,7 @@ def fixture_sweep(scene: Scene, timing: RelightTiming, budget: Budget) -> Rows:
         )
 
     environment = cv2.resize(source.truth.environment, (128, 64), interpolation=cv2.INTER_AREA)
-    normals = read_image(fixture / Fixture(str(fixture)).streams["subject0"]["frames"][0]["truth_normals"])
+    recording = Fixture(str(fixture))
+    normals = recording.read(recording.streams["subject0"]["frames"][0]["truth_normals"])
     truth = Scene(environment, frame, normals, stride=4 if budget.quick else 2)
     yield from _preset_rows(truth, bracket, calibration, timing, budget)
