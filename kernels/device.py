@@ -4,8 +4,9 @@
 a case-insensitive piece of the platform or device name, optionally followed by
 ``:N`` for the N-th matching device, e.g. ``PoCL 3.1`` or ``NVIDIA:0``. CPU platforms
 are ranked by a measured FMA throughput (``fma_probe.cl``), which is cached per
-platform/driver signature in ``$XDG_CACHE_HOME/station/opencl-rank.json``. The choice
-is printed once per process.
+platform/driver signature in ``opencl-rank.json`` in the station's cache folder
+(:func:`station.core.cache.cache_dir`), rewritten whole or not at all; a corrupt one is
+ignored with one warning and measured again. The choice is logged once per process.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from station.core.cache import cache_dir
+from station.core.cache import cache_dir, write_atomically
 from station.core.errors import StationError
 
 __all__ = ["ENV_VAR", "DeviceInfo", "choose_device", "list_devices", "measure_fma_gflops", "select_device"]
@@ -121,25 +122,54 @@ def _ranking_cache() -> Path:
     return cache_dir() / "opencl-rank.json"
 
 
+_warned: set[Path] = set()
+"""Rank caches already warned about in this process: one warning however many devices it ranks."""
+
+
+def _read_ranking(path: Path) -> dict[str, float]:
+    """The GFLOP/s figures in the rank cache: a JSON object of finite, non-negative numbers by
+    device signature. Anything else (random bytes, ``[1]``, a string for a figure, a folder)
+    is ignored with one warning, so the platforms are measured again and the file rewritten."""
+    try:
+        cache = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        return {}
+    except OSError as error:
+        return _ignored(path, error.strerror or type(error).__name__)
+    except (ValueError, RecursionError):  # JSON and UTF-8 errors are ValueErrors
+        return _ignored(path, "not JSON")
+    if not isinstance(cache, dict) or not all(_is_figure(value) for value in cache.values()):
+        return _ignored(path, "not a JSON object of GFLOP/s figures")
+    return {signature: float(value) for signature, value in cache.items()}
+
+
+def _ignored(path: Path, why: str) -> dict[str, float]:
+    """No figures, and a warning the first time ``path`` is found unusable in this process."""
+    if path not in _warned:
+        _warned.add(path)
+        logger.warning("ignoring the OpenCL rank cache %s (%s); measuring the platforms again", path, why)
+    return {}
+
+
+def _is_figure(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and 0 <= value < float("inf")
+
+
 def cached_gflops(info: DeviceInfo) -> float:
     """:func:`measure_fma_gflops` of the fma() builtin (the ranking), remembered across runs
-    for the same platform and driver."""
+    for the same platform and driver; the cache is rewritten whole or not at all."""
     path = _ranking_cache()
-    try:
-        cache = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        cache = {}
+    cache = _read_ranking(path)
     if info.signature not in cache:
         try:
             cache[info.signature] = measure_fma_gflops(info, builtin=True)
         except Exception:
             cache[info.signature] = 0.0
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(cache, indent=1))
-        except OSError:
-            pass
-    return float(cache[info.signature])
+            write_atomically(path, json.dumps(cache, indent=1).encode())
+        except OSError as error:
+            logger.debug("cannot write the OpenCL rank cache %s (%s); going on without it", path, error)
+    return cache[info.signature]
 
 
 def choose_device(

@@ -2,6 +2,7 @@
 
     station bench web [--repeats 1] [--clients 50] [--slow 5] [--pollers 10] [--seconds 10]
                       [--against REV]
+    station bench web --loop [--repeats 1] [--clients 200] [--abusive 150] [--seconds 10]
 
 Each server is measured in a process of its own: it opens an ``http://127.0.0.1:0`` wall,
 feeds it 512² frames (about 40 kB of JPEG each) at 30 fps from a thread, as the loop's wall
@@ -15,6 +16,8 @@ p99 response time, the loop-side cost of ``show()`` (median and p99 µs), the se
 process's CPU (% of one core, feeding and JPEG encoding included) and the most resident
 memory and threads it had under load. ``--against REV`` measures ``station/walls/http.py`` as it was at a
 git revision too, in the same run (a checkout only).
+
+``--loop`` measures what viewers cost the live loop instead: :mod:`station.bench.web_loop`.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from station.bench.common import arguments, parse, print_table
+from station.bench.web_loop import MARKER, fast_viewer, measure_loop
 from station.core.checkout import CHECKOUT
 from station.core.console import progress
 from station.core.errors import StationError
@@ -44,7 +48,6 @@ from station.walls.http import HttpWall
 
 FPS = 30.0
 SIZE = 512
-MARKER = b"--station-frame"
 COLUMNS = (
     ("viewer fps", "viewer_fps", "{:.1f}"),
     ("slowest", "slowest_fps", "{:.1f}"),
@@ -160,24 +163,24 @@ def _load_flags(options: argparse.Namespace) -> list[str]:
 
 async def _viewer(host: str, port: int, seconds: float, slow: bool) -> float:
     """Frames per second one MJPEG viewer receives; a slow one reads 4 kB every 50 ms."""
+    if not slow:
+        return await fast_viewer(host, port, seconds)
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    if slow:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16384)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16384)
     sock.setblocking(False)
     await asyncio.get_running_loop().sock_connect(sock, (host, port))
     reader, writer = await asyncio.open_connection(sock=sock)
-    writer.write(b"GET /stream.mjpg HTTP/1.1\r\nHost: bench\r\n\r\n")
+    writer.write(f"GET /stream.mjpg HTTP/1.1\r\nHost: {host}:{port}\r\n\r\n".encode())
     count, tail, end = 0, b"", time.perf_counter() + seconds
     try:
         while (left := end - time.perf_counter()) > 0:
-            chunk = await asyncio.wait_for(reader.read(4096 if slow else 65536), left)
+            chunk = await asyncio.wait_for(reader.read(4096), left)
             if not chunk:
                 break
             data = tail + chunk
             count += data.count(MARKER)
             tail = data[-(len(MARKER) - 1) :]
-            if slow:
-                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.05)
     except TimeoutError:
         pass
     writer.close()
@@ -190,7 +193,7 @@ async def _poller(host: str, port: int, seconds: float) -> list[float]:
     while time.perf_counter() < end:
         start = time.perf_counter()
         reader, writer = await asyncio.open_connection(host, port)
-        writer.write(b"GET /stats.json HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n")
+        writer.write(f"GET /stats.json HTTP/1.1\r\nHost: {host}:{port}\r\nConnection: close\r\n\r\n".encode())
         await reader.read()  # to the end: the server closes
         writer.close()
         times.append((time.perf_counter() - start) * 1e3)
@@ -226,18 +229,25 @@ def _median_figures(runs: list[dict]) -> dict:
 
 def main() -> None:
     parser = arguments(__doc__ or "", repeats=1)
-    parser.add_argument("--clients", type=int, default=50, help="MJPEG viewers")
+    parser.add_argument("--clients", type=int, help="MJPEG viewers (default 50; with --loop, 200)")
     parser.add_argument("--slow", type=int, default=5, help="of which slow ones")
     parser.add_argument("--pollers", type=int, default=10, help="stats pollers")
     parser.add_argument("--seconds", type=float, default=10.0, help="the load's length")
     parser.add_argument("--against", metavar="REV", help="also measure station/walls/http.py at REV")
+    parser.add_argument("--loop", action="store_true", help="the live loop's fps under viewers instead")
+    parser.add_argument("--abusive", type=int, default=150, help="with --loop: misbehaving viewers")
     parser.add_argument("--load", metavar="URL", help=argparse.SUPPRESS)  # the load process
     parser.add_argument("--serve", metavar="KIND", help=argparse.SUPPRESS)  # one server's process
     options = parse(parser)
+    options.clients = options.clients or (200 if options.loop else 50)
+    if options.loop and not 0 <= options.abusive < options.clients:
+        parser.error("--abusive must be fewer than --clients, so that some viewers read")
     if options.load:
         print(json.dumps(asyncio.run(_load(options.load, options))))
     elif options.serve:
         print(json.dumps(serve_one(options.serve, options)))
+    elif options.loop:
+        measure_loop(options)
     else:
         if options.against:
             try:

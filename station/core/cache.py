@@ -21,13 +21,13 @@ import json
 import logging
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
-__all__ = ["cache_dir", "cached_arrays", "load_arrays", "save_arrays"]
+__all__ = ["cache_dir", "cached_arrays", "load_arrays", "save_arrays", "write_atomically"]
 
 logger = logging.getLogger(__name__)
 
@@ -82,19 +82,34 @@ def save_arrays(name: str, key: Mapping[str, object], arrays: Mapping[str, np.nd
     key_text = _key_text(key)
     path = _entry(name, key_text)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=".npz")
-        try:
-            payload: dict[str, Any] = {**arrays, _KEY: np.array(key_text)}
-            with os.fdopen(handle, "wb") as file:
-                np.savez(file, **payload)
-            os.replace(temporary, path)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
+        payload: dict[str, Any] = {**arrays, _KEY: np.array(key_text)}
+        with _replacing(path) as file:
+            np.savez(file, **payload)
         _prune(name)
     except OSError as error:
         logger.debug("cannot write cache entry %s (%s); going on without it", path, error)
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all (its folder made if need be), so a reader
+    never sees half a file and a failed write leaves the old one as it was; raises OSError."""
+    with _replacing(path) as file:
+        file.write(data)
+
+
+@contextlib.contextmanager
+def _replacing(path: Path) -> Iterator[BinaryIO]:
+    """A temporary file beside ``path``, renamed onto it when the block ends without an error and
+    removed when it does not."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
+    try:
+        with os.fdopen(handle, "wb") as file:
+            yield file
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def _prune(name: str) -> None:

@@ -1,9 +1,13 @@
-"""The web wall: its routes over HTTP fed by the live loop, viewers that are slow or many, and
-the page in a real headless Chromium (labelled faces, a lighting age that counts up, the
-banner when the lighting is stale or the camera is away)."""
+"""The web wall: its routes over HTTP fed by the live loop, viewers that are slow or many, the
+front door under abuse (a bounded number of viewers, stalled viewers and slowloris clients
+dropped, unknown Host names refused, a minimal Server header, ports that cannot be), and the
+page in a real headless Chromium (labelled faces, a lighting age that counts up, the banner
+when the lighting is stale or the camera is away)."""
 
 from __future__ import annotations
 
+import dataclasses
+import http.client
 import itertools
 import json
 import shutil
@@ -29,8 +33,9 @@ from station.loop.telemetry import Telemetry
 from station.probe.unwrap import EnvmapSettings
 from station.walls import WallFrame, open_wall
 from station.walls.http import BOUNDARY
+from station.walls.http_guard import HostCheck, host_name
 from station.walls.probe_view import CUBE_FACES
-from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT
+from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT, run_on_fakes, run_station
 
 SETTINGS = Settings(envmap=EnvmapSettings(128, 64), lights=LightsSettings(count=32))
 
@@ -149,7 +154,7 @@ def test_a_stalled_viewer_holds_up_neither_the_loop_nor_other_viewers():
     stalled = socket.socket()
     stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stalled.connect(("127.0.0.1", int(wall.url.rsplit(":", 1)[1].rstrip("/"))))
-    stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")  # and never reads
+    stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")  # and never reads
     stop, shown = threading.Event(), []
 
     def feed() -> None:
@@ -189,6 +194,298 @@ def test_closing_the_wall_ends_the_streams_of_viewers_still_watching():
         assert not stream.read().strip()  # the end of the stream, not a read timing out
         stream.close()
     wall.close()  # a second close (the loop's and a failed start's) does nothing
+
+
+def _port(wall) -> int:
+    return int(wall.url.rsplit(":", 1)[1].rstrip("/"))
+
+
+def _raw(wall, request: bytes, timeout_s: float = 5.0) -> bytes:
+    """The whole answer to one raw request (the wall closes the connection after it)."""
+    with socket.create_connection(("127.0.0.1", _port(wall)), timeout=timeout_s) as connection:
+        connection.sendall(request)
+        answer = b""
+        while chunk := connection.recv(65536):
+            answer += chunk
+    return answer
+
+
+def _ask(wall, path: str = "/stats.json", host: str | None = "127.0.0.1") -> http.client.HTTPResponse:
+    """GET ``path`` with this Host header (None: none at all), through http.client."""
+    connection = http.client.HTTPConnection("127.0.0.1", _port(wall), timeout=5)
+    connection.putrequest("GET", path, skip_host=True)
+    if host is not None:
+        connection.putheader("Host", host)
+    connection.endheaders()
+    response = connection.getresponse()
+    response.read()
+    connection.close()
+    return response
+
+
+def _grainy_frame(index: int, size: int = 512) -> WallFrame:
+    """:func:`_frame` with grain, so its JPEG is the size of a relit frame's (~30 kB)."""
+    frame = _frame(index, size)
+    grain = np.random.default_rng(index).integers(-8, 9, frame.srgb8.shape)
+    srgb8 = np.clip(frame.srgb8 + grain, 0, 255).astype(np.uint8)
+    return dataclasses.replace(frame, linear_rgb=srgb8 / 255.0, srgb8=srgb8)
+
+
+class _Shower:
+    """Shows grainy frames numbered 0, 1, 2… on a wall every 10 ms until it leaves."""
+
+    def __init__(self, wall) -> None:
+        self.wall, self.shown = wall, 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self) -> _Shower:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(5)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.wall.show(_grainy_frame(self.shown))
+            self.shown += 1
+            time.sleep(0.01)
+
+
+def _stalled_viewer(wall) -> socket.socket:
+    """A viewer that asks for the stream through a 4 kB receive buffer and never reads it."""
+    stalled = socket.socket()
+    stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stalled.connect(("127.0.0.1", _port(wall)))
+    stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+    return stalled
+
+
+def _ends(connection: socket.socket, within_s: float = 10.0) -> bool:
+    """Whether the server ends the connection (EOF or a reset) before ``within_s`` has passed,
+    reading whatever it had sent meanwhile."""
+    connection.settimeout(0.5)
+    deadline = time.perf_counter() + within_s
+    while time.perf_counter() < deadline:
+        try:
+            if not connection.recv(65536):
+                return True
+        except TimeoutError:
+            continue
+        except ConnectionResetError:
+            return True
+    return False
+
+
+def _stream_or_503(url: str):
+    """An open MJPEG stream, or None when the wall answers 503."""
+    try:
+        return urllib.request.urlopen(url + "stream.mjpg", timeout=5)
+    except urllib.error.HTTPError as error:
+        assert error.code == 503 and error.headers["Retry-After"]
+        return None
+
+
+def test_the_viewer_past_the_limit_gets_503_and_a_place_frees_when_a_viewer_leaves():
+    wall = open_wall("http://127.0.0.1:0?viewers=2")
+    wall.show(_frame(1))
+    try:
+        streams = [_stream_or_503(wall.url) for _ in range(2)]
+        for stream in streams:
+            assert len(_mjpeg_frames(stream, 1)) == 1
+        assert _stream_or_503(wall.url) is None
+        assert _status(wall.url + "stats.json") == 200  # the limit is on streams only
+        streams.pop().close()
+        deadline = time.perf_counter() + 10
+        while (stream := _stream_or_503(wall.url)) is None and time.perf_counter() < deadline:
+            time.sleep(0.05)  # until the wall has seen the viewer go
+        assert stream is not None and len(_mjpeg_frames(stream, 1)) == 1
+        assert _stream_or_503(wall.url) is None  # two again
+        stream.close()
+        streams[0].close()
+    finally:
+        wall.close()
+
+
+@pytest.mark.parametrize("version", ["HTTP/1.0", "HTTP/1.1"])
+def test_the_stream_is_framed_for_the_viewers_http_version_and_head_gets_no_body(version):
+    """HTTP/1.1 viewers get the parts as chunks, HTTP/1.0 ones as they are, HEAD none at all."""
+    wall = open_wall("http://127.0.0.1:0")
+    wall.show(_frame(7))
+    try:
+        with socket.create_connection(("127.0.0.1", _port(wall)), timeout=5) as viewer:
+            viewer.sendall(f"GET /stream.mjpg {version}\r\nHost: 127.0.0.1\r\n\r\n".encode())
+            data = b""
+            while data.count(b"\xff\xd9") < 1:
+                data += viewer.recv(65536)
+        head, body = data.split(b"\r\n\r\n", 1)
+        chunked = b"transfer-encoding: chunked" in head.lower()
+        assert chunked == (version == "HTTP/1.1")
+        part = body.split(b"\r\n", 1)[1] if chunked else body
+        assert part.startswith(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n".encode())
+        assert _raw(wall, b"HEAD /stream.mjpg HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n").endswith(b"\r\n\r\n")
+    finally:
+        wall.close()
+
+
+def test_a_viewer_that_takes_no_frames_is_closed_after_the_timeout_and_the_others_go_on():
+    wall = open_wall("http://127.0.0.1:0?timeout_s=0.5")
+    with _Shower(wall) as shower:
+        stalled = _stalled_viewer(wall)
+        try:
+            while shower.shown < 100:  # the stalled viewer's buffers are full long before
+                time.sleep(0.05)
+            assert _ends(stalled)  # a stream that went on would never end
+            with urllib.request.urlopen(wall.url + "stream.mjpg", timeout=5) as stream:
+                assert len(_mjpeg_frames(stream, 5)) == 5
+        finally:
+            stalled.close()
+            wall.close()
+
+
+def test_a_lagging_viewer_skips_frames_instead_of_getting_a_backlog():
+    """A viewer that stops reading for a second, then reads again, gets at most the few frames
+    already on their way (in the sockets' buffers) before the newest, not the hundred shown
+    meanwhile: none were queued for it."""
+    wall = open_wall("http://127.0.0.1:0")
+    with _Shower(wall) as shower:
+        lagging = _stalled_viewer(wall)
+        try:
+            while shower.shown < 20:
+                time.sleep(0.05)
+            time.sleep(1.0)  # ~100 frames shown meanwhile, fewer than 128 (levels wrap at 256)
+            newest = shower.shown - 1
+            lagging.settimeout(5)
+            levels = [int(np.median(f)) for f in _mjpeg_frames(lagging.makefile("rb"), 32)]
+        finally:
+            lagging.close()
+            wall.close()
+    caught_up = [i for i, level in enumerate(levels) if (level - newest) % 256 < 128]
+    assert caught_up and caught_up[0] <= 24, (levels, newest)
+
+
+@pytest.mark.parametrize(
+    ("head", "dribble"),
+    [(b"", b""), (b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n", b"X-Slow: 1\r\n")],
+    ids=["an idle connection", "a slowloris request"],
+)
+def test_a_connection_that_sends_no_whole_request_is_closed_after_the_timeout(head, dribble):
+    """However long it goes on sending header lines, a head that never ends is closed."""
+    wall = open_wall("http://127.0.0.1:0?timeout_s=0.5")
+    try:
+        with socket.create_connection(("127.0.0.1", _port(wall))) as slow:
+            slow.sendall(head)
+            slow.settimeout(0.1)
+            deadline, ended = time.perf_counter() + 10, False
+            while not ended and time.perf_counter() < deadline:
+                try:
+                    slow.sendall(dribble)  # a line a tenth of a second, never the blank one
+                    ended = slow.recv(65536) == b""
+                except TimeoutError:
+                    continue
+                except (BrokenPipeError, ConnectionResetError):
+                    ended = True
+            assert ended
+    finally:
+        wall.close()
+
+
+LOCAL_HOSTS = ["127.0.0.1", "127.0.0.1:{port}", "localhost", "LocalHost:{port}", "[::1]:{port}", "[::1]"]
+FOREIGN_HOSTS = [
+    "evil.example",
+    "evil.example:{port}",
+    "127.0.0.1.evil.example",
+    "localhost.evil.example:{port}",
+    "user@127.0.0.1",
+    "127.0.0.1:port",
+    "127.0.0.1/x",
+    "",
+    None,
+]
+
+
+@pytest.mark.parametrize("host", [*LOCAL_HOSTS, "wall.local", "WALL.local:{port}", "10.0.0.5"])
+def test_a_wall_answers_its_own_addresses_loopback_names_and_the_names_it_is_given(host):
+    wall = open_wall("http://127.0.0.1:0?hosts=wall.local,10.0.0.5")
+    try:
+        assert _ask(wall, host=host.format(port=_port(wall))).status == 200
+    finally:
+        wall.close()
+
+
+@pytest.mark.parametrize("host", [*FOREIGN_HOSTS, "wall.local"], ids=repr)
+def test_any_other_host_name_is_refused_with_421(host):
+    """DNS rebinding: a page of evil.example whose name now resolves to 127.0.0.1 sends its own
+    name. HTTP/1.1 without a Host header at all is aiohttp's 400 before the wall sees it."""
+    wall = open_wall("http://127.0.0.1:0")
+    try:
+        for path in ("/", "/stats.json", "/stream.mjpg", "/frame.jpg", "/nothing"):
+            answer = _ask(wall, path, None if host is None else host.format(port=_port(wall)))
+            assert answer.status == (400 if host is None else 421)
+    finally:
+        wall.close()
+
+
+def test_a_wall_on_every_address_answers_any_address_and_its_names_but_no_other_name():
+    everywhere = HostCheck("0.0.0.0", "0.0.0.0", ["wall.local"])
+    for host in ("10.0.0.5:8080", "192.168.1.20", "[fe80::1]:8080", "localhost", "wall.local:8080"):
+        assert everywhere.allows(host), host
+    for host in ("evil.example", "10.0.0.5.evil.example", "", None):
+        assert not everywhere.allows(host), host
+    assert HostCheck("10.0.0.5", "10.0.0.5").allows("10.0.0.5:80")
+    assert not HostCheck("10.0.0.5", "10.0.0.5").allows("localhost")  # not reachable over loopback
+    assert host_name("[::1]:8080") == "::1" and host_name("a:b:c") is None
+
+
+@pytest.mark.parametrize(
+    "request_bytes",
+    [
+        b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+        b"GET /nothing HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+        b"GET /frame.jpg HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+        b"GET / HTTP/1.1\r\nHost: evil.example\r\nConnection: close\r\n\r\n",
+        b"NOT HTTP AT ALL\r\n\r\n",
+        b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nX: " + b"x" * 9000 + b"\r\n\r\n",
+    ],
+    ids=["200", "404", "503", "421", "400", "a header past 8 kB"],
+)
+def test_every_answer_says_only_station_in_its_server_header(request_bytes, caplog):
+    wall = open_wall("http://127.0.0.1:0")
+    try:
+        with caplog.at_level("WARNING"):
+            head = _raw(wall, request_bytes).split(b"\r\n\r\n")[0].decode()
+    finally:
+        wall.close()
+    servers = [line for line in head.splitlines() if line.lower().startswith("server:")]
+    assert servers == ["Server: station"], head
+    assert not caplog.records  # what anyone on the network can provoke is no warning, no traceback
+
+
+@pytest.mark.parametrize(
+    ("uri", "sentence"),
+    [
+        ("http://127.0.0.1:99999", "port must be 0 to 65535"),
+        ("http://127.0.0.1:65536", "port must be 0 to 65535"),
+        ("http://127.0.0.1:８０", "needs host:port"),
+        ("http://127.0.0.1:-1", "needs host:port"),
+        ("http://127.0.0.1:0?viewers=0", "viewers=1 or more"),
+        ("http://127.0.0.1:0?timeout_s=0", "timeout_s must be a positive"),
+        ("http://127.0.0.1:0?timeout_s=inf", "timeout_s must be a positive"),
+    ],
+)
+def test_an_impossible_port_or_limit_is_one_sentence(uri, sentence):
+    with pytest.raises(StationError, match=sentence):
+        open_wall(uri)
+
+
+def test_station_run_with_a_port_past_65535_is_one_sentence():
+    done = run_station([*run_on_fakes("http://127.0.0.1:99999"), "--frames", "1"])
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "station: error: the http wall's port must be 0 to 65535 (0 takes any free one), not 99999"
+    ]
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
