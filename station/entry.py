@@ -4,7 +4,7 @@ about 2.5 s cold), which a SIGTERM would otherwise end with −15 and no clean-u
 
 SIGTERM raises :class:`Terminated` in the main thread until the live loop takes the signal over
 (:mod:`station.loop.session` stops the loop cleanly instead); it unwinds like any exception, so
-a file being written is removed (:class:`~station.core.imageio.atomic_path`) and walls close,
+a file being written is removed (:class:`~station.core.atomic.atomic_path`) and walls close,
 and the command exits 0: a stop the operator asked for, with nothing half-written. Ctrl-C
 raises KeyboardInterrupt (Python's own handler) and exits 130, even during the imports. Once
 the command has returned, a SIGTERM is ignored: the work is done, and Python's shutdown would

@@ -20,12 +20,13 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
+
+from station.core.atomic import atomic_path
 
 __all__ = ["cache_dir", "cached_arrays", "load_arrays", "save_arrays", "write_atomically"]
 
@@ -83,7 +84,7 @@ def save_arrays(name: str, key: Mapping[str, object], arrays: Mapping[str, np.nd
     path = _entry(name, key_text)
     try:
         payload: dict[str, Any] = {**arrays, _KEY: np.array(key_text)}
-        with _replacing(path) as file:
+        with atomic_path(path) as tmp, tmp.open("wb") as file:
             np.savez(file, **payload)
         _prune(name)
     except OSError as error:
@@ -93,23 +94,8 @@ def save_arrays(name: str, key: Mapping[str, object], arrays: Mapping[str, np.nd
 def write_atomically(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` whole or not at all (its folder made if need be), so a reader
     never sees half a file and a failed write leaves the old one as it was; raises OSError."""
-    with _replacing(path) as file:
-        file.write(data)
-
-
-@contextlib.contextmanager
-def _replacing(path: Path) -> Iterator[BinaryIO]:
-    """A temporary file beside ``path``, renamed onto it when the block ends without an error and
-    removed when it does not."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
-    try:
-        with os.fdopen(handle, "wb") as file:
-            yield file
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def _prune(name: str) -> None:

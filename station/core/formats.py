@@ -12,8 +12,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from station.core.atomic import atomic_path
 from station.core.errors import StationError
-from station.core.imageio import atomic_path
 
 __all__ = ["load_versioned", "save_json", "save_versioned"]
 

@@ -12,21 +12,18 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 
+from station.core.atomic import WriteError, atomic_path
 from station.core.errors import StationError
 
 __all__ = [
     "MAX_CHANNELS",
     "MAX_PIXELS",
-    "WriteError",
-    "atomic_path",
     "max_pixels",
     "read_image",
     "write_image",
@@ -38,26 +35,8 @@ MAX_PIXELS = 16384 * 8192
 ``$STATION_MAX_PIXELS`` overrides it (:func:`max_pixels`)."""
 MAX_CHANNELS = 64
 """The most channels an image read may have (a merged EXR has 9)."""
-FULL_DISK_BYTES = 1 << 20
-"""Under this much free space a failed write is reported as a full disk."""
 MAX_PIXELS_VARIABLE = "STATION_MAX_PIXELS"
 """The environment variable that overrides :data:`MAX_PIXELS` for every command that reads images."""
-
-
-class WriteError(OSError):
-    """A file could not be written whole (a full disk, an I/O error): a runtime failure, exit
-    code 1, not bad input; nothing is left under the file's name. The message is one sentence."""
-
-    @classmethod
-    def of(cls, what: str, path: str | os.PathLike, reason: str, tmp: Path) -> WriteError:
-        """``cannot write {what} {path}: {why}``: a full disk where it is (the encoders name only
-        a short write, or the temporary file ``tmp``), else ``reason`` with the file's own name."""
-        free = shutil.disk_usage(tmp.parent).free
-        if free < FULL_DISK_BYTES:
-            why = f"the disk is full ({free} bytes free)"
-        else:
-            why = reason.replace(str(tmp), str(path)) or "a short write"
-        return cls(f"cannot write {what} {path}: {why}")
 
 
 _OIIO_TYPES = {
@@ -66,43 +45,6 @@ _OIIO_TYPES = {
     np.dtype(np.float16): oiio.HALF,
     np.dtype(np.float32): oiio.FLOAT,
 }
-
-
-class atomic_path:  # noqa: N801 - used like a function: `with atomic_path(p) as tmp:`
-    """Context manager yielding a temporary sibling path that is renamed to ``path`` on success
-    and removed on failure; an OSError on the temporary file (ENOSPC; a write's carries no
-    file name) becomes a :class:`WriteError` that names ``path``."""
-
-    def __init__(self, path: str | os.PathLike) -> None:
-        self.path = Path(path)
-
-    def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(
-            prefix=f".{self.path.stem}.", suffix=self.path.suffix, dir=self.path.parent
-        )
-        os.close(fd)
-        self.tmp = Path(name)
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            try:
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
-                os.replace(self.tmp, self.path)
-                return
-            except BaseException:
-                self.tmp.unlink(missing_ok=True)
-                raise
-        self.tmp.unlink(missing_ok=True)
-        if (
-            isinstance(exc, OSError)
-            and not isinstance(exc, WriteError)
-            and exc.filename in (None, str(self.tmp))
-        ):
-            raise WriteError.of("file", self.path, exc.strerror or str(exc), self.tmp) from None
 
 
 def write_image(

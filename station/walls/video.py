@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from station.core.atomic import WriteError
 from station.core.errors import StationError
-from station.core.imageio import WriteError
 from station.walls.base import Wall, WallFrame
 from station.walls.video_writers import OpenCvWriter, PyAvWriter, VideoWriter, h264_encoder, opencv_writes
 

@@ -19,8 +19,8 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from station.core.atomic import WriteError
 from station.core.errors import StationError
-from station.core.imageio import WriteError
 
 __all__ = [
     "H264_ENCODERS",

@@ -16,8 +16,9 @@ import OpenImageIO as oiio
 import pytest
 
 from station.core import imageio
+from station.core.atomic import WriteError, atomic_path
 from station.core.errors import StationError
-from station.core.imageio import MAX_CHANNELS, WriteError, atomic_path, read_image, write_image
+from station.core.imageio import MAX_CHANNELS, read_image, write_image
 from tests.conftest import run_station
 
 SHORT_WRITE = "Write error at position 161, could only write 3935/8192 bytes"

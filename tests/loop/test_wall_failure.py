@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from station.core.imageio import WriteError
+from station.core.atomic import WriteError
 from station.drivers.sources import open_camera, open_subject
 from station.walls import WallFrame
 from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT

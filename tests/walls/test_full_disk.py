@@ -19,7 +19,8 @@ import av
 import numpy as np
 import pytest
 
-from station.core.imageio import WriteError, read_image, write_image
+from station.core.atomic import WriteError
+from station.core.imageio import read_image, write_image
 from station.walls import WallFrame, video_writers
 from station.walls.video import VideoWall
 from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT, run_station
