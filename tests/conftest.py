@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -51,3 +53,22 @@ def run_station(argv: list[str], cwd: Path = ROOT) -> subprocess.CompletedProces
     return subprocess.run(
         [sys.executable, "-m", "station", *argv], capture_output=True, text=True, cwd=cwd, check=False
     )
+
+
+def start_station_until(argv: list[str], folder: Path, count: int) -> subprocess.Popen:
+    """``python -m station ARGV`` in the background (output piped, unbuffered), returned once
+    ``folder`` holds ``count`` PNG frames, for a test that then signals or stops it."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "station", *argv],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.perf_counter() + 60
+    while len(list(folder.glob("frame_*.png"))) < count:
+        assert process.poll() is None, process.communicate()[1]
+        assert time.perf_counter() < deadline, "no frames after 60 s"
+        time.sleep(0.1)
+    return process

@@ -2,16 +2,12 @@
 stdout, the web wall's address there too, every wall kind in the help, Ctrl-C's exit code."""
 
 import json
-import os
 import re
 import signal
-import subprocess
-import sys
-import time
 
 from station.cli import main
 from station.walls import WALLS
-from tests.conftest import ROOT, run_on_fakes, run_station
+from tests.conftest import run_on_fakes, run_station, start_station_until
 
 
 def test_run_help_lists_every_wall_kind():
@@ -48,19 +44,9 @@ def test_demo_records_the_first_pass_and_reports_a_warm_fps(tmp_path, capsys):
 
 def test_ctrl_c_finalises_the_outputs_and_exits_130(tmp_path):
     folder, summary = tmp_path / "frames", tmp_path / "summary.json"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "station", *run_on_fakes(f"files:{folder}?exr=0"), "--summary", str(summary)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    process = start_station_until(
+        [*run_on_fakes(f"files:{folder}?exr=0"), "--summary", str(summary)], folder, count=3
     )
-    deadline = time.perf_counter() + 60
-    while len(list(folder.glob("frame_*.png"))) < 3:
-        assert process.poll() is None, process.communicate()[1]
-        assert time.perf_counter() < deadline, "no frames after 60 s"
-        time.sleep(0.1)
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=60)
     assert process.returncode == 130, err

@@ -231,15 +231,17 @@ def _grainy_frame(index: int, size: int = 512) -> WallFrame:
     return dataclasses.replace(frame, linear_rgb=srgb8 / 255.0, srgb8=srgb8)
 
 
-class _Shower:
-    """Shows grainy frames numbered 0, 1, 2… on a wall every 10 ms until it leaves."""
+class _Background:
+    """Feeds a wall from a thread of its own, one :meth:`step` at a time, until the block ends."""
+
+    interval_s = 0.01
 
     def __init__(self, wall) -> None:
-        self.wall, self.shown = wall, 0
+        self.wall, self.index = wall, 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
-    def __enter__(self) -> _Shower:
+    def __enter__(self):
         self._thread.start()
         return self
 
@@ -249,9 +251,23 @@ class _Shower:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            self.wall.show(_grainy_frame(self.shown))
-            self.shown += 1
-            time.sleep(0.01)
+            self.step(self.index)
+            self.index += 1
+            time.sleep(self.interval_s)
+
+    def step(self, index: int) -> None:
+        raise NotImplementedError
+
+
+class _Shower(_Background):
+    """Shows grainy frames numbered 0, 1, 2… on a wall every 10 ms until it leaves."""
+
+    @property
+    def shown(self) -> int:
+        return self.index
+
+    def step(self, index: int) -> None:
+        self.wall.show(_grainy_frame(index))
 
 
 def _stalled_viewer(wall) -> socket.socket:
@@ -538,31 +554,20 @@ def _record(lighting_time: float, **changes) -> dict:
     return {**record, **changes}
 
 
-class _Feeder:
+class _Feeder(_Background):
     """Feeds a wall as the loop does: frames at ~30 fps and a telemetry record twice a second
     (``changes`` are merged into the next records)."""
 
+    interval_s = 1 / 30
+
     def __init__(self, wall, lighting_time: float) -> None:
-        self.wall, self.lighting_time, self.changes = wall, lighting_time, {}
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
+        super().__init__(wall)
+        self.lighting_time, self.changes = lighting_time, {}
 
-    def __enter__(self) -> _Feeder:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join(5)
-
-    def _run(self) -> None:
-        index = 0
-        while not self._stop.is_set():
-            self.wall.show(_frame(index))
-            if index % 15 == 0:
-                self.wall.stats(_record(self.lighting_time, **self.changes))
-            index += 1
-            time.sleep(1 / 30)
+    def step(self, index: int) -> None:
+        self.wall.show(_frame(index))
+        if index % 15 == 0:
+            self.wall.stats(_record(self.lighting_time, **self.changes))
 
 
 def _age_s(text: str) -> float:

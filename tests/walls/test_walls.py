@@ -6,10 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -23,7 +20,7 @@ from station.core.imageio import read_image
 from station.drivers.environments import load_environment
 from station.walls import WallFrame, open_wall, video
 from station.walls.probe_view import CUBE_FACES, environment_faces, parse_wall_directions
-from tests.conftest import ROOT, run_on_fakes
+from tests.conftest import run_on_fakes, start_station_until
 
 
 def _frame(index: int, size: int = 64) -> WallFrame:
@@ -143,26 +140,9 @@ def test_window_wall_draws_with_sdl_dummy_driver(monkeypatch):
 
 def test_sigterm_finalises_the_video_and_the_last_png_and_exits_0(tmp_path):
     video, folder = tmp_path / "wall.mp4", tmp_path / "frames"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "station",
-            *run_on_fakes(f"video:{video}", f"files:{folder}?exr=0"),
-            "--summary",
-            str(tmp_path / "summary.json"),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    deadline = time.perf_counter() + 60
-    while len(list(folder.glob("frame_*.png"))) < 5:
-        assert process.poll() is None, process.communicate()[1]
-        assert time.perf_counter() < deadline, "no frames after 60 s"
-        time.sleep(0.1)
+    walls = run_on_fakes(f"video:{video}", f"files:{folder}?exr=0")
+    argv = [*walls, "--summary", str(tmp_path / "summary.json")]
+    process = start_station_until(argv, folder, count=5)
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 0, err
