@@ -88,14 +88,18 @@ def sky(height: int, sun: float = 1e4) -> np.ndarray:
 def _disk_coverage(
     dirs: np.ndarray, centre: np.ndarray, radius: float, width: int, height: int
 ) -> np.ndarray:
-    """Fraction of each texel inside a small disk on the sphere, by 8×8 supersampling."""
-    near = dirs @ centre > np.cos(radius + 4.0 * np.pi / height)
+    """Fraction of each texel inside a small disk on the sphere, by 8×8 supersampling; a disk
+    that every sample misses (far smaller than a texel) covers the texel it lies in."""
+    cosines = dirs @ centre
+    near = cosines > np.cos(radius + 4.0 * np.pi / height)
     cover = np.zeros(dirs.shape[:2])
     offsets = (np.arange(8) + 0.5) / 8.0 - 0.5
     for j, i in zip(*np.nonzero(near), strict=True):
         uu, vv = np.meshgrid((i + 0.5 + offsets) / width, (j + 0.5 + offsets) / height)
         sub = uv_directions(uu, vv)
         cover[j, i] = np.mean(sub @ centre >= np.cos(radius))
+    if not cover.any():
+        cover[np.unravel_index(np.argmax(cosines), cover.shape)] = 1.0
     return cover
 
 

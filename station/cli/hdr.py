@@ -12,6 +12,7 @@ import numpy as np
 from station.cli.arguments import LENS_HELP, add_input, add_method, exposures, grey_patch, lens, numbers
 from station.core.calibration import Calibration, InverseResponse
 from station.core.errors import StationError
+from station.core.frames import check_lens
 from station.core.imageio import write_image
 from station.core.timing import time_stage
 from station.drivers.sources import open_camera
@@ -50,6 +51,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def calibrate_command(args: argparse.Namespace) -> int:
+    if args.intrinsics:  # refused now, not after the sweep and the fit (the image's size comes then)
+        check_lens(*args.intrinsics)
     with open_camera(args.camera) as camera:
         if args.ball and not args.intrinsics and camera.nominal_intrinsics() is None:
             raise StationError("--ball needs --intrinsics: this camera does not know its lens")

@@ -16,7 +16,7 @@ from station.drivers.environments import load_environment
 from station.lighting.lights import LightsSettings, LightsStage
 from station.lighting.sampling import SAMPLERS
 
-__all__ = ["register"]
+__all__ = ["read_environment_map", "register"]
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -54,6 +54,19 @@ def register(commands: argparse._SubParsersAction) -> None:
     lig.set_defaults(handler=lights_command)
 
 
+def read_environment_map(path: str) -> EnvironmentMap:
+    """The lat-long environment EXR or HDR at ``path``, every texel valid, refused in one sentence
+    where an environment cannot be (not 2:1, NaN, inf or negative radiance: see
+    :class:`~station.core.products.EnvironmentMap`)."""
+    radiance = load_environment(f"file:{path}")
+    height, width = radiance.shape[:2]
+    solid = latlong_solid_angles(width, height)
+    try:
+        return EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
+    except StationError as exc:
+        raise StationError(f"environment {path}: {exc}") from None
+
+
 def lights_command(args: argparse.Namespace) -> int:
     if args.cull_threshold is not None and args.material is None:
         raise StationError("--cull-threshold needs --material kd,ks,n")
@@ -63,10 +76,9 @@ def lights_command(args: argparse.Namespace) -> int:
         material = Material(kd=kd, ks=ks, shininess=shininess)
     culling = {} if args.cull_threshold is None else {"cull_threshold": args.cull_threshold}
     settings = LightsSettings(method=args.method, count=args.count, **culling)
-    radiance = load_environment(f"file:{args.env}")
-    height, width = radiance.shape[:2]
-    solid = latlong_solid_angles(width, height)
-    env = EnvironmentMap(radiance, np.ones((height, width), bool), solid, 0)
+    env = read_environment_map(args.env)
+    radiance, solid = env.radiance, env.solid_angle_sr
+    height, width = solid.shape
     options = {"sh9": args.sh9, "point_specular": args.point_specular, "irradiance": args.irradiance}
     lights, timing = time_stage(
         "lights", lambda: LightsStage(settings, material, **options), lambda stage: stage(env)

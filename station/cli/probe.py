@@ -107,8 +107,8 @@ def ball_command(args: argparse.Namespace) -> int:
 def unwrap_command(args: argparse.Namespace) -> int:
     radiance = read_image(args.probe, np.float32)[..., :3]
     height, width = radiance.shape[:2]
-    if not np.all(np.isfinite(radiance)):
-        raise StationError(f"probe {args.probe} holds NaN or inf pixels")
+    if not np.all(np.isfinite(radiance)) or (radiance < 0).any():
+        raise StationError(f"probe {args.probe} holds NaN, inf or negative pixels; radiance is none of them")
     if args.calib:
         calibration = Calibration.load(args.calib)
         if calibration.ball is None or calibration.intrinsics is None:

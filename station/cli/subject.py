@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from station.cli.arguments import LENS_HELP, add_method, lens, numbers
+from station.cli.lighting import read_environment_map
 from station.core.errors import StationError
 from station.core.imageio import write_image
-from station.core.lightset import LightSet
+from station.core.lightset import MAX_LIGHTS, LightSet
 from station.core.material import Material
 from station.core.registry import BACKENDS
 from station.core.timing import StageTiming, time_stage
 from station.drivers.depth_image import read_depth_frame
-from station.drivers.environments import load_environment
 from station.drivers.sources import open_subject
 from station.lighting.specular import PhongPrefilter
 from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage
@@ -38,7 +38,12 @@ PREVIEWS = (".png", ".jpg", ".jpeg")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    normals, relight, material = NormalsSettings(), RelightSettings(), Material()
+    _register_normals(commands)
+    _register_relight(commands)
+
+
+def _register_normals(commands: argparse._SubParsersAction) -> None:
+    normals = NormalsSettings()
     nor = commands.add_parser(
         "normals", help="the normal map of a depth image (the paper's normal-map extraction)"
     )
@@ -62,6 +67,10 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--out", required=True, help="EXR to write: X, Y, Z (unit normal, camera frame, towards it) and valid"
     )
     nor.set_defaults(handler=normals_command)
+
+
+def _register_relight(commands: argparse._SubParsersAction) -> None:
+    normals, relight, material = NormalsSettings(), RelightSettings(), Material()
     rel = commands.add_parser("relight", help="relight one subject frame with a light set (eq. 4)")
     rel.add_argument("--subject", help="subject URI (its first frame), e.g. fake://subject")
     rel.add_argument("--depth", help="depth image instead of --subject (with --intrinsics)")
@@ -70,6 +79,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     rel.add_argument("--depth-scale", type=float, help=DEPTH_SCALE_HELP)
     rel.add_argument("--mask", help="mask image for --depth (white, above half range, = subject)")
     rel.add_argument("--lights", required=True, help="lights.json from station lights")
+    rel.add_argument(
+        "--max-lights",
+        type=int,
+        default=MAX_LIGHTS,
+        help="refuse a light set with more lights than this (each costs time in every frame)",
+    )
     rel.add_argument("--env", help="the environment EXR the lights came from (for the prefiltered specular)")
     rel.add_argument(
         "--specular", choices=SPECULAR_PATHS.names, default=relight.specular, help="prefiltered needs --env"
@@ -131,13 +146,13 @@ def relight_command(args: argparse.Namespace) -> int:
         if not args.intrinsics:
             raise StationError("--depth needs --intrinsics fx,fy,cx,cy or camera.xml")
         frame = read_depth_frame(args.depth, args.depth_scale, args.intrinsics, args.texture, args.mask)
-    lights = LightSet.load(args.lights)
+    lights = LightSet.load(args.lights, args.max_lights)
     kd, ks, shininess = args.material
     material = Material(kd=kd, ks=ks, shininess=shininess)
     timings: list[tuple[StageTiming, str]] = []
     specular = None
     if args.specular == "prefiltered" and ks > 0:
-        env = load_environment(f"file:{args.env}")
+        env = read_environment_map(args.env).radiance
         make = functools.partial(PhongPrefilter, shininess, env.shape[1], env.shape[0])
         specular, timing = time_stage("specular map", make, lambda prefilter: prefilter(env))
         timings.append((timing, "the Phong lobe's spectrum"))

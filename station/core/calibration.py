@@ -210,6 +210,10 @@ class Calibration:
     camera_id: str = ""
     date: str = ""
 
+    def __post_init__(self) -> None:
+        if self.ball is not None and self.intrinsics is not None:
+            self.ball.check_in_image(self.intrinsics)
+
     def save(self, path: str | Path) -> None:
         data = {
             "source": self.source,
@@ -245,5 +249,7 @@ class Calibration:
                 camera_id=str(data.get("camera_id", "")),
                 date=str(data.get("date", "")),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise StationError(f"calibration file {path} is missing or has a bad field ({exc})") from None
+        except StationError as exc:  # a lens or ball that cannot be: say which file holds it
+            raise StationError(f"calibration file {path}: {exc}") from None

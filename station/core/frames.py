@@ -17,31 +17,69 @@ import numpy as np
 
 from station.core.errors import StationError
 
-__all__ = ["Bracket", "Frame", "Intrinsics", "SubjectFrame", "check_exposures", "parse_seconds"]
+__all__ = [
+    "EXPOSURE_RANGE_S",
+    "Bracket",
+    "Frame",
+    "Intrinsics",
+    "SubjectFrame",
+    "check_exposure",
+    "check_exposures",
+    "check_lens",
+    "parse_seconds",
+]
+
+EXPOSURE_RANGE_S = (1e-7, 1e4)
+"""The exposure times a bracket may hold, in seconds: 100 ns (shorter than any shutter) to
+10,000 s (2.8 hours). A time outside it is a typo or a unit mistake (``1e-300`` made a junk
+EXR, ``1e400`` an OverflowError), so it is refused wherever a time enters: a command line, a
+``times.txt``, a manifest, a bracket."""
+
+
+def check_exposure(seconds: float | Fraction, what: str | None = None) -> float:
+    """``seconds`` as a float when it lies in :data:`EXPOSURE_RANGE_S`, else the one-sentence
+    error naming ``what`` (as the user wrote it; default: the value)."""
+    shortest, longest = EXPOSURE_RANGE_S
+    try:
+        value = float(seconds)
+    except (OverflowError, TypeError, ValueError):
+        value = math.nan
+    if not shortest <= value <= longest:  # NaN fails too
+        shown = str(seconds) if what is None else repr(what)
+        raise StationError(
+            f"exposure time {shown} s must be positive and finite, from {shortest:g} s to {longest:g} s"
+        )
+    return value
 
 
 def check_exposures(exposures_s: Sequence[float]) -> tuple[float, ...]:
-    """The exposures as floats, or a clear error for an empty list or a bad time."""
+    """The exposures as floats, or a clear error for an empty list or a time out of range."""
     if len(exposures_s) == 0:
         raise StationError("a bracket needs at least one exposure time")
-    out = []
-    for value in exposures_s:
-        seconds = float(value)
-        if not (math.isfinite(seconds) and seconds > 0):
-            raise StationError(f"exposure time {value!r} s must be positive and finite")
-        out.append(seconds)
-    return tuple(out)
+    return tuple(check_exposure(value) for value in exposures_s)
 
 
 def parse_seconds(text: str) -> float:
-    """An exposure time written as seconds (``0.004``) or a fraction (``1/250``)."""
+    """An exposure time written as seconds (``0.004``) or a fraction (``1/250``), within
+    :data:`EXPOSURE_RANGE_S`."""
     try:
-        seconds = float(Fraction(text.strip()))
+        exact = Fraction(text.strip())
     except (ValueError, ZeroDivisionError):
         raise StationError(f"{text!r} is not an exposure time in seconds (like 0.004 or 1/250)") from None
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise StationError(f"exposure time {text!r} must be positive")
-    return seconds
+    return check_exposure(exact, text)
+
+
+def check_lens(fx: float, fy: float, cx: float, cy: float) -> None:
+    """Refuse a pinhole lens that cannot be: focal lengths that are not positive and finite (0
+    divides by zero; a negative one mirrors the image without a word) or a principal point that
+    is not finite. What needs the image's size is :class:`Intrinsics`' own check."""
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)):
+        raise StationError(f"the lens fx,fy,cx,cy = {fx:g},{fy:g},{cx:g},{cy:g} must be finite numbers")
+    if not (fx > 0 and fy > 0):
+        raise StationError(
+            f"the lens's focal lengths fx = {fx:g}, fy = {fy:g} px must be positive "
+            "(zero divides by zero, a negative one mirrors the image)"
+        )
 
 
 @dataclass(frozen=True)
@@ -60,6 +98,22 @@ class Intrinsics:
     cy: float
     width: int
     height: int
+
+    def __post_init__(self) -> None:
+        """The one check every lens passes (a command line, a lens file, ``calib.json``, a
+        fixture): :func:`check_lens`, a size of at least one pixel, and the principal point
+        inside the image, −0.5 ≤ cx ≤ width − 0.5 and the same for cy (OpenCV's convention)."""
+        check_lens(self.fx, self.fy, self.cx, self.cy)
+        if not (_whole(self.width) and _whole(self.height) and self.width >= 1 and self.height >= 1):
+            raise StationError(
+                f"an image of {self.width}×{self.height} pixels needs a whole size of at least 1×1"
+            )
+        if not (-0.5 <= self.cx <= self.width - 0.5 and -0.5 <= self.cy <= self.height - 0.5):
+            w, h = self.width, self.height
+            raise StationError(
+                f"the principal point ({self.cx:g}, {self.cy:g}) px lies outside the {w}×{h} image "
+                f"(x from -0.5 to {w - 0.5:g}, y from -0.5 to {h - 0.5:g}, as OpenCV)"
+            )
 
     def pixel_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """x and y of every pixel centre, each (H, W) float64: column i at x = i, row j at y = j."""
@@ -103,8 +157,13 @@ class Intrinsics:
         try:
             lens = {key: float(data[key]) for key in ("fx", "fy", "cx", "cy")}
             return cls(**lens, width=int(data["width"]), height=int(data["height"]))
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise StationError(f"intrinsics {data!r} need numeric fx, fy, cx, cy, width, height") from exc
+
+
+def _whole(value: object) -> bool:
+    """Whether ``value`` is a whole number (an int, or a numpy integer), not a bool."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)

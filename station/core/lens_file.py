@@ -8,13 +8,13 @@ the principal point is in pixels with the centre of pixel (column i, row j) at (
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from station.core.errors import StationError
+from station.core.frames import check_lens
 
 __all__ = ["LENS_NODES", "read_lens_file"]
 
@@ -45,6 +45,8 @@ def read_lens_file(path: str | Path) -> tuple[float, float, float, float]:
         raise StationError(f"{path} holds no 3×3 camera matrix under any of {', '.join(LENS_NODES)}")
     k = np.asarray(matrix, np.float64)
     lens = (float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
-    if not all(math.isfinite(v) for v in lens) or lens[0] <= 0 or lens[1] <= 0:
-        raise StationError(f"the camera matrix in {path} has focal lengths {lens[:2]}; they must be positive")
+    try:
+        check_lens(*lens)
+    except StationError as error:
+        raise StationError(f"the camera matrix in {path}: {error}") from None
     return lens

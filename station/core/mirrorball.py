@@ -18,7 +18,26 @@ import numpy as np
 from station.core.errors import StationError
 from station.core.frames import Intrinsics
 
-__all__ = ["BallGeometry", "ball_points_for_directions", "reflect_view_rays"]
+__all__ = ["BallGeometry", "ball_points_for_directions", "check_ball_in_image", "reflect_view_rays"]
+
+
+def check_ball_in_image(cx_px: float, cy_px: float, radius_px: float, intrinsics: Intrinsics) -> None:
+    """Refuse a ball's outline (centre and radius in pixels, OpenCV's convention) that the image
+    cannot show: its centre must lie inside the image and its radius be positive and at most half
+    the image's longer side. A ball outside the image, or one larger than it, unwrapped into an
+    all-zero map with exit 0; a ball cut by the frame is still a ball, so its rim may leave it."""
+    w, h = intrinsics.width, intrinsics.height
+    if not (np.isfinite(radius_px) and radius_px > 0):
+        raise StationError(f"the ball's radius {radius_px:g} px must be positive and finite")
+    if not (np.isfinite(cx_px) and np.isfinite(cy_px)):
+        raise StationError(f"the ball's centre ({cx_px:g}, {cy_px:g}) px must be finite")
+    if not (-0.5 <= cx_px <= w - 0.5 and -0.5 <= cy_px <= h - 0.5):
+        raise StationError(f"the ball's centre ({cx_px:g}, {cy_px:g}) px lies outside the {w}×{h} image")
+    if radius_px > 0.5 * max(w, h):
+        raise StationError(
+            f"a ball of radius {radius_px:g} px is larger than the {w}×{h} image "
+            f"(at most half its longer side, {0.5 * max(w, h):g} px)"
+        )
 
 
 @dataclass(frozen=True)
@@ -29,6 +48,8 @@ class BallGeometry:
     radius_m: float
 
     def __post_init__(self) -> None:
+        if not np.all(np.isfinite(self.centre_m)):
+            raise StationError(f"ball centre {self.centre_m} m must be finite")
         distance = float(np.linalg.norm(self.centre_m))
         if not (np.isfinite(self.radius_m) and self.radius_m > 0):
             raise StationError(f"ball radius {self.radius_m} m must be positive and finite")
@@ -66,8 +87,7 @@ class BallGeometry:
         rays through the circle's centre and through its edge; this is exact on the optical
         axis, and off axis the outline is a slight ellipse whose mean radius this takes.
         """
-        if not (np.isfinite(radius_px) and radius_px > 0):
-            raise StationError(f"ball radius {radius_px} px must be positive")
+        check_ball_in_image(cx_px, cy_px, radius_px, intrinsics)
         centre_ray = _pixel_ray(cx_px, cy_px, intrinsics)
         edges = [
             (cx_px + radius_px, cy_px),
@@ -105,6 +125,14 @@ class BallGeometry:
         axis = w * cos_alpha
         distance = radius_m / np.sqrt(1.0 - cos_alpha**2)
         return cls(_triple(distance * axis), radius_m)
+
+    def check_in_image(self, intrinsics: Intrinsics) -> None:
+        """Refuse this ball with a lens whose image cannot show it (:func:`check_ball_in_image`,
+        on the outline's mean centre and radius)."""
+        outline = self.outline_px(intrinsics)
+        centre = outline.mean(axis=0)
+        radius = float(np.linalg.norm(outline - centre, axis=1).mean())
+        check_ball_in_image(float(centre[0]), float(centre[1]), radius, intrinsics)
 
     def outline_px(self, intrinsics: Intrinsics, count: int = 360) -> np.ndarray:
         """Points (count, 2) on the ball's outline in the image (OpenCV's pixel convention): its

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.core.envmap import sample_latlong
+from station.core.errors import StationError
 from station.core.lightset import LightSet
 
 __all__ = ["EnvironmentMap", "HdrImage", "Lighting", "NormalMap", "RelitFrame", "SpecularMap"]
@@ -43,6 +44,23 @@ class EnvironmentMap:
     valid: np.ndarray
     solid_angle_sr: np.ndarray
     sequence: int
+
+    def __post_init__(self) -> None:
+        """Every environment the lights and specular stages take passes here: a radiance that
+        is NaN, inf or negative (which gave "energy error 1.6e292" and exit 0) is refused, as
+        is a map whose shape is not (H, 2H, 3) with a mask and solid angles of (H, 2H)."""
+        shape = self.radiance.shape
+        if len(shape) != 3 or shape[2] != 3 or shape[1] != 2 * shape[0] or shape[0] < 2:
+            raise StationError(f"an environment map must be an RGB lat-long map (H, 2H, 3), not {shape}")
+        if self.valid.shape != shape[:2] or self.solid_angle_sr.shape != shape[:2]:
+            raise StationError("an environment map's mask and solid angles must match its size")
+        if not np.isfinite(self.radiance).all():
+            raise StationError("the environment map holds NaN or inf radiance")
+        if (self.radiance < 0).any():
+            raise StationError(
+                f"the environment map holds negative radiance (down to {float(self.radiance.min()):.4g}); "
+                "radiance cannot be negative"
+            )
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.core.errors import StationError
-from station.core.lightset import LightSet
+from station.core.lightset import MAX_LIGHTS, LightSet
 from station.core.material import Material
 from station.core.products import EnvironmentMap
 from station.lighting.culling import CULL_THRESHOLD, check_cull_threshold, cull_lights
@@ -23,8 +23,6 @@ from station.lighting.sampling import SAMPLERS, Workspace
 from station.lighting.sh9 import sh9_coefficients
 
 __all__ = ["LightsSettings", "LightsStage"]
-
-MAX_LIGHTS = 100_000
 
 
 @dataclass(frozen=True)
@@ -81,8 +79,6 @@ class LightsStage:
         self._prefilter: IrradiancePrefilter | None = None
 
     def __call__(self, env: EnvironmentMap) -> LightSet:
-        if not np.all(np.isfinite(env.radiance)):
-            raise StationError("the environment map holds NaN or inf radiance")
         height, width = env.solid_angle_sr.shape
         if self.workspace is None or self.workspace.shape != (height, width):
             self.workspace = Workspace(width, height)

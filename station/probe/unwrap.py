@@ -7,7 +7,8 @@ texels. One tap per texel undersamples the ball's centre when the ball's image i
 large against the map (several pixels per texel): a 360-pixel ball unwrapped to 360×180
 with one tap per texel was 1.4–2.3% off in irradiance, as a pixel-wide sun was caught or
 missed; 2×2 taps 0.11–0.29%, 3×3 0.03–0.28%, at 0.3, 1.1–2.0 and 2.7–4.1 ms here
-(``station bench unwrap``). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4.
+(``station bench unwrap``). By default k = ⌈ball diameter in pixels / map height⌉, capped at 4
+(and at :data:`MAX_GRID_WIDTH` / map width).
 Texels in the blind cone behind the ball (half-angle asin(R/d)) or whose ball
 point falls outside the image are invalid; they are filled with the mean radiance
 of the valid texels bordering them, so the map stays finite and energy stays
@@ -32,7 +33,12 @@ from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry, ball_points_for_directions
 from station.core.products import EnvironmentMap, HdrImage
 
-__all__ = ["TABLES_VERSION", "EnvmapSettings", "UnwrapStage", "unwrap_tables"]
+__all__ = ["MAX_GRID_WIDTH", "TABLES_VERSION", "EnvmapSettings", "UnwrapStage", "unwrap_tables"]
+
+MAX_GRID_WIDTH = 4096
+"""The widest grid the unwrap tables are computed for, in texels: the map's width times the
+supersampling. 4096×2048 took 47 s and 1.5 GB here the first time (2048×1024 10 s and 0.5 GB;
+cached after), so a map of ``--width 1000000`` is refused rather than run out of memory."""
 
 
 @dataclass(frozen=True)
@@ -40,19 +46,29 @@ class EnvmapSettings:
     """``[envmap]``: the environment map's size and the unwrap's supersampling."""
 
     width: int = 360
-    """Map width in texels, twice the height (360° of longitude)."""
+    """Map width in texels, twice the height (360° of longitude); at most :data:`MAX_GRID_WIDTH`."""
     height: int = 180
     """Map height in texels, at least 4; 180 is one texel per degree of latitude."""
     supersample: int | None = None
-    """Taps per texel side; unset picks ⌈ball diameter / map height⌉ (1 is fastest)."""
+    """Taps per texel side, 1 to 8 and at most :data:`MAX_GRID_WIDTH` / width; unset picks
+    ⌈ball diameter / map height⌉ up to 4 (1 is fastest)."""
 
     def __post_init__(self) -> None:
         if self.width != 2 * self.height or self.height < 4:
             raise StationError(
                 f"an environment map of {self.width}×{self.height} must be 2:1 and at least 8×4"
             )
+        if self.width > MAX_GRID_WIDTH:
+            raise StationError(
+                f"an environment map {self.width} texels wide is wider than the {MAX_GRID_WIDTH} allowed"
+            )
         if self.supersample is not None and not 1 <= self.supersample <= 8:
             raise StationError(f"unwrap supersampling {self.supersample} must be between 1 and 8")
+        if self.supersample is not None and self.supersample * self.width > MAX_GRID_WIDTH:
+            raise StationError(
+                f"unwrap supersampling {self.supersample} of a {self.width}-texel-wide map makes a grid "
+                f"wider than the {MAX_GRID_WIDTH} allowed"
+            )
 
 
 class UnwrapStage:
@@ -67,7 +83,7 @@ class UnwrapStage:
         width, height, supersample = settings.width, settings.height, settings.supersample
         if supersample is None:
             diameter_px = 2.0 * intrinsics.fx * np.tan(ball.blind_cone_half_angle_rad)
-            supersample = int(np.clip(np.ceil(diameter_px / height), 1, 4))
+            supersample = int(np.clip(np.ceil(diameter_px / height), 1, min(4, MAX_GRID_WIDTH // width)))
         self.intrinsics = intrinsics
         self.k = k = supersample
         # Sub-texel directions: the k×k grid of a (k·W)×(k·H) map nests inside each texel.

@@ -6,8 +6,10 @@ looking down +Z, so a point (x, y, z) here is (x, −y, −z) there.
 
 import cv2
 import numpy as np
+import pytest
 
-from station.core.frames import Intrinsics
+from station.core.errors import StationError
+from station.core.frames import EXPOSURE_RANGE_S, Bracket, Frame, Intrinsics, parse_seconds
 
 LENS = Intrinsics(812.5, 790.25, 331.7, 236.2, 640, 480)
 
@@ -36,3 +38,53 @@ def test_pixel_centres_are_integers_in_view_rays_and_back_project():
     # The principal point's own pixel looks straight down the optical axis.
     centred = Intrinsics(500.0, 500.0, 3.0, 2.0, 7, 5)
     np.testing.assert_allclose(centred.view_rays()[2, 3], [0.0, 0.0, -1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "lens, message",
+    [
+        ((0.0, 0.0, 319.5, 239.5, 640, 480), "focal lengths fx = 0, fy = 0 px must be positive"),
+        ((-800.0, 800.0, 319.5, 239.5, 640, 480), "a negative one mirrors the image"),
+        ((800.0, -800.0, 319.5, 239.5, 640, 480), "must be positive"),
+        ((np.nan, 800.0, 319.5, 239.5, 640, 480), "must be finite numbers"),
+        ((800.0, np.inf, 319.5, 239.5, 640, 480), "must be finite numbers"),
+        ((800.0, 800.0, 640.0, 239.5, 640, 480), r"principal point \(640, 239.5\) px lies outside"),
+        ((800.0, 800.0, 319.5, -1.0, 640, 480), "lies outside the 640×480 image"),
+        ((800.0, 800.0, 0.0, 0.0, 0, 480), "needs a whole size of at least 1×1"),
+        ((800.0, 800.0, 0.0, 0.0, 640.5, 480), "needs a whole size"),
+    ],
+)
+def test_a_lens_that_cannot_be_is_refused_where_it_is_made(lens, message):
+    with pytest.raises(StationError, match=message):
+        Intrinsics(*lens)
+    keys = ("fx", "fy", "cx", "cy", "width", "height")
+    if isinstance(lens[4], int):  # calib.json and fixtures build theirs from a dict: the same check
+        with pytest.raises(StationError, match=message):
+            Intrinsics.from_dict(dict(zip(keys, lens, strict=True)))
+
+
+def test_the_principal_point_may_sit_anywhere_on_the_image_edge_to_edge():
+    for cx, cy in ((-0.5, -0.5), (639.5, 479.5), (0.0, 479.0)):
+        assert Intrinsics(800.0, 800.0, cx, cy, 640, 480).cx == cx
+
+
+@pytest.mark.parametrize("text", ["1e400", "1e-300", "0", "-1/250", "20000", "1/0", "fast"])
+def test_exposure_times_outside_the_stated_range_are_refused_as_written(text):
+    with pytest.raises(StationError) as refused:
+        parse_seconds(text)
+    assert repr(text) in str(refused.value)
+
+
+def test_exposure_times_inside_the_range_are_read_exactly():
+    shortest, longest = EXPOSURE_RANGE_S
+    assert parse_seconds("1/250") == 0.004 and parse_seconds(repr(shortest)) == shortest
+    assert parse_seconds(f"{longest:g}") == longest
+
+
+@pytest.mark.parametrize("seconds", [1e-300, 1e5, float("inf")])
+def test_a_bracket_refuses_an_exposure_time_outside_the_range(seconds):
+    frames = [
+        Frame(np.zeros((2, 2, 3), np.uint8), 8, t, 1.0, 0.0, k, "x") for k, t in enumerate((1e-3, seconds))
+    ]
+    with pytest.raises(StationError, match="from 1e-07 s to 10000 s"):
+        Bracket.of(frames)

@@ -1,5 +1,7 @@
 """Exact mirror-ball geometry: the law of reflection, the inverse map and the blind cone."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -75,8 +77,61 @@ def test_orthographic_formula_would_be_wrong_by_about_the_cone_angle():
 
 
 @pytest.mark.parametrize(
-    "centre, radius", [((0, 0, -0.5), 0.0), ((0, 0, -0.04), 0.05), ((0, 0, 0.5), 0.05), ((0, 0, -1), np.nan)]
+    "centre, radius",
+    [
+        ((0, 0, -0.5), 0.0),
+        ((0, 0, -0.04), 0.05),
+        ((0, 0, 0.5), 0.05),
+        ((0, 0, -1), np.nan),
+        ((np.nan, 0, -1), 0.05),
+        ((np.inf, 0, -1), 0.05),
+    ],
 )
 def test_impossible_balls_are_refused(centre, radius):
     with pytest.raises(StationError):
         BallGeometry(centre, radius)
+
+
+IMAGE = Intrinsics(500.0, 500.0, 99.5, 79.5, 200, 160)
+
+
+@pytest.mark.parametrize(
+    "circle, message",
+    [
+        ((99.5, 79.5, 0.0), "radius 0 px must be positive"),
+        ((99.5, 79.5, np.nan), "must be positive and finite"),
+        ((np.nan, 79.5, 40.0), "centre .* must be finite"),
+        ((500.0, 500.0, 40.0), r"centre \(500, 500\) px lies outside the 200×160 image"),
+        ((-1.0, 79.5, 40.0), "lies outside"),
+        ((99.5, 79.5, 101.0), "radius 101 px is larger than the 200×160 image"),
+    ],
+)
+def test_a_ball_outline_the_image_cannot_show_is_refused(circle, message):
+    with pytest.raises(StationError, match=message):
+        BallGeometry.from_image_circle(*circle, IMAGE)
+
+
+def test_a_ball_cut_by_the_frame_is_still_a_ball():
+    ball = BallGeometry.from_image_circle(190.0, 79.5, 60.0, IMAGE, radius_m=0.05)
+    assert ball.distance_m > ball.radius_m
+
+
+@pytest.mark.parametrize(
+    "ball, message",
+    [
+        (BallGeometry((3.0, 0.0, -0.5), 0.05), "lies outside the 200×160 image"),  # far off to the side
+        (BallGeometry((0.0, 0.0, -0.06), 0.05), "larger than the 200×160 image"),  # filling the view
+    ],
+)
+def test_a_calibration_whose_ball_its_lens_cannot_see_is_refused(ball, message, tmp_path):
+    from station.core.calibration import Calibration, InverseResponse
+
+    with pytest.raises(StationError, match=message):
+        Calibration(InverseResponse.linear(8), ball=ball, intrinsics=IMAGE)
+    good = Calibration(InverseResponse.linear(8), ball=BallGeometry((0.0, 0.0, -0.5), 0.05), intrinsics=IMAGE)
+    good.save(tmp_path / "calib.json")
+    data = json.loads((tmp_path / "calib.json").read_text())
+    data["ball"] = ball.to_dict()
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    with pytest.raises(StationError, match=f"calibration file {tmp_path / 'bad.json'}: .*{message}"):
+        Calibration.load(tmp_path / "bad.json")

@@ -9,7 +9,7 @@ from station.core.imageio import write_image
 from station.drivers.environments import PANELS, SUN_DIRECTION, SUN_RADIUS_RAD, load_environment
 
 
-@pytest.mark.parametrize("height", [32, 180, 512])
+@pytest.mark.parametrize("height", [8, 16, 32, 180, 512])
 @pytest.mark.parametrize("sun", [1e4, 1e5, 1e6])
 def test_sun_power_is_right_at_any_resolution(height, sun):
     """The sun carries radiance × disk solid angle whether it covers a texel or a hundred."""

@@ -34,3 +34,25 @@ def test_unwrap_refuses_a_probe_of_the_wrong_size():
     small = np.zeros((10, 10, 3), np.float32)
     with pytest.raises(StationError, match="probe image is 10×10"):
         stage(HdrImage(small, small > 0, small > 0, 0))
+
+
+@pytest.mark.parametrize(
+    "width, supersample, message",
+    [
+        (1_000_000, None, "1000000 texels wide is wider than the 4096 allowed"),
+        (8192, None, "wider than the 4096 allowed"),
+        (1024, 8, "supersampling 8 of a 1024-texel-wide map makes a grid wider than the 4096"),
+    ],
+)
+def test_a_map_larger_than_the_stated_limit_is_refused(width, supersample, message):
+    with pytest.raises(StationError, match=message):
+        EnvmapSettings(width, width // 2, supersample)
+
+
+def test_the_automatic_supersampling_keeps_the_grid_within_the_limit(monkeypatch):
+    from station.probe import unwrap
+
+    t = FakeMirrorBallCamera(width=64, height=64, env_height=32, supersample=1).truth
+    assert UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(16, 8)).k == 4  # a 58-px ball on 8 rows
+    monkeypatch.setattr(unwrap, "MAX_GRID_WIDTH", 32)
+    assert UnwrapStage(t.ball, t.intrinsics, EnvmapSettings(16, 8)).k == 2
