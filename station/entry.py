@@ -13,10 +13,12 @@ otherwise put back the default action and end the process with −15 after all.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from collections.abc import Sequence
 from types import FrameType
+from typing import NoReturn
 
 __all__ = ["INTERRUPTED", "TERMINATED", "Terminated", "main"]
 
@@ -43,12 +45,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         from station.cli import main as cli_main
 
-        return cli_main(argv)
+        code = cli_main(argv)
     except Terminated:
         print("station: terminated", file=sys.stderr)
         return TERMINATED
     except KeyboardInterrupt:  # during the imports; the command line catches it after them
         print("station: interrupted", file=sys.stderr)
-        return INTERRUPTED
+        code = INTERRUPTED
     finally:  # done: Python's shutdown would restore the default (-15) while PoCL and threads end
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if code == INTERRUPTED:
+        _leave_interrupted()
+    return code
+
+
+def _leave_interrupted() -> NoReturn:
+    """Exit 130 at once, the outputs being finalised already. A process that took Ctrl-C was
+    seen to end with −2 instead (twice, under load, after printing "station: interrupted"):
+    CPython ends a process whose KeyboardInterrupt it counts unhandled by re-raising SIGINT at
+    shutdown, so the code is not left to the interpreter's shutdown."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(INTERRUPTED)
