@@ -25,7 +25,7 @@ import numpy as np
 
 from station.core.envmap import direction_angles, latlong_directions, latlong_solid_angles, uv_directions
 from station.core.errors import StationError
-from station.core.imageio import read_image
+from station.core.imageio import read_radiance
 
 __all__ = [
     "ENVIRONMENTS",
@@ -163,12 +163,10 @@ def load_environment(spec: str, height: int = 256, sun: float = 1e4) -> np.ndarr
     """The environment named by ``spec``: a key of :data:`ENVIRONMENTS` or ``file:PATH``."""
     if spec.startswith("file:"):
         path = Path(spec[len("file:") :])
-        env = read_image(path, np.float32)[..., :3]
+        env = read_radiance(path, "environment")
         if env.shape[1] != 2 * env.shape[0]:
             raise StationError(f"environment {path} is {env.shape[1]}×{env.shape[0]}, not a 2:1 lat-long map")
-        if not np.all(np.isfinite(env)):
-            raise StationError(f"environment {path} holds NaN or inf texels")
-        return np.ascontiguousarray(env)
+        return env
     if spec == "sky":
         return sky(height, sun)
     if spec.startswith("band:"):

@@ -13,7 +13,7 @@ from station.core.calibration import Calibration
 from station.core.errors import StationError
 from station.core.formats import save_versioned
 from station.core.frames import Intrinsics
-from station.core.imageio import read_image, write_image
+from station.core.imageio import read_image, read_radiance, write_image
 from station.core.mirrorball import BallGeometry
 from station.core.products import HdrImage
 from station.core.timing import time_stage
@@ -105,10 +105,8 @@ def ball_command(args: argparse.Namespace) -> int:
 
 
 def unwrap_command(args: argparse.Namespace) -> int:
-    radiance = read_image(args.probe, np.float32)[..., :3]
+    radiance = read_radiance(args.probe, "probe")
     height, width = radiance.shape[:2]
-    if not np.all(np.isfinite(radiance)) or (radiance < 0).any():
-        raise StationError(f"probe {args.probe} holds NaN, inf or negative pixels; radiance is none of them")
     if args.calib:
         calibration = Calibration.load(args.calib)
         if calibration.ball is None or calibration.intrinsics is None:

@@ -26,6 +26,7 @@ __all__ = [
     "MAX_PIXELS",
     "max_pixels",
     "read_image",
+    "read_radiance",
     "write_image",
 ]
 
@@ -35,6 +36,10 @@ MAX_PIXELS = 16384 * 8192
 ``$STATION_MAX_PIXELS`` overrides it (:func:`max_pixels`)."""
 MAX_CHANNELS = 64
 """The most channels an image read may have (a merged EXR has 9)."""
+RINGING = 0.05
+"""Negative texels a radiance file may hold, as a fraction of its mean magnitude: real HDRIs
+carry filter ringing (every CC0 probe in ../shared/data has some, at most 2.5% of its mean, in
+under 0.6% of texels), which :func:`read_radiance` sets to zero; deeper ones are refused."""
 MAX_PIXELS_VARIABLE = "STATION_MAX_PIXELS"
 """The environment variable that overrides :data:`MAX_PIXELS` for every command that reads images."""
 
@@ -97,6 +102,25 @@ def read_image(path: str | os.PathLike, dtype: type | None = None) -> np.ndarray
     finally:
         image.close()
     return np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)
+
+
+def read_radiance(path: str | os.PathLike, what: str) -> np.ndarray:
+    """Linear RGB radiance from an EXR or HDR file, as float32 (H, W, 3): NaN and inf refused,
+    negative ringing down to :data:`RINGING` of the mean set to zero, anything deeper refused
+    (``what`` names the file's role in the sentence)."""
+    radiance = read_image(path, np.float32)[..., :3]
+    if not np.all(np.isfinite(radiance)):
+        raise StationError(f"{what} {path} holds NaN or inf texels; radiance is neither")
+    deepest = float(radiance.min(initial=0.0))
+    if deepest < 0:
+        scale = float(np.abs(radiance, dtype=np.float64).mean())
+        if -deepest > RINGING * scale:
+            raise StationError(
+                f"{what} {path} holds negative radiance down to {deepest:.4g}, more than filter "
+                f"ringing ({RINGING:.0%} of its mean {scale:.4g}); radiance cannot be negative"
+            )
+        radiance = np.maximum(radiance, 0.0)
+    return np.ascontiguousarray(radiance)
 
 
 def max_pixels() -> int:

@@ -121,11 +121,11 @@ REFUSALS = {
     "unwrap, calib.json fx = 0": ([*UNWRAP, "--calib", "{calib_fx0}"], "calib_fx0.json: the lens's focal"),
     "lights, negative radiance": (
         ["lights", "--env", "{negative}", "--out", "{out}.json"],
-        "negative.exr: the environment map holds negative radiance (down to -5)",
+        "negative.exr holds negative radiance down to -5, more than filter ringing",
     ),
     "relight, negative radiance": (
         [*RELIGHT, "--lights", "{three}", "--env", "{negative}"],
-        "negative.exr: the environment map holds negative radiance",
+        "negative.exr holds negative radiance down to -5",
     ),
     "relight, negative power": (
         [*RELIGHT, "--lights", "{negative_power}", *POINTS],
@@ -193,3 +193,28 @@ def test_a_material_that_culls_every_light_relights_with_the_ambient_term_alone(
     # Eq. 4 with no lights: texture × k_a π ambient (k_a = 1, the default material).
     expected = frame.texture_rgb[lit] * np.pi * empty.ambient_rgb
     np.testing.assert_allclose(relit[lit], expected, rtol=1e-4)
+
+
+def _ringing(path, radiance: np.ndarray) -> None:
+    """``radiance`` with the filter ringing of a real HDRI: a sprinkle of texels a little below
+    zero (every CC0 probe in ../shared/data has some, at most 2.5% of its mean)."""
+    ringing = radiance.copy()
+    ringing[::7, ::11] = -0.02 * float(np.abs(radiance).mean())
+    write_image(path, ringing)
+
+
+def test_an_environment_with_filter_ringing_is_read_with_the_ringing_set_to_zero(tmp_path):
+    from station.drivers.environments import load_environment
+
+    _ringing(tmp_path / "ringing.exr", load_environment("sky", 32))
+    done = _station(["lights", "--env", str(tmp_path / "ringing.exr"), "--out", str(tmp_path / "l.json")])
+    assert done.returncode == 0, done.stderr
+    assert LightSet.load(tmp_path / "l.json").count == 128
+
+
+def test_every_real_probe_is_read_though_each_holds_some_ringing(shared_data, tmp_path):
+    """The real probes broke the first refusal of negative radiance: each has a little."""
+    for probe in sorted((shared_data / "probes").glob("*.exr")):
+        assert (read_image(probe)[..., :3] < 0).any()
+        done = _station(["lights", "--env", str(probe), "--count", "16", "--out", str(tmp_path / "l.json")])
+        assert done.returncode == 0, f"{probe.name}: {done.stderr}"
