@@ -20,16 +20,13 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import NoReturn
 
-__all__ = ["INTERRUPTED", "TERMINATED", "Terminated", "main"]
+from station.core.errors import EXIT_INTERRUPTED, EXIT_TERMINATED
 
-TERMINATED = 0
-"""The exit code of a command ended by SIGTERM: a clean stop, as the live loop's."""
-INTERRUPTED = 130
-"""The exit code of a command ended by Ctrl-C (128 + SIGINT, as shells use)."""
+__all__ = ["Terminated", "main"]
 
 
 class Terminated(BaseException):
-    """SIGTERM arrived: unwind and exit :data:`TERMINATED` (a BaseException, so that no
+    """SIGTERM arrived: unwind and exit :data:`EXIT_TERMINATED` (a BaseException, so that no
     ``except Exception`` on the way takes it for a failure)."""
 
 
@@ -48,13 +45,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = cli_main(argv)
     except Terminated:
         print("station: terminated", file=sys.stderr)
-        return TERMINATED
+        return EXIT_TERMINATED
     except KeyboardInterrupt:  # during the imports; the command line catches it after them
         print("station: interrupted", file=sys.stderr)
-        code = INTERRUPTED
+        code = EXIT_INTERRUPTED
     finally:  # done: Python's shutdown would restore the default (-15) while PoCL and threads end
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    if code == INTERRUPTED:
+    if code == EXIT_INTERRUPTED:
         _leave_interrupted()
     return code
 
@@ -66,4 +63,4 @@ def _leave_interrupted() -> NoReturn:
     shutdown, so the code is not left to the interpreter's shutdown."""
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(INTERRUPTED)
+    os._exit(EXIT_INTERRUPTED)

@@ -21,7 +21,7 @@ import station
 from station.cli import config, devices, hdr, lighting, live, probe, recordings, subject, tools
 from station.cli.arguments import HelpFormatter, Parser, RawHelpFormatter, resolve_inputs
 from station.core.console import configure
-from station.core.errors import StationError
+from station.core.errors import EXIT_INTERRUPTED, StationError
 
 __all__ = ["build_parser", "main", "version"]
 
@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("station: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader (e.g. `| head`) has gone; that is not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

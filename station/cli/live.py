@@ -20,7 +20,7 @@ from pathlib import Path
 from station.cli.arguments import CONFIG_HELP, exposures
 from station.core.checkout import DEMO_FIXTURE
 from station.core.console import StatusLine
-from station.core.errors import StationError
+from station.core.errors import EXIT_INTERRUPTED, StationError
 from station.core.formats import save_json
 from station.drivers.fixture import Fixture
 from station.loop.config import describe, load_config
@@ -44,9 +44,6 @@ WALL_SPELLINGS = {
     "faces": "faces:DIR",
 }
 """How each wall kind's URI is written, for ``--help``; a kind missing here still shows."""
-
-INTERRUPTED = 130
-"""The exit code of a run ended by Ctrl-C (128 + SIGINT, as shells use)."""
 
 
 def wall_kinds() -> str:
@@ -154,7 +151,7 @@ def demo_command(args: argparse.Namespace) -> int:
 
 
 def _exit_code(result: RunResult) -> int:
-    return INTERRUPTED if result.stopped_by == "interrupt" else 0
+    return EXIT_INTERRUPTED if result.stopped_by == "interrupt" else 0
 
 
 def _run(settings: Settings, telemetry: str | None = None) -> RunResult:

@@ -5,7 +5,20 @@ can print the message without a traceback. Programming errors stay ordinary
 exceptions and keep their tracebacks.
 """
 
-__all__ = ["CameraDisconnected", "EndOfStream", "FixtureError", "StaleFrameError", "StationError"]
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+    "CameraDisconnected",
+    "EndOfStream",
+    "FixtureError",
+    "StaleFrameError",
+    "StationError",
+]
+
+EXIT_INTERRUPTED = 130
+"""The exit code of a command ended by Ctrl-C (128 + SIGINT, as shells use)."""
+EXIT_TERMINATED = 0
+"""The exit code of a command ended by SIGTERM: a clean stop the operator asked for."""
 
 
 class StationError(Exception):

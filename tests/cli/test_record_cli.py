@@ -15,10 +15,9 @@ from pathlib import Path
 import pytest
 
 from station.cli import main
-from station.core.errors import CameraDisconnected
+from station.core.errors import EXIT_INTERRUPTED, EXIT_TERMINATED, CameraDisconnected
 from station.drivers import fixture
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.entry import INTERRUPTED, TERMINATED
 from tests.conftest import ROOT
 from tests.drivers.hostile_fixtures import TINY_CAMERA, TINY_SUBJECT
 
@@ -41,8 +40,8 @@ def _wait_for_frames(parent: Path, process: subprocess.Popen, limit_s: float = 6
 @pytest.mark.parametrize(
     "signum, code, said",
     [
-        (signal.SIGTERM, TERMINATED, "station: terminated"),
-        (signal.SIGINT, INTERRUPTED, "station: interrupted"),
+        (signal.SIGTERM, EXIT_TERMINATED, "station: terminated"),
+        (signal.SIGINT, EXIT_INTERRUPTED, "station: interrupted"),
     ],
     ids=["SIGTERM", "SIGINT"],
 )
