@@ -1,8 +1,9 @@
-"""Errors that reach the user as one sentence and exit code 2.
+"""Errors that reach the user as one sentence and exit code 2, and the exit codes of a stop.
 
 Every module raises :class:`StationError` (or a subclass) for bad input, so the CLI
 can print the message without a traceback. Programming errors stay ordinary
-exceptions and keep their tracebacks.
+exceptions and keep their tracebacks. A write that fails is
+:class:`station.core.atomic.WriteError` (exit code 1).
 """
 
 __all__ = [
