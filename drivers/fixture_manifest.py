@@ -4,10 +4,11 @@ A manifest comes from a file anyone may have written, so :func:`check_manifest` 
 of it once, where it enters, and every later use may trust it: the tables have the right
 types; every file name stays inside the fixture (:func:`~.confined.name_problem`) and every
 file a record or a truth names is listed with its size and SHA-256; the numbers are finite
-(JSON's ``Infinity``, ``NaN`` and ``1e400`` parse as floats) with positive exposures and
-gains, non-negative timestamps that never go back in time, and bit depths of 1 to 16; and
-the counts are within :data:`MAX_BRACKETS` and :data:`MAX_EXPOSURES`. Each refusal is one
-sentence naming the manifest, the stream and the record.
+(JSON's ``Infinity``, ``NaN`` and ``1e400`` parse as floats), with exposures within
+:data:`~station.core.frames.EXPOSURE_RANGE_S`, positive gains, non-negative timestamps that
+never go back in time, and bit depths of 1 to 16; every stream's ``truth`` is an object whose
+images are listed; and the counts are within :data:`MAX_BRACKETS` and :data:`MAX_EXPOSURES`.
+Each refusal is one sentence naming the manifest, the stream and the record.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from station.core.errors import FixtureError, StationError
-from station.core.frames import Intrinsics
+from station.core.frames import EXPOSURE_RANGE_S, Intrinsics, is_whole
 from station.drivers.confined import name_problem
 
 __all__ = ["MANIFEST_BYTES_PER_BRACKET", "MAX_BRACKETS", "MAX_EXPOSURES", "check_manifest"]
@@ -31,9 +32,11 @@ time a replay takes and the manifest's own size, not the frames' memory. Raise i
 MAX_EXPOSURES = 64
 """Most frames in one bracket (a bracket is held whole while it is merged); not overridable."""
 
-MANIFEST_BYTES_PER_BRACKET = 8192
-"""A manifest may hold this many bytes per allowed bracket (80 MB at :data:`MAX_BRACKETS`),
-checked from its size before it is parsed."""
+MANIFEST_BYTES_PER_BRACKET = 512 * MAX_EXPOSURES
+"""A manifest may hold this many bytes per allowed bracket, checked from its size before it is
+parsed: 512 bytes for each of a bracket's :data:`MAX_EXPOSURES` frames (a recorded frame
+takes about 370 bytes, its record and its files entry), so a recorded manifest within the count
+limits is not refused by its size; 32 kB a bracket, 330 MB at :data:`MAX_BRACKETS`."""
 
 
 def _number(value: object) -> float | None:
@@ -47,33 +50,35 @@ def _number(value: object) -> float | None:
     return number if math.isfinite(number) else None
 
 
-def _whole(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+def _within(low: float, high: float = math.inf, *, above: bool = False) -> Callable[[object], bool]:
+    """A check that a value is a finite number from ``low`` (or above it) to ``high``."""
 
-
-def _at_least(low: float, *, above: bool = False) -> Callable[[object], bool]:
     def valid(value: object) -> bool:
         number = _number(value)
-        return number is not None and (number > low if above else number >= low)
+        return number is not None and (number > low if above else number >= low) and number <= high
 
     return valid
 
 
 def _bit_depth(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 16
+    return is_whole(value) and 1 <= int(value) <= 16
 
 
 _Check = tuple[Callable[[object], bool], str]
 _TEXT: _Check = (lambda v: isinstance(v, str), "text")
 _FILE: _Check = (lambda v: isinstance(v, str), "a file name")
-_TIME: _Check = (_at_least(0.0), "a finite number of seconds, not negative")
+_TIME: _Check = (_within(0.0), "a finite number of seconds, not negative")
+_EXPOSURE: _Check = (
+    _within(*EXPOSURE_RANGE_S),
+    "a number of seconds from {:g} to {:g}".format(*EXPOSURE_RANGE_S),
+)
 _FIELDS: dict[str, dict[str, _Check]] = {
     "camera": {
         "file": _FILE,
-        "exposure_s": (_at_least(0.0, above=True), "a finite number of seconds above 0"),
-        "gain": (_at_least(0.0, above=True), "a finite number above 0"),
+        "exposure_s": _EXPOSURE,
+        "gain": (_within(0.0, above=True), "a finite number above 0"),
         "timestamp_s": _TIME,
-        "sequence": (_whole, "a whole number"),
+        "sequence": (is_whole, "a whole number"),
         "bit_depth": (_bit_depth, "a whole number from 1 to 16"),
         "source_id": _TEXT,
     },
@@ -82,7 +87,7 @@ _FIELDS: dict[str, dict[str, _Check]] = {
         "texture": _FILE,
         "mask": _FILE,
         "timestamp_s": _TIME,
-        "sequence": (_whole, "a whole number"),
+        "sequence": (is_whole, "a whole number"),
         "source_id": _TEXT,
     },
 }
@@ -103,7 +108,7 @@ def check_manifest(data: dict[str, Any], where: str, max_brackets: int) -> tuple
             raise FixtureError(f"{where}: file entry {name!r} {problem}")
         if not (
             isinstance(entry, dict)
-            and _whole(entry.get("bytes"))
+            and is_whole(entry.get("bytes"))
             and entry["bytes"] >= 0
             and _is_sha256(entry.get("sha256"))
         ):
@@ -133,9 +138,9 @@ def _check_stream(where: str, stream: object, files: dict, max_brackets: int) ->
         )
     if not isinstance(stream.get("uri", ""), str):
         raise FixtureError(f"{where} has a 'uri' that is not text")
+    _check_truth(where, stream.get("truth", {}), files)
     if kind == "camera":
         _check_brackets(where, records)
-        _check_truth(where, stream.get("truth", {}), files)
     elif records:
         try:
             Intrinsics.from_dict(stream.get("intrinsics"))  # type: ignore[arg-type]
@@ -162,6 +167,8 @@ def _check_brackets(where: str, brackets: list) -> None:
 
 
 def _check_truth(where: str, truth: object, files: dict) -> None:
+    """A stream's ``truth`` is an object and the images it names are listed. Only a camera's
+    holds any (radiance, ball mask, response); a subject's truth is per frame (``truth_normals``)."""
     if not isinstance(truth, dict):
         raise FixtureError(f"{where} has a 'truth' that is not an object")
     for field in _TRUTH_FILES:

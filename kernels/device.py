@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from station.core.cache import cache_dir, write_atomically
+from station.core.cache import cache_dir
 from station.core.errors import StationError
+from station.core.formats import save_json
 
 __all__ = ["ENV_VAR", "DeviceInfo", "choose_device", "list_devices", "measure_fma_gflops", "select_device"]
 
@@ -162,11 +163,12 @@ def cached_gflops(info: DeviceInfo) -> float:
     cache = _read_ranking(path)
     if info.signature not in cache:
         try:
-            cache[info.signature] = measure_fma_gflops(info, builtin=True)
+            measured = measure_fma_gflops(info, builtin=True)
         except Exception:
-            cache[info.signature] = 0.0
+            measured = 0.0
+        cache[info.signature] = measured if _is_figure(measured) else 0.0  # a NaN: measured again every run
         try:
-            write_atomically(path, json.dumps(cache, indent=1).encode())
+            save_json(path, cache, indent=1)
         except OSError as error:
             logger.debug("cannot write the OpenCL rank cache %s (%s); going on without it", path, error)
     return cache[info.signature]

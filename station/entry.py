@@ -13,6 +13,7 @@ otherwise put back the default action and end the process with −15 after all.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -61,6 +62,7 @@ def _leave_interrupted() -> NoReturn:
     seen to end with −2 instead (twice, under load, after printing "station: interrupted"):
     CPython ends a process whose KeyboardInterrupt it counts unhandled by re-raising SIGINT at
     shutdown, so the code is not left to the interpreter's shutdown."""
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a reader that left, a stream closed
+            stream.flush()
     os._exit(EXIT_INTERRUPTED)

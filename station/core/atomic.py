@@ -20,6 +20,12 @@ FULL_DISK_BYTES = 1 << 20
 """Under this much free space a failed write is reported as a full disk."""
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+"""The process's umask, read once: reading it means setting it, which races with the files
+wall's writer threads."""
+
+
 class WriteError(OSError):
     """A file could not be written whole (a full disk, an I/O error): a runtime failure, exit
     code 1, not bad input; nothing is left under the file's name. The message is one sentence."""
@@ -28,7 +34,10 @@ class WriteError(OSError):
     def of(cls, what: str, path: str | os.PathLike, reason: str, tmp: Path) -> WriteError:
         """``cannot write {what} {path}: {why}``: a full disk where it is (the encoders name only
         a short write, or the temporary file ``tmp``), else ``reason`` with the file's own name."""
-        free = shutil.disk_usage(tmp.parent).free
+        try:
+            free = shutil.disk_usage(tmp.parent).free
+        except OSError:  # the folder itself went: say what the writer said
+            free = FULL_DISK_BYTES
         if free < FULL_DISK_BYTES:
             why = f"the disk is full ({free} bytes free)"
         else:
@@ -56,13 +65,13 @@ class atomic_path:  # noqa: N801 - used like a function: `with atomic_path(p) as
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             try:
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
+                os.chmod(self.tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
                 os.replace(self.tmp, self.path)
                 return
-            except BaseException:
+            except BaseException as error:
                 self.tmp.unlink(missing_ok=True)
+                if isinstance(error, OSError):
+                    raise WriteError.of("file", self.path, error.strerror or str(error), self.tmp) from None
                 raise
         self.tmp.unlink(missing_ok=True)
         if (

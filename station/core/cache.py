@@ -28,7 +28,7 @@ import numpy as np
 
 from station.core.atomic import atomic_path
 
-__all__ = ["cache_dir", "cached_arrays", "load_arrays", "save_arrays", "write_atomically"]
+__all__ = ["cache_dir", "cached_arrays", "load_arrays", "save_arrays"]
 
 logger = logging.getLogger(__name__)
 
@@ -89,13 +89,6 @@ def save_arrays(name: str, key: Mapping[str, object], arrays: Mapping[str, np.nd
         _prune(name)
     except OSError as error:
         logger.debug("cannot write cache entry %s (%s); going on without it", path, error)
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole or not at all (its folder made if need be), so a reader
-    never sees half a file and a failed write leaves the old one as it was; raises OSError."""
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
 
 
 def _prune(name: str) -> None:

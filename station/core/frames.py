@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
+from typing import TypeGuard
 
 import numpy as np
 
@@ -26,6 +27,7 @@ __all__ = [
     "check_exposure",
     "check_exposures",
     "check_lens",
+    "is_whole",
     "parse_seconds",
 ]
 
@@ -104,7 +106,7 @@ class Intrinsics:
         fixture): :func:`check_lens`, a size of at least one pixel, and the principal point
         inside the image, −0.5 ≤ cx ≤ width − 0.5 and the same for cy (OpenCV's convention)."""
         check_lens(self.fx, self.fy, self.cx, self.cy)
-        if not (_whole(self.width) and _whole(self.height) and self.width >= 1 and self.height >= 1):
+        if not (is_whole(self.width) and is_whole(self.height) and self.width >= 1 and self.height >= 1):
             raise StationError(
                 f"an image of {self.width}×{self.height} pixels needs a whole size of at least 1×1"
             )
@@ -161,7 +163,7 @@ class Intrinsics:
             raise StationError(f"intrinsics {data!r} need numeric fx, fy, cx, cy, width, height") from exc
 
 
-def _whole(value: object) -> bool:
+def is_whole(value: object) -> TypeGuard[int | np.integer]:
     """Whether ``value`` is a whole number (an int, or a numpy integer), not a bool."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
@@ -258,6 +260,8 @@ class SubjectFrame:
             raise StationError(
                 f"texture of shape {self.texture_rgb.shape} does not match depth of shape {(h, w)}"
             )
+        if self.mask.shape != (h, w):
+            raise StationError(f"mask of shape {self.mask.shape} does not match depth of shape {(h, w)}")
         if (self.intrinsics.height, self.intrinsics.width) != (h, w):
             raise StationError(
                 f"intrinsics are for {self.intrinsics.width}×{self.intrinsics.height}, depth is {w}×{h}"

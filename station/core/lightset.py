@@ -32,6 +32,12 @@ MAX_LIGHTS = 100_000
 """The most lights a sampler makes and a light-set file may hold (``station relight
 --max-lights`` allows more): eq. 4 costs pixels × lights. 10⁵ point lights relit 79,518 pixels
 in 2.6 s on OpenCL here (PoCL, 2 cores); a set of 10⁶ took 108 s a frame."""
+BYTES_PER_LIGHT = 256
+"""The most a light takes in a light set's JSON (its direction, power and solid angle, ~150
+bytes as written): with :data:`FIXED_BYTES` for the maps, a file larger than the lights allowed
+can take is refused by its size before it is parsed (3·10⁶ lights took 1.6 GB to parse)."""
+FIXED_BYTES = 8 * 2**20
+"""Room in a light set's JSON for what does not grow with the lights (SH9, the irradiance map)."""
 UNIT_TOLERANCE = 1e-3
 """How far a light's direction may be from unit length and still be taken as a direction (it
 is then normalised: JSON written by hand or from float32 rounds); farther, or zero, is refused,
@@ -118,6 +124,12 @@ class LightSet:
     def load(cls, path: str | Path, max_lights: int = MAX_LIGHTS) -> LightSet:
         """The light set in ``path``, refused in one sentence naming the file when it is not
         valid or holds more than ``max_lights`` lights (counted before any array is built)."""
+        size = Path(path).stat().st_size if Path(path).is_file() else 0
+        if size > max_lights * BYTES_PER_LIGHT + FIXED_BYTES:
+            raise StationError(
+                f"light set {path} is {size / 1e6:.0f} MB, more than {max_lights} lights can take "
+                "(station relight --max-lights allows more; each light costs time in every frame)"
+            )
         data = load_versioned(path, FORMAT, VERSION, "light set")
         count = len(data["directions"]) if isinstance(data.get("directions"), list) else 0
         if count > max_lights:

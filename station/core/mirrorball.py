@@ -24,8 +24,9 @@ __all__ = ["BallGeometry", "ball_points_for_directions", "check_ball_in_image", 
 def check_ball_in_image(cx_px: float, cy_px: float, radius_px: float, intrinsics: Intrinsics) -> None:
     """Refuse a ball's outline (centre and radius in pixels, OpenCV's convention) that the image
     cannot show: its centre must lie inside the image and its radius be positive and at most half
-    the image's longer side. A ball outside the image, or one larger than it, unwrapped into an
-    all-zero map with exit 0; a ball cut by the frame is still a ball, so its rim may leave it."""
+    the image's diagonal (beyond that its rim could not be anywhere in the frame). A ball outside
+    the image, or one larger than it, unwrapped into an all-zero map with exit 0; a ball cut by
+    the frame, or a probe cropped to the ball, is still a ball, so its rim may leave the frame."""
     w, h = intrinsics.width, intrinsics.height
     if not (np.isfinite(radius_px) and radius_px > 0):
         raise StationError(f"the ball's radius {radius_px:g} px must be positive and finite")
@@ -33,10 +34,10 @@ def check_ball_in_image(cx_px: float, cy_px: float, radius_px: float, intrinsics
         raise StationError(f"the ball's centre ({cx_px:g}, {cy_px:g}) px must be finite")
     if not (-0.5 <= cx_px <= w - 0.5 and -0.5 <= cy_px <= h - 0.5):
         raise StationError(f"the ball's centre ({cx_px:g}, {cy_px:g}) px lies outside the {w}×{h} image")
-    if radius_px > 0.5 * max(w, h):
+    if radius_px > 0.5 * np.hypot(w, h):
         raise StationError(
             f"a ball of radius {radius_px:g} px is larger than the {w}×{h} image "
-            f"(at most half its longer side, {0.5 * max(w, h):g} px)"
+            f"(at most half its diagonal, {0.5 * np.hypot(w, h):.1f} px)"
         )
 
 
@@ -124,7 +125,9 @@ class BallGeometry:
             raise StationError("the outline does not fit a ball in front of this camera")
         axis = w * cos_alpha
         distance = radius_m / np.sqrt(1.0 - cos_alpha**2)
-        return cls(_triple(distance * axis), radius_m)
+        ball = cls(_triple(distance * axis), radius_m)
+        ball.check_in_image(intrinsics)  # as a ball given by hand or in calib.json is checked
+        return ball
 
     def check_in_image(self, intrinsics: Intrinsics) -> None:
         """Refuse this ball with a lens whose image cannot show it (:func:`check_ball_in_image`,

@@ -25,6 +25,8 @@ from typing import IO
 
 import numpy as np
 
+from station.core.atomic import WriteError
+
 __all__ = ["FORMAT", "VERSION", "Telemetry", "percentiles_ms", "status_line"]
 
 FORMAT = "station-telemetry"
@@ -50,6 +52,7 @@ class Telemetry:
     ) -> None:
         self.period_s = period_s
         self.on_status = on_status
+        self._path = path
         self._file: IO[str] | None = open(path, "w", encoding="utf-8") if path else None  # noqa: SIM115
         self._lock = threading.Lock()
         self._latest_ms: deque[float] = deque(maxlen=100_000)
@@ -117,8 +120,11 @@ class Telemetry:
             "warnings": warnings,
         }
         if self._file is not None:
-            self._file.write(json.dumps(record) + "\n")
-            self._file.flush()
+            try:
+                self._file.write(json.dumps(record) + "\n")
+                self._file.flush()
+            except OSError as error:  # a full disk: stop the run with a sentence naming the file
+                raise WriteError(f"cannot write telemetry {self._path}: {error.strerror or error}") from None
         self.records += 1
         if self.on_status is not None:
             self.on_status(status_line(record))

@@ -88,3 +88,13 @@ def test_a_bracket_refuses_an_exposure_time_outside_the_range(seconds):
     ]
     with pytest.raises(StationError, match="from 1e-07 s to 10000 s"):
         Bracket.of(frames)
+
+
+def test_a_subject_frame_whose_mask_does_not_match_its_depth_is_refused():
+    """A fixture's mask of another size went through to a broadcasting error in the loop."""
+    from station.core.frames import SubjectFrame
+
+    depth = np.ones((8, 6), np.float32)
+    lens = Intrinsics(10.0, 10.0, 2.5, 3.5, 6, 8)
+    with pytest.raises(StationError, match="mask of shape"):
+        SubjectFrame(depth, np.zeros((8, 6, 3), np.float32), lens, 0.0, 0, "test", np.ones((4, 4), bool))

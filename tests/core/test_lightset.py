@@ -97,3 +97,13 @@ def test_a_light_set_file_of_too_many_lights_is_refused_unless_allowed(tmp_path)
         LightSet.load(tmp_path / "l.json", max_lights=4)
     assert LightSet.load(tmp_path / "l.json", max_lights=5).count == 5
     assert LightSet.load(tmp_path / "l.json").count == 5 <= MAX_LIGHTS
+
+
+def test_a_light_set_file_too_large_for_its_lights_is_refused_before_it_is_parsed(tmp_path):
+    """3·10⁶ lights took 5.8 s and 1.6 GB to parse before the count refused them."""
+    from station.core.lightset import BYTES_PER_LIGHT, FIXED_BYTES
+
+    path = tmp_path / "huge.json"
+    path.write_bytes(b"[" * (FIXED_BYTES + 10 * BYTES_PER_LIGHT + 1))  # not even JSON: never parsed
+    with pytest.raises(StationError, match="more than 10 lights can take"):
+        LightSet.load(path, max_lights=10)

@@ -103,7 +103,7 @@ IMAGE = Intrinsics(500.0, 500.0, 99.5, 79.5, 200, 160)
         ((np.nan, 79.5, 40.0), "centre .* must be finite"),
         ((500.0, 500.0, 40.0), r"centre \(500, 500\) px lies outside the 200×160 image"),
         ((-1.0, 79.5, 40.0), "lies outside"),
-        ((99.5, 79.5, 101.0), "radius 101 px is larger than the 200×160 image"),
+        ((99.5, 79.5, 129.0), "radius 129 px is larger than the 200×160 image"),
     ],
 )
 def test_a_ball_outline_the_image_cannot_show_is_refused(circle, message):
@@ -111,8 +111,13 @@ def test_a_ball_outline_the_image_cannot_show_is_refused(circle, message):
         BallGeometry.from_image_circle(*circle, IMAGE)
 
 
-def test_a_ball_cut_by_the_frame_is_still_a_ball():
-    ball = BallGeometry.from_image_circle(190.0, 79.5, 60.0, IMAGE, radius_m=0.05)
+@pytest.mark.parametrize(
+    "circle",
+    [(190.0, 79.5, 60.0), (99.5, 79.5, 100.5)],
+    ids=["cut by the frame", "a probe cropped to the ball, its fit a fraction over the side"],
+)
+def test_a_ball_cut_by_the_frame_is_still_a_ball(circle):
+    ball = BallGeometry.from_image_circle(*circle, IMAGE, radius_m=0.05)
     assert ball.distance_m > ball.radius_m
 
 

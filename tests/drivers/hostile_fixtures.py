@@ -24,12 +24,13 @@ def recorded(folder: Path) -> Path:
     return record([TINY_CAMERA, TINY_SUBJECT], 2, folder, brackets=2, exposures_s=[1 / 1000, 1 / 60])
 
 
-def edit_manifest(folder: Path, change: Callable[[dict], object]) -> None:
-    """Load ``folder``'s manifest, let ``change`` edit it in place, and write it back."""
+def edit_manifest(folder: Path, change: Callable[[dict], object], indent: int | None = None) -> None:
+    """Load ``folder``'s manifest, let ``change`` edit it in place, and write it back (with
+    ``indent=1`` laid out as the recorder writes it)."""
     path = folder / "manifest.json"
     manifest = json.loads(path.read_text())
     change(manifest)
-    path.write_text(json.dumps(manifest))
+    path.write_text(json.dumps(manifest, indent=indent))
 
 
 def first_frame(manifest: dict) -> dict:
@@ -45,7 +46,9 @@ def listing(path: Path) -> dict:
 
 def synthetic(folder: Path, brackets: int, exposures: int = 1, size: int = 8) -> Path:
     """A fixture whose ``brackets`` camera brackets of ``exposures`` frames all name one
-    ``size``×``size`` PNG of noise: a long recording that costs almost no disk."""
+    ``size``×``size`` PNG of noise: a long recording that costs almost no disk. A bracket's
+    exposures fall by a quarter stop each, from 1/32 s, so even 64 stay within
+    :data:`~station.core.frames.EXPOSURE_RANGE_S`."""
     (folder / "camera0").mkdir(parents=True)
     rng = np.random.default_rng(0)
     write_image(folder / "camera0" / "frame.png", rng.integers(0, 256, (size, size, 3), dtype=np.uint8))
@@ -54,7 +57,7 @@ def synthetic(folder: Path, brackets: int, exposures: int = 1, size: int = 8) ->
         [
             {
                 **record_of,
-                "exposure_s": 2.0 ** -(k + 5),
+                "exposure_s": 2.0 ** -(5 + k / 4),
                 "timestamp_s": 1.0 + i + k / 100,
                 "sequence": i * exposures + k,
             }

@@ -8,9 +8,10 @@ import os
 import pytest
 
 from station.core.errors import FixtureError, StationError
+from station.core.frames import EXPOSURE_RANGE_S
 from station.drivers.confined import Refused, digest_inside, name_problem
 from station.drivers.fixture import Fixture
-from station.drivers.fixture_manifest import MAX_EXPOSURES
+from station.drivers.fixture_manifest import MANIFEST_BYTES_PER_BRACKET, MAX_EXPOSURES
 from station.drivers.replay import MAX_GAP_S, ReplayCamera, ReplaySubject
 from station.drivers.sources import open_camera, open_source
 from tests.drivers.hostile_fixtures import FakeClock, edit_manifest, recorded, synthetic
@@ -32,6 +33,48 @@ def test_a_bracket_of_too_many_exposures_is_refused(tmp_path):
     with pytest.raises(FixtureError, match=f"bracket 0 holds {MAX_EXPOSURES + 1} frames, over the limit"):
         Fixture(fx)
     assert Fixture(synthetic(tmp_path / "ok", 1, exposures=MAX_EXPOSURES)).count("camera0") == 1
+
+
+def _as_recorded(manifest: dict) -> None:
+    """Give each frame of the first bracket its own file entry and a recorder's long values,
+    as ``station record`` writes them."""
+    files = manifest["files"]
+    shared = files.pop("camera0/frame.png")
+    for k, frame in enumerate(manifest["streams"]["camera0"]["brackets"][0]):
+        frame.update(
+            file=f"camera0/000000_{k}.png",
+            source_id="fake-mirrorball",
+            timestamp_s=20000.624406878 + k * 0.040123456,
+            exposure_s=0.0020829999999999998,
+        )
+        files[frame["file"]] = shared
+
+
+def test_a_recorded_bracket_at_the_exposure_limit_is_not_refused_by_its_size(tmp_path):
+    """64 frames as the recorder lays them out take about 23 kB: within the limit of one bracket."""
+    fx = synthetic(tmp_path / "fx", 1, exposures=MAX_EXPOSURES)
+    edit_manifest(fx, _as_recorded, indent=1)
+    size = (fx / "manifest.json").stat().st_size
+    assert 16_000 < size < MANIFEST_BYTES_PER_BRACKET
+    assert Fixture(fx, max_brackets=1).count("camera0") == 1
+
+
+@pytest.mark.parametrize("end", [0, 1], ids=["shortest", "longest"])
+def test_an_exposure_is_checked_against_the_range_when_the_fixture_opens(tmp_path, end):
+    """Each end of EXPOSURE_RANGE_S opens; a tenth or ten times beyond it is refused, naming
+    the manifest, the stream, the record and the range."""
+    fx = synthetic(tmp_path / "fx", 1, exposures=2)
+    limit = EXPOSURE_RANGE_S[end]
+    edit_manifest(fx, lambda m: m["streams"]["camera0"]["brackets"][0][1].update(exposure_s=limit))
+    assert Fixture(fx).count("camera0") == 1
+    beyond = limit / 10 if end == 0 else limit * 10
+    edit_manifest(fx, lambda m: m["streams"]["camera0"]["brackets"][0][1].update(exposure_s=beyond))
+    with pytest.raises(FixtureError) as refused:
+        Fixture(fx)
+    assert str(refused.value) == (
+        f"{fx / 'manifest.json'}: stream 'camera0': record 1 lacks a valid 'exposure_s' "
+        "(a number of seconds from 1e-07 to 10000)"
+    )
 
 
 def test_a_paced_camera_replay_never_waits_longer_than_the_cap(tmp_path, monkeypatch, caplog):
