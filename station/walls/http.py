@@ -16,7 +16,10 @@ and it holds up nobody else.
 Under load and abuse (issue 16): at most :data:`MAX_VIEWERS` MJPEG streams at once
 (``?viewers=N``), the next answered 503; a viewer that has taken no frame for
 :data:`TIMEOUT_S` seconds (``?timeout_s=S``), and a connection that has sent no whole request
-in that time (an idle socket, a slowloris), is closed; only known ``Host`` names are answered,
+in that time (an idle socket, a slowloris), or has taken nothing of its answers in that time
+(a client that asks for pictures and never reads them), is closed; at most
+:data:`CONNECTIONS_PER_VIEWER` connections a viewer are served at once, the next answered 503
+and closed; only known ``Host`` names are answered,
 421 otherwise (``?hosts=wall.local,10.0.0.5`` adds names: :mod:`station.walls.http_guard`),
 and ``Server:`` says ``station`` alone.
 
@@ -43,7 +46,7 @@ from aiohttp import web
 from station.core.errors import StationError
 from station.core.products import Lighting
 from station.walls.base import Wall, WallFrame
-from station.walls.http_guard import REQUEST_LOG, HostCheck, minimal_server_header
+from station.walls.http_guard import REQUEST_LOG, Connections, HostCheck, minimal_server_header
 from station.walls.http_pictures import Picture, SharedRender
 from station.walls.http_stream import Viewers
 from station.walls.probe_view import (
@@ -53,7 +56,7 @@ from station.walls.probe_view import (
     parse_wall_directions,
 )
 
-__all__ = ["MAX_VIEWERS", "TIMEOUT_S", "HttpWall"]
+__all__ = ["CONNECTIONS_PER_VIEWER", "MAX_VIEWERS", "TIMEOUT_S", "HttpWall"]
 
 logger = logging.getLogger(__name__)
 
@@ -69,8 +72,14 @@ of the server's thread a frame; on two cores, 200 of them cost the live loop 5% 
 (``station bench web --loop``), so the bound leaves room above that."""
 
 TIMEOUT_S = 10.0
-"""Seconds a viewer may take no frame, or a connection send no whole request (``?timeout_s=S``),
-before it is closed: a stalled phone, a slowloris or an idle socket holds nothing longer."""
+"""Seconds a viewer may take no frame, or a connection send no whole request or take nothing of
+its answers (``?timeout_s=S``), before it is closed: a stalled phone, a slowloris, a client that
+never reads or an idle socket holds nothing longer."""
+
+CONNECTIONS_PER_VIEWER = 6
+"""Connections served at once, for each of ``?viewers=N``: a browser's page opens up to six (its
+limit for one host), the stream and its pictures, and keeps them for ``timeout_s``. Each holds at
+most one answer in user space and the send buffer in the kernel."""
 
 BACKLOG = 1024
 """Connections the kernel holds while the server accepts them (aiohttp's default is 128), so
@@ -104,7 +113,9 @@ class HttpWall(Wall):
         self._lighting_version = 0
         self._lighting_time: float | None = None
         self._viewers = Viewers(viewers, timeout_s, BOUNDARY)  # touched on the server loop only
+        self._connections = Connections(CONNECTIONS_PER_VIEWER * viewers, timeout_s)  # so is this
         self._sending: asyncio.Task | None = None
+        self._watching: asyncio.Task | None = None
         self._closed = False
         self._close_lock = threading.Lock()
         self._page = resources.files("station.walls").joinpath("page.html").read_bytes()
@@ -124,7 +135,7 @@ class HttpWall(Wall):
         self.name = self.url
 
     async def _start(self, host: str, port: int, hosts: str) -> tuple[str, int]:
-        app = web.Application(middlewares=[self._check_host])
+        app = web.Application(middlewares=[self._guard])
         app.router.add_get("/", self._serve_page)
         app.router.add_get("/stats.json", self._serve_stats)
         app.router.add_get("/stream.mjpg", self._serve_stream)
@@ -144,6 +155,7 @@ class HttpWall(Wall):
         await web.TCPSite(self._runner, host, port, backlog=BACKLOG).start()
         bound_host, bound_port = self._runner.addresses[0][:2]
         self._hosts = HostCheck(bound_host, host, hosts.split(","))  # before any request is handled
+        self._watching = self._loop.create_task(self._connections.watch())
         return bound_host, bound_port
 
     # -- called from the loop's threads --------------------------------------------------------
@@ -200,8 +212,9 @@ class HttpWall(Wall):
             self._sending = None
 
     async def _shut_down(self) -> None:
-        if self._sending is not None:
-            self._sending.cancel()
+        for task in (self._sending, self._watching):
+            if task is not None:
+                task.cancel()
         self._viewers.end_all()
         await self._runner.cleanup()
 
@@ -226,7 +239,18 @@ class HttpWall(Wall):
         }
 
     @web.middleware
-    async def _check_host(self, request: web.Request, handler: Handler) -> web.StreamResponse:
+    async def _guard(self, request: web.Request, handler: Handler) -> web.StreamResponse:
+        """Each request's Host checked, and its connection counted and watched (or refused)."""
+        if request.transport is None:
+            raise ConnectionResetError("the client has gone")
+        if not self._connections.admit(request.transport, self._loop.time()):
+            busy = web.Response(
+                status=503,
+                text=f"this wall already serves {self._connections.limit} connections; try again later\n",
+                headers={"Retry-After": "10", **NO_STORE},
+            )
+            busy.force_close()
+            return busy
         if not self._hosts.allows(request.headers.get("Host")):
             raise self._hosts.refusal()
         return await handler(request)

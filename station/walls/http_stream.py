@@ -3,7 +3,8 @@ skipped for a viewer that is not.
 
 A viewer is ready when its socket has taken the frame before (nothing of it waits in the
 transport's buffer), so a lagging viewer skips frames and nothing is ever queued for it: at
-most one frame waits in user space, and :data:`SEND_BUFFER_BYTES` in the kernel. A viewer
+most one frame waits in user space, and the send buffer every connection of the wall has
+(:data:`station.walls.http_guard.SEND_BUFFER_BYTES`) in the kernel. A viewer
 that has taken nothing for ``timeout_s`` is dropped. One pass over the viewers writes a frame
 to all of them, so the server's thread holds Python's lock for a few microseconds a viewer
 rather than a coroutine's turn each, and the live loop in the same process hardly waits for it.
@@ -13,16 +14,12 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import socket
 
-__all__ = ["SEND_BUFFER_BYTES", "Viewer", "Viewers", "stream_part"]
+from station.walls.http_guard import drop
+
+__all__ = ["Viewer", "Viewers", "stream_part"]
 
 logger = logging.getLogger(__name__)
-
-SEND_BUFFER_BYTES = 256 * 1024
-"""The kernel's send buffer of a viewer's socket (Linux doubles it), in place of its own growth
-to 4 MB: a stalled viewer holds a few frames, not a hundred, and a 100 ms link still carries
-5 MB/s."""
 
 
 def stream_part(jpeg: bytes, boundary: str) -> bytes:
@@ -41,9 +38,6 @@ class Viewer:
         self.shown = -1
         self.taken_s = now_s
         self.done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        connection = transport.get_extra_info("socket")
-        if connection is not None:
-            connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
 
     def end(self) -> None:
         if not self.done.done():
@@ -90,7 +84,7 @@ class Viewers:
                 viewer.shown, viewer.taken_s = version, now_s
             elif now_s - viewer.taken_s > self.timeout_s:
                 logger.info("the web wall dropped a viewer that took no frame for %g s", self.timeout_s)
-                transport.abort()  # what it has not taken is dropped with it: closing would wait
+                drop(transport)
                 viewer.end()
 
     def _framed(self, version: int, jpeg: bytes) -> tuple[bytes, bytes]:

@@ -382,6 +382,70 @@ def test_a_lagging_viewer_skips_frames_instead_of_getting_a_backlog():
     assert caught_up and caught_up[0] <= 24, (levels, newest)
 
 
+def _noisy_frame(index: int, size: int = 1024) -> WallFrame:
+    """:func:`_frame` made of noise, so its JPEG is large (~1 MB): a few fill a socket's buffers."""
+    srgb8 = np.random.default_rng(index).integers(0, 256, (size, size, 3), dtype=np.uint8)
+    return dataclasses.replace(_frame(index, size), linear_rgb=srgb8 / 255.0, srgb8=srgb8)
+
+
+def _tcp_state_ends(connection: socket.socket, within_s: float) -> bool:
+    """Whether the server ends the connection before ``within_s`` has passed, told by the
+    socket's TCP state (Linux's ``TCP_INFO``) rather than by reading it, so it stays unread."""
+    established = 1  # TCP_ESTABLISHED
+    deadline = time.perf_counter() + within_s
+    while time.perf_counter() < deadline:
+        if connection.getsockopt(socket.IPPROTO_TCP, socket.TCP_INFO, 8)[0] != established:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_client_that_asks_for_pictures_and_never_reads_them_is_closed_after_the_timeout():
+    """A hundred pipelined asks for a ~1 MB frame, none of it read, fill the sockets' buffers and
+    the wall's; the wall drops that connection after ``timeout_s``, and others are answered."""
+    wall = open_wall("http://127.0.0.1:0?timeout_s=1")
+    wall.show(_noisy_frame(1))
+    try:
+        assert len(_get(wall.url + "frame.jpg")[1]) > 500_000
+        with socket.socket() as greedy:
+            greedy.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            greedy.connect(("127.0.0.1", _port(wall)))
+            greedy.sendall(b"GET /frame.jpg HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n" * 100)
+            assert _status(wall.url + "stats.json") == 200  # while it holds its answers
+            assert _tcp_state_ends(greedy, within_s=10.0)  # one that went on would never end
+        assert _status(wall.url + "stats.json") == 200
+    finally:
+        wall.close()
+
+
+def _kept_open(wall) -> tuple[http.client.HTTPConnection, int]:
+    """A keep-alive connection that has asked for ``/stats.json``, and the status it got."""
+    connection = http.client.HTTPConnection("127.0.0.1", _port(wall), timeout=5)
+    connection.request("GET", "/stats.json")
+    response = connection.getresponse()
+    response.read()
+    return connection, response.status
+
+
+def test_the_connection_past_the_limit_gets_503_and_a_place_frees_when_one_closes():
+    wall = open_wall("http://127.0.0.1:0?viewers=1")  # six connections
+    try:
+        kept = [_kept_open(wall) for _ in range(6)]
+        assert [status for _, status in kept] == [200] * 6
+        refused, status = _kept_open(wall)
+        assert status == 503
+        refused.close()
+        kept.pop()[0].close()
+        deadline = time.perf_counter() + 10
+        while (status := _status(wall.url + "stats.json")) == 503 and time.perf_counter() < deadline:
+            time.sleep(0.05)  # until the wall has seen it go
+        assert status == 200
+        for connection, _ in kept:
+            connection.close()
+    finally:
+        wall.close()
+
+
 @pytest.mark.parametrize(
     ("head", "dribble"),
     [(b"", b""), (b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n", b"X-Slow: 1\r\n")],
@@ -616,3 +680,10 @@ def test_web_wall_in_headless_chromium_labels_the_faces_counts_the_lighting_age_
     finally:
         browser.quit()
         wall.close()
+
+
+def test_names_given_with_a_port_or_brackets_are_matched_as_the_host_header_is():
+    """``?hosts=[fe80::1],wall.local:8080`` could never match: the Host header's port and
+    brackets were dropped but the given names kept theirs."""
+    check = HostCheck("127.0.0.1", "127.0.0.1", ["[fe80::1]", "wall.local:8080", " Wall.Two "])
+    assert {"fe80::1", "wall.local", "wall.two"} <= check.names
