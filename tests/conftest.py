@@ -72,3 +72,19 @@ def start_station_until(argv: list[str], folder: Path, count: int) -> subprocess
         assert time.perf_counter() < deadline, "no frames after 60 s"
         time.sleep(0.1)
     return process
+
+
+def counted_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, module: object, name: str):
+    """A station cache folder of the test's own (``$XDG_CACHE_HOME/station``) and a list that
+    records each call of ``module.name``, the computation the cache spares."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
+    computed: list[tuple] = []
+    compute = getattr(module, name)
+
+    def counting(*args):
+        computed.append(args)
+        return compute(*args)
+
+    monkeypatch.setattr(module, name, counting)
+    return tmp_path / "station", computed

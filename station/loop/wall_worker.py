@@ -21,7 +21,7 @@ __all__ = ["WallWorker"]
 
 class WallWorker:
     """Shows the frames put in :attr:`queue` on one wall; a frame the wall refuses is a warning,
-    anything else (a write that failed: :class:`~station.core.imageio.WriteError`, or a bug)
+    anything else (a write that failed: :class:`~station.core.atomic.WriteError`, or a bug)
     ends this wall, lands in ``errors`` and sets ``stop``, which ends the run."""
 
     def __init__(

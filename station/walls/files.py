@@ -5,7 +5,7 @@ Files are written by a small pool of threads (OpenImageIO lets go of the GIL whi
 encodes), up to ``IN_FLIGHT`` frames at once: a frame's PNG and EXR took 17.7 ms one after
 the other here, 11.7 ms side by side, and the loop then keeps both cores busy. ``show``
 returns once the frame is handed to the pool; ``close`` waits for every file, and the
-first write that failed (:class:`~station.core.imageio.WriteError`: a full disk) is raised
+first write that failed (:class:`~station.core.atomic.WriteError`: a full disk) is raised
 by the next ``show`` or by ``close``, which ends the run. A failed file leaves nothing under
 its name.
 """

@@ -11,7 +11,7 @@ The file is written to a temporary name beside the target and renamed on close, 
 encoder is flushed and the container finalised, so an interrupted run (SIGTERM: the loop
 closes its walls) leaves a complete, playable video, and a crash leaves none. A write that
 fails (a full disk) removes the temporary file and raises
-:class:`~station.core.imageio.WriteError`, which stops the run (exit code 1): nothing
+:class:`~station.core.atomic.WriteError`, which stops the run (exit code 1): nothing
 unplayable is renamed into place.
 """
 

@@ -2,7 +2,7 @@
 OpenCV's VideoWriter, each taking 8-bit RGB frames and finishing the file on ``close``, and
 the checks of what this machine's builds can write.
 
-A write that fails raises OSError (:class:`~station.core.imageio.WriteError`, or the one PyAV
+A write that fails raises OSError (:class:`~station.core.atomic.WriteError`, or the one PyAV
 raises, e.g. ENOSPC): FFmpeg reports its errors through PyAV, but OpenCV's writer reports none,
 so :class:`OpenCvWriter` checks on ``close`` that the file it finished plays to its last frame."""
 

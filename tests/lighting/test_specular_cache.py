@@ -9,22 +9,13 @@ from station.drivers.environments import load_environment
 from station.lighting import specular
 from station.lighting.irradiance import IrradiancePrefilter
 from station.lighting.specular import PhongPrefilter
+from tests.conftest import counted_cache
 
 
 @pytest.fixture
 def cache_home(tmp_path, monkeypatch):
     """A cache folder of the test's own (``$XDG_CACHE_HOME``), and a count of the spectra computed."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
-    computed = []
-    compute = specular._lobe_spectrum
-
-    def counting(*args):
-        computed.append(args)
-        return compute(*args)
-
-    monkeypatch.setattr(specular, "_lobe_spectrum", counting)
-    return tmp_path / "station", computed
+    return counted_cache(tmp_path, monkeypatch, specular, "_lobe_spectrum")
 
 
 def _entries(folder):

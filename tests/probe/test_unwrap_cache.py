@@ -10,6 +10,7 @@ from station.core.frames import Intrinsics
 from station.core.mirrorball import BallGeometry
 from station.probe import unwrap
 from station.probe.unwrap import EnvmapSettings, UnwrapStage, unwrap_tables
+from tests.conftest import counted_cache
 
 LENS = Intrinsics(fx=400.0, fy=400.0, cx=47.5, cy=47.5, width=96, height=96)
 BALL = BallGeometry((0.0, 0.0, -0.5), 0.05)
@@ -18,17 +19,7 @@ BALL = BallGeometry((0.0, 0.0, -0.5), 0.05)
 @pytest.fixture
 def cache_home(tmp_path, monkeypatch):
     """A cache folder of the test's own (``$XDG_CACHE_HOME``), and a count of the bisections run."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.delenv("STATION_CACHE_DIR", raising=False)
-    computed = []
-    compute = unwrap._compute_tables
-
-    def counting(*args):
-        computed.append(args)
-        return compute(*args)
-
-    monkeypatch.setattr(unwrap, "_compute_tables", counting)
-    return tmp_path / "station", computed
+    return counted_cache(tmp_path, monkeypatch, unwrap, "_compute_tables")
 
 
 def _entries(folder):
