@@ -80,13 +80,19 @@ class SpecularMap:
 @dataclass(frozen=True)
 class Lighting:
     """One bracket's products: the HDR probe, the environment map, the lights and, on the
-    prefiltered specular path, the specular map; ``reused`` when the last ones were kept."""
+    prefiltered specular path, the specular map; ``reused`` when the last ones were kept.
 
-    hdr: HdrImage
+    ``hdr`` is None at Site B: the probe stays at Site A (:mod:`station.core.lighting_message`).
+    ``captured_s`` is the epoch time the bracket was captured (None where unknown), so a frame
+    shaded with this lighting can say how old its light is.
+    """
+
+    hdr: HdrImage | None
     env: EnvironmentMap
     lights: LightSet
     specular: SpecularMap | None = None
     reused: bool = False
+    captured_s: float | None = None
 
 
 @dataclass(frozen=True)
