@@ -1,17 +1,22 @@
-"""The fixture format: recorded brackets and subject frames, with the fakes' ground truth.
+"""The fixture format: recorded brackets, subject frames and lighting messages, with the fakes'
+ground truth.
 
 A fixture is a folder holding ``manifest.json`` and image files:
 
 - codes as 8- or 16-bit PNG (the raw code values, whatever the sensor's bit depth);
 - depth, texture and radiance as float32 EXR (NaN kept as NaN), true normals as half EXR;
 - masks as 8-bit PNG (0 or 255);
+- lighting messages as ``.msg`` files, one a message: its frames' bytes one after the other,
+  exactly as received, the frames' lengths in the message's record;
 - ``calib.json``, a calibration, where the first camera knew one.
 
 The manifest (``format`` "station-fixture", ``version`` 1) lists the streams in
 recording order. A camera stream holds brackets of frame records (file, exposure_s,
 gain, timestamp_s, sequence, bit_depth, source_id); a subject stream holds frame
 records (depth, texture, mask, timestamp_s, sequence, and truth_normals when the
-source knew them) and the intrinsics. Each stream may carry a ``truth`` object.
+source knew them) and the intrinsics; a lighting stream holds message records (file,
+frame_bytes: the length of each frame in order, timestamp_s: when it was received). Each stream
+may carry a ``truth`` object.
 Every file's size and SHA-256 are listed, ``calib.json``'s included, so a truncated or
 altered file is caught by name.
 
@@ -31,6 +36,7 @@ import hashlib
 import os
 import secrets
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +47,15 @@ from station.core.errors import FixtureError, StationError
 from station.core.formats import load_versioned, save_versioned
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
 from station.core.imageio import read_image, write_image
+from station.core.lighting_message import MAX_MESSAGE_BYTES
 from station.drivers.confined import Refused, digest_inside, size_inside
-from station.drivers.fixture_manifest import MANIFEST_BYTES_PER_BRACKET, MAX_BRACKETS, check_manifest
+from station.drivers.fixture_manifest import (
+    MANIFEST_BYTES_PER_BRACKET,
+    MAX_BRACKETS,
+    MAX_MESSAGE_FRAMES,
+    RECORDS,
+    check_manifest,
+)
 
 __all__ = ["CALIBRATION_FILE", "FORMAT", "MAX_BRACKETS", "VERSION", "Fixture", "FixtureWriter"]
 
@@ -122,7 +135,7 @@ class FixtureWriter:
         if name in self.streams:
             raise StationError(f"stream {name!r} is recorded twice")
         entry: dict[str, Any] = {"kind": kind, "uri": uri, **info}
-        entry["brackets" if kind == "camera" else "frames"] = []
+        entry[RECORDS[kind]] = []
         self.streams[name] = entry
 
     def add_bracket(self, stream: str, bracket: Bracket) -> None:
@@ -158,6 +171,28 @@ class FixtureWriter:
             # Half floats keep unit normals to within 0.03°, plenty for truth, at half the size.
             record["truth_normals"] = self._write(f"{stem}_normals.exr", truth_normals.astype(np.float16))
         self.streams[stream]["frames"].append(record)
+
+    def add_lighting_message(self, stream: str, frames: Sequence[Any], timestamp_s: float) -> None:
+        """Store one received message, its frames (bytes-like: bytes, arrays, ``zmq.Frame``)
+        byte for byte, refused when a fixture could not hold it (:func:`check_manifest`)."""
+        views = [memoryview(frame).cast("B") for frame in frames]
+        total = sum(view.nbytes for view in views)
+        if not 1 <= len(views) <= MAX_MESSAGE_FRAMES or total > MAX_MESSAGE_BYTES:
+            raise StationError(
+                f"a lighting message of {len(views)} frames and {total} bytes cannot be recorded (a "
+                f"fixture holds 1 to {MAX_MESSAGE_FRAMES} frames and at most {MAX_MESSAGE_BYTES} bytes)"
+            )
+        messages = self.streams[stream]["messages"]
+        relative = f"{stream}/{len(messages):06d}.msg"
+        target = self.work / relative
+        target.parent.mkdir(mode=0o755, exist_ok=True)
+        with open(target, "wb") as file:
+            for view in views:
+                file.write(view)
+        self._list(relative)
+        messages.append(
+            {"file": relative, "frame_bytes": [view.nbytes for view in views], "timestamp_s": timestamp_s}
+        )
 
     def add_calibration(self, calibration: Calibration) -> None:
         calibration.save(self.work / CALIBRATION_FILE)
@@ -205,8 +240,11 @@ class Fixture:
         return [name for name, s in self.streams.items() if s["kind"] == kind]
 
     def pick_stream(self, kind: str, name: str | None) -> str:
-        """The stream called ``name``, or the only stream of ``kind``."""
+        """The stream called ``name``, or the only stream of ``kind`` (``name`` may be the kind
+        itself: ``?stream=lighting`` picks a fixture's one lighting stream)."""
         names = self.stream_names(kind)
+        if name == kind and name not in names:
+            name = None
         if name is not None:
             if name not in names:
                 raise StationError(
@@ -288,14 +326,32 @@ class Fixture:
             source_id=str(record["source_id"]),
         )
 
+    def lighting_message(self, stream: str, index: int) -> list[bytes]:
+        """The frames of a recorded lighting message, byte for byte as received. The file's
+        listed size is at most :data:`~station.core.lighting_message.MAX_MESSAGE_BYTES` (checked
+        when the fixture opened), and no more than that is read, whatever the file on disk holds."""
+        record = self._field(stream, "messages")[index]
+        relative = record["file"]
+        path = self.verified(relative)
+        expected = self.files[relative]
+        with open(path, "rb") as file:
+            data = file.read(expected["bytes"] + 1)
+        if len(data) != expected["bytes"] or hashlib.sha256(data).hexdigest() != expected["sha256"]:
+            raise FixtureError(f"fixture file {self.path / relative} changed while it was read")
+        frames, start = [], 0
+        for size in record["frame_bytes"]:
+            frames.append(data[start : start + size])
+            start += size
+        return frames
+
     def count(self, stream: str) -> int:
-        return len(self._field(stream, "brackets" if self.streams[stream]["kind"] == "camera" else "frames"))
+        return len(self._field(stream, RECORDS[self.streams[stream]["kind"]]))
 
     def timestamps(self, stream: str) -> list[float]:
-        """The first timestamp of each bracket or frame, for pacing a replay."""
-        if self.streams[stream]["kind"] == "camera":
-            return [float(b[0]["timestamp_s"]) for b in self._field(stream, "brackets")]
-        return [float(f["timestamp_s"]) for f in self._field(stream, "frames")]
+        """The first timestamp of each bracket, frame or message, for pacing a replay."""
+        kind = self.streams[stream]["kind"]
+        records = self._field(stream, RECORDS[kind])
+        return [float((r[0] if kind == "camera" else r)["timestamp_s"]) for r in records]
 
     def _field(self, stream: str, key: str) -> list:
         return self.streams[stream][key]

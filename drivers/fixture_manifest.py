@@ -7,7 +7,9 @@ file a record or a truth names is listed with its size and SHA-256; the numbers 
 (JSON's ``Infinity``, ``NaN`` and ``1e400`` parse as floats), with exposures within
 :data:`~station.core.frames.EXPOSURE_RANGE_S`, positive gains, non-negative timestamps that
 never go back in time, and bit depths of 1 to 16; every stream's ``truth`` is an object whose
-images are listed; and the counts are within :data:`MAX_BRACKETS` and :data:`MAX_EXPOSURES`.
+images are listed; the counts are within :data:`MAX_BRACKETS`, :data:`MAX_EXPOSURES` and
+:data:`MAX_MESSAGE_FRAMES`; and a recorded lighting message's frame sizes add up to its file's
+listed size, at most :data:`~station.core.lighting_message.MAX_MESSAGE_BYTES`.
 Each refusal is one sentence naming the manifest, the stream and the record.
 """
 
@@ -19,9 +21,21 @@ from typing import Any
 
 from station.core.errors import FixtureError, StationError
 from station.core.frames import EXPOSURE_RANGE_S, Intrinsics, is_whole
+from station.core.lighting_message import MAX_MESSAGE_BYTES
 from station.drivers.confined import name_problem
 
-__all__ = ["MANIFEST_BYTES_PER_BRACKET", "MAX_BRACKETS", "MAX_EXPOSURES", "check_manifest"]
+__all__ = [
+    "MANIFEST_BYTES_PER_BRACKET",
+    "MAX_BRACKETS",
+    "MAX_EXPOSURES",
+    "MAX_MESSAGE_FRAMES",
+    "RECORDS",
+    "check_manifest",
+]
+
+RECORDS = {"camera": "brackets", "subject": "frames", "lighting": "messages"}
+"""The list each kind of stream keeps its records in: brackets of frames, subject frames, or
+received lighting messages."""
 
 MAX_BRACKETS = 10_000
 """Most brackets of a camera stream, or frames of a subject stream, one manifest may list,
@@ -31,6 +45,10 @@ time a replay takes and the manifest's own size, not the frames' memory. Raise i
 
 MAX_EXPOSURES = 64
 """Most frames in one bracket (a bracket is held whole while it is merged); not overridable."""
+
+MAX_MESSAGE_FRAMES = 64
+"""Most frames in one recorded lighting message (a lighting message has at most 10: its header
+and nine arrays); this bounds a message's record in the manifest."""
 
 MANIFEST_BYTES_PER_BRACKET = 512 * MAX_EXPOSURES
 """A manifest may hold this many bytes per allowed bracket, checked from its size before it is
@@ -64,6 +82,14 @@ def _bit_depth(value: object) -> bool:
     return is_whole(value) and 1 <= int(value) <= 16
 
 
+def _frame_sizes(value: object) -> bool:
+    return (
+        isinstance(value, list)
+        and 1 <= len(value) <= MAX_MESSAGE_FRAMES
+        and all(is_whole(size) and size >= 0 for size in value)
+    )
+
+
 _Check = tuple[Callable[[object], bool], str]
 _TEXT: _Check = (lambda v: isinstance(v, str), "text")
 _FILE: _Check = (lambda v: isinstance(v, str), "a file name")
@@ -90,8 +116,13 @@ _FIELDS: dict[str, dict[str, _Check]] = {
         "sequence": (is_whole, "a whole number"),
         "source_id": _TEXT,
     },
+    "lighting": {
+        "file": _FILE,
+        "frame_bytes": (_frame_sizes, f"a list of 1 to {MAX_MESSAGE_FRAMES} whole numbers of bytes"),
+        "timestamp_s": _TIME,
+    },
 }
-"""The fields every frame record carries, by stream kind, with what each must be."""
+"""The fields every record carries, by stream kind, with what each must be."""
 
 _FILE_FIELDS = {"file", "depth", "texture", "mask", "truth_normals"}
 _TRUTH_FILES = ("radiance", "ball_mask")
@@ -127,7 +158,7 @@ def _check_stream(where: str, stream: object, files: dict, max_brackets: int) ->
     kind = stream.get("kind") if isinstance(stream, dict) else None
     if not isinstance(stream, dict) or kind not in _FIELDS:
         raise FixtureError(f"{where} has unknown kind {kind!r}")
-    key = "brackets" if kind == "camera" else "frames"
+    key = RECORDS[kind]
     records = stream.get(key)
     if not isinstance(records, list):
         raise FixtureError(f"{where} has no {key!r} list")
@@ -141,7 +172,7 @@ def _check_stream(where: str, stream: object, files: dict, max_brackets: int) ->
     _check_truth(where, stream.get("truth", {}), files)
     if kind == "camera":
         _check_brackets(where, records)
-    elif records:
+    elif kind == "subject" and records:
         try:
             Intrinsics.from_dict(stream.get("intrinsics"))  # type: ignore[arg-type]
         except StationError as exc:
@@ -149,6 +180,8 @@ def _check_stream(where: str, stream: object, files: dict, max_brackets: int) ->
     flat = [frame for bracket in records for frame in bracket] if kind == "camera" else records
     for index, record in enumerate(flat):
         _check_record(where, index, record, _FIELDS[kind], files)
+    if kind == "lighting":
+        _check_messages(where, records, files)
     # Pacing follows the first timestamp of each bracket or frame (Fixture.timestamps).
     starts = [(bracket[0] if kind == "camera" else bracket)["timestamp_s"] for bracket in records]
     for index in range(1, len(starts)):
@@ -163,6 +196,22 @@ def _check_brackets(where: str, brackets: list) -> None:
         if len(bracket) > MAX_EXPOSURES:
             raise FixtureError(
                 f"{where}: bracket {index} holds {len(bracket)} frames, over the limit of {MAX_EXPOSURES}"
+            )
+
+
+def _check_messages(where: str, messages: list, files: dict) -> None:
+    """A recorded message's file holds exactly its frames, and no more than a subscriber takes."""
+    for index, message in enumerate(messages):
+        listed = files[message["file"]]["bytes"]
+        if sum(message["frame_bytes"]) != listed:
+            raise FixtureError(
+                f"{where}: message {index}'s frame_bytes add up to {sum(message['frame_bytes'])}, not the "
+                f"{listed} bytes listed for its file"
+            )
+        if listed > MAX_MESSAGE_BYTES:
+            raise FixtureError(
+                f"{where}: message {index} is {listed} bytes, over the {MAX_MESSAGE_BYTES} a lighting "
+                "message may hold"
             )
 
 

@@ -107,7 +107,7 @@ def open_source(text: str) -> Camera | DepthSource:
         kinds = (
             {fixture.streams[stream]["kind"]}
             if stream in fixture.streams
-            else {s["kind"] for s in fixture.streams.values()}
+            else {s["kind"] for s in fixture.streams.values()} - {"lighting"}  # Site B's --lighting
         )
         if kinds == {"subject"}:
             return open_subject(text)

@@ -27,6 +27,7 @@ from station.loop.config import describe, load_config
 from station.loop.results import RunResult
 from station.loop.session import run_session
 from station.loop.settings import Settings
+from station.loop.sites.two_sites import site_a_process
 from station.walls import WALLS
 from station.walls.contact_sheet import write_contact_sheet
 
@@ -60,7 +61,14 @@ def register(commands: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     run.add_argument("--config", help=CONFIG_HELP)
-    run.add_argument("--camera", help="probe camera URI")
+    run.add_argument("--camera", help="probe camera URI (both sites on this machine)")
+    run.add_argument(
+        "--lighting",
+        help="Site B: Site A's tcp://HOST:5556 (station publish), or a recorded replay://DIR?stream=lighting",
+    )
+    run.add_argument(
+        "--keys", help="this Site B's key folder from station keys (for --lighting off this machine)"
+    )
     run.add_argument("--subject", help="subject depth+texture URI")
     run.add_argument("--wall", action="append", help=f"wall output URI, repeatable: {wall_kinds()}")
     run.add_argument("--frames", type=int, help="stop after N subject frames")
@@ -85,6 +93,11 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--seconds", type=float, default=DEMO_SECONDS, help="seconds to loop the fixture past start-up"
     )
     demo.add_argument("--frames", type=int, help="stop after N subject frames")
+    demo.add_argument(
+        "--two-sites",
+        action="store_true",
+        help="Site A (station publish) and Site B as two processes on loopback, with throwaway keys",
+    )
     demo.set_defaults(handler=demo_command)
 
 
@@ -92,6 +105,7 @@ def run_command(args: argparse.Namespace) -> int:
     settings = load_config(args.config)
     given = {
         "camera": args.camera,
+        "lighting": args.lighting,
         "subject": args.subject,
         "wall": None if args.wall is None else tuple(args.wall),
         "frames": args.frames,
@@ -100,7 +114,8 @@ def run_command(args: argparse.Namespace) -> int:
         "exposures_s": None if args.exposures is None else tuple(args.exposures),
     }
     run = replace(settings.run, **{key: value for key, value in given.items() if value is not None})
-    result = _run(replace(settings, run=run), args.telemetry)
+    sites = settings.sites if args.keys is None else replace(settings.sites, keys=args.keys)
+    result = _run(replace(settings, run=run, sites=sites), args.telemetry)
     outputs = {}
     if args.summary:
         save_json(args.summary, result.summary(), indent=1)
@@ -117,13 +132,27 @@ def demo_command(args: argparse.Namespace) -> int:
         raise StationError(f"demo fixture {fixture} is missing; regenerate it as the README says")
     recording = Fixture(fixture)
     first_pass = len(recording.timestamps(recording.pick_stream("subject", None)))
-    out = Path(args.out)
-    frames = out / "frames"
     uri = f"replay://{fixture}?loop=1"
     settings = load_config(args.config)
+    if args.two_sites:
+        options = ["--config", args.config] if args.config else []
+        with site_a_process(uri, options) as site_a:
+            sites = replace(settings.sites, keys=str(site_a.site_b_keys))
+            return _demo(args, replace(settings, sites=sites), uri, first_pass, lighting=site_a.address)
+    return _demo(args, settings, uri, first_pass)
+
+
+def _demo(
+    args: argparse.Namespace, settings: Settings, uri: str, first_pass: int, lighting: str | None = None
+) -> int:
+    """The demo's run: the fixture's camera (or Site A's ``lighting``) and subject, its first
+    pass to OUT/frames, then the contact sheet and the summary."""
+    fixture, out = Path(args.fixture), Path(args.out)
+    frames = out / "frames"
     run = replace(
         settings.run,
-        camera=uri,
+        camera=None if lighting else uri,
+        lighting=lighting,
         subject=uri,
         wall=(f"files:{frames}", "null:"),
         frames=args.frames,

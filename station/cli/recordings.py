@@ -1,4 +1,5 @@
-"""``station record`` and ``station replay``: make fixtures from any sources, and check them."""
+"""``station record`` and ``station replay``: make fixtures from any sources (Site A's lighting
+included), and check them."""
 
 from __future__ import annotations
 
@@ -14,9 +15,29 @@ __all__ = ["register"]
 
 def register(commands: argparse._SubParsersAction) -> None:
     rec = commands.add_parser("record", help="record sources into a fixture folder")
-    add_input(rec, "--source", "SOURCE", "source URI, repeatable", old=True, repeated=True, last="out")
+    add_input(
+        rec,
+        "--source",
+        "SOURCE",
+        "source URI, repeatable: a camera, a subject, or Site A's tcp://HOST:PORT (station publish)",
+        old=True,
+        repeated=True,
+        last="out",
+    )
     add_input(rec, "--out", "DIR", "fixture folder to write")
-    rec.add_argument("--frames", type=int, required=True, help="frames per subject (and brackets per camera)")
+    add_input(
+        rec,
+        "--keys",
+        "DIR",
+        "Site B's key folder from station keys, for a tcp:// source off this machine",
+        needed=False,
+    )
+    rec.add_argument(
+        "--frames",
+        type=int,
+        required=True,
+        help="frames per subject and messages per lighting source (and brackets per camera)",
+    )
     rec.add_argument("--brackets", type=int, help="brackets per camera, when not --frames")
     rec.add_argument("--exposures", type=exposures, help="bracket times, e.g. 1/1000,1/250,1/60")
     rec.add_argument("--overwrite", action="store_true", help="replace an existing folder")
@@ -33,7 +54,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=int,
         default=MAX_BRACKETS,
         metavar="N",
-        help="most brackets (or subject frames) a stream may list",
+        help="most brackets (or subject frames, or lighting messages) a stream may list",
     )
     rep.set_defaults(handler=replay_command)
 
@@ -46,6 +67,7 @@ def record_command(args: argparse.Namespace) -> int:
         brackets=args.brackets,
         exposures_s=args.exposures,
         overwrite=args.overwrite,
+        keys=args.keys,
     )
     print(f"recorded {len(args.source)} source(s) into {path}")
     return 0

@@ -18,7 +18,7 @@ from station.core.frames import Bracket
 from station.core.products import Lighting
 from station.drivers.camera import Camera
 from station.hdr.bracket_check import bracket_problem
-from station.loop.pipeline import Pipeline
+from station.loop.pipeline import LightingStages
 from station.loop.results import RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
@@ -33,16 +33,17 @@ class LightingWorker:
     def __init__(
         self,
         camera: Camera,
-        pipeline: Pipeline,
+        stages: LightingStages,
         settings: RunSettings,
         telemetry: Telemetry,
         result: RunResult,
         stop: threading.Event,
-        on_new_lighting: Callable[[Lighting], None],
+        on_lighting: Callable[[Lighting], None],
     ) -> None:
-        self.camera, self.pipeline, self.settings = camera, pipeline, settings
+        self.camera, self.stages, self.settings = camera, stages, settings
         self.telemetry, self.result, self.stop = telemetry, result, stop
-        self.on_new_lighting = on_new_lighting
+        self.on_lighting = on_lighting
+        """Called with each good lighting, a reuse (``reused``: the last one confirmed) too."""
         self.latest: Lighting | None = None
         self.exposures: tuple[float, ...] = ()
         self.camera_state = "ok"
@@ -58,9 +59,10 @@ class LightingWorker:
         previous: Bracket | None = None
         while not self.stop.is_set():
             try:
-                bracket = self.pipeline.times.run(
+                bracket = self.stages.times.run(
                     "capture", lambda: self.camera.capture_bracket(self.settings.exposures_s)
                 )
+                captured_s = time.time()
             except EndOfStream:
                 break
             except CameraDisconnected as error:
@@ -69,12 +71,12 @@ class LightingWorker:
             except StationError as error:  # a stale frame after an exposure change, say
                 self._discard(f"a bracket from {self.camera.source_id} failed: {error}")
                 continue
-            problem = bracket_problem(bracket, previous, self.pipeline.merge.response)
+            problem = bracket_problem(bracket, previous, self.stages.merge.response)
             if problem is not None:
                 self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
                 continue
             previous = bracket  # a later copy of it is stale, even if its lighting fails
-            if self._light(bracket):
+            if self._light(bracket, captured_s):
                 self.stop.wait(self.settings.lighting_interval_s)
         self.done.set()
 
@@ -94,16 +96,21 @@ class LightingWorker:
                     "so there is nothing to relight with"
                 )
 
+    def stale(self, after_s: float) -> bool:
+        """Whether the lighting shown is stale: no good bracket for ``after_s``."""
+        lit = self.lighting_time
+        return lit is not None and time.time() - lit > after_s
+
     def current(self) -> Lighting:
         """The latest good lighting (there is one once :attr:`ready` is set)."""
         if self.latest is None:
             raise RuntimeError("no lighting is published yet")
         return self.latest
 
-    def _light(self, bracket: Bracket) -> bool:
+    def _light(self, bracket: Bracket, captured_s: float) -> bool:
         """Light one checked bracket and publish the result; False when it was discarded."""
         try:
-            lighting = self.pipeline.light(bracket)
+            lighting = self.stages.light(bracket, captured_s)
         except StationError as error:
             self._discard(f"discarded a bracket from {self.camera.source_id}: {error}")
             return False
@@ -112,8 +119,7 @@ class LightingWorker:
         self.exposures = bracket.exposures_s
         self.result.lighting_updates += 1
         self.result.lighting_reused += lighting.reused
-        if not lighting.reused:
-            self.on_new_lighting(lighting)
+        self.on_lighting(lighting)
         self.ready.set()
         return True
 

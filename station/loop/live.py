@@ -1,6 +1,7 @@
 """The live capture-and-relight loop: lighting and subject in threads of their own.
 
     camera ─▶ lighting thread (LightingWorker): bracket → check → merge → unwrap → lights (+ map)
+    or Site A ─▶ lighting thread (RemoteLightingWorker): message → check → complete
                                                               │ publishes the latest good lighting
     subject ─▶ reader thread ─▶ [queue] ─▶ shading (ShadingWorker, the calling thread):
                (paced sources only)          normals → relight → tone map
@@ -22,8 +23,9 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
+from station.core.errors import StationError
 from station.core.products import Lighting
 from station.drivers.camera import Camera, DepthSource
 from station.loop.lighting_worker import LightingWorker
@@ -31,11 +33,28 @@ from station.loop.pipeline import Pipeline
 from station.loop.results import RunResult
 from station.loop.settings import RunSettings
 from station.loop.shading_worker import ShadingWorker
+from station.loop.sites.remote_worker import MessageSource, RemoteLightingWorker
 from station.loop.telemetry import Telemetry
 from station.loop.wall_worker import WallWorker
 from station.walls import Wall
 
-__all__ = ["LiveLoop"]
+__all__ = ["LightingFeed", "LiveLoop"]
+
+
+class LightingFeed(Protocol):
+    """What the loop needs of its lighting thread, local (:class:`LightingWorker`) or remote
+    (:class:`RemoteLightingWorker`)."""
+
+    latest: Lighting | None
+    exposures: tuple[float, ...]
+    camera_state: str
+    lighting_time: float | None
+    ready: threading.Event
+
+    def run(self) -> None: ...
+    def wait_for_first(self, failed: Callable[[], bool]) -> None: ...
+    def current(self) -> Lighting: ...
+    def stale(self, after_s: float) -> bool: ...
 
 
 class LiveLoop:
@@ -43,7 +62,7 @@ class LiveLoop:
 
     def __init__(
         self,
-        camera: Camera,
+        lighting: Camera | MessageSource,
         subject: DepthSource,
         walls: Sequence[Wall],
         pipeline: Pipeline,
@@ -53,8 +72,9 @@ class LiveLoop:
         startup: dict[str, float] | None = None,
         started_at: float | None = None,
     ) -> None:
-        """``startup``: seconds already spent starting (opening, the pipeline), by step;
-        ``started_at``: the ``time.perf_counter()`` when that began (default: :meth:`run`)."""
+        """``lighting``: this station's probe camera, or Site A's messages; ``startup``: seconds
+        already spent starting (opening, the pipeline), by step; ``started_at``: the
+        ``time.perf_counter()`` when that began (default: :meth:`run`)."""
         self.pipeline = pipeline
         self.settings = settings
         self.telemetry = telemetry
@@ -67,9 +87,24 @@ class LiveLoop:
             WallWorker(wall, telemetry, pipeline.times, self._errors, self._stop, settings.record_frames)
             for wall in walls
         ]
-        self._lighting = LightingWorker(
-            camera, pipeline, self.settings, self.telemetry, self.result, self._stop, self._show_lighting
-        )
+        self._remote: RemoteLightingWorker | None = None
+        self._lighting: LightingFeed
+        if isinstance(lighting, Camera):
+            if pipeline.lighting is None:
+                raise StationError("a loop with a camera needs a pipeline made with its calibration")
+            self._lighting = LightingWorker(
+                lighting, pipeline.lighting, settings, telemetry, self.result, self._stop, self._show_lighting
+            )
+        else:
+            self._lighting = self._remote = RemoteLightingWorker(
+                lighting,
+                pipeline.settings,
+                pipeline.times,
+                telemetry,
+                self.result,
+                self._stop,
+                self._show_lighting,
+            )
         self._shading = ShadingWorker(
             subject, pipeline, self.settings, self.telemetry, self.result, self._stop, self._walls
         )
@@ -135,6 +170,8 @@ class LiveLoop:
         return run
 
     def _show_lighting(self, lighting: Lighting) -> None:
+        if lighting.reused:  # the same lighting confirmed: nothing new to show
+            return
         for wall in self._walls:
             wall.wall.lighting(lighting)
 
@@ -155,6 +192,7 @@ class LiveLoop:
         lights = latest.lights if latest is not None else None
         lit = self._lighting.lighting_time
         age = None if lit is None else max(time.time() - lit, 0.0)
+        remote = {} if self._remote is None else {"site_a": self._remote.report()}
         return {
             "stage_ms": {name: round(ms, 2) for name, ms in self.pipeline.times.medians().items()},
             "lights": lights.count if lights else 0,
@@ -164,10 +202,11 @@ class LiveLoop:
             "camera": self._lighting.camera_state,
             "lighting_time": lit,
             "lighting_age_s": None if age is None else round(age, 2),
-            "lighting_stale": age is not None and age > self.settings.stale_after_s,
+            "lighting_stale": self._lighting.stale(self.settings.stale_after_s),
             "warm": self._shading.warm_at is not None,
             "startup_s": None if self.result.startup_s is None else round(self.result.startup_s, 3),
             "dropped": self._dropped(),
+            **remote,
         }
 
     def _dropped(self) -> dict[str, int]:
@@ -183,6 +222,8 @@ class LiveLoop:
         r.stage_ms = self.pipeline.times.medians()
         r.first_ms = dict(self.pipeline.times.first_ms)
         r.warnings = self.telemetry.warning_count
+        if self._remote is not None:
+            r.site_a = self._remote.report()
         warm_at, ended_at = self._shading.warm_at, self._shading.ended_at
         if warm_at is not None and ended_at is not None:
             r.warm_frames, r.warm_s = r.frames - 1, ended_at - warm_at

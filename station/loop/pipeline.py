@@ -37,7 +37,7 @@ from station.probe.unwrap import UnwrapStage
 from station.subject.normals import NormalsStage
 from station.subject.relight import RelightStage
 
-__all__ = ["Pipeline", "WarmStageTimes", "probe_change"]
+__all__ = ["LightingStages", "Pipeline", "WarmStageTimes", "probe_change"]
 
 
 def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> float:
@@ -87,11 +87,12 @@ class WarmStageTimes(StageTimes):
         return {name: medians[name] for name in order if name in medians}
 
 
-class Pipeline:
-    """The relighting stages for one calibration and one set of settings."""
+class LightingStages:
+    """Site A's stages for one calibration: Bracket → merge → unwrap → lights (+ maps)."""
 
-    def __init__(self, calibration: Calibration, settings: Settings | None = None) -> None:
-        self.settings = s = settings or Settings()
+    def __init__(self, calibration: Calibration, settings: Settings, times: StageTimes) -> None:
+        self.settings = s = settings
+        self.times = times
         if calibration.ball is None or calibration.intrinsics is None:
             raise StationError(
                 f"the calibration ({calibration.source or calibration.method}) has no mirror-ball "
@@ -113,26 +114,45 @@ class Pipeline:
         self.prefilter = (
             PhongPrefilter(s.material.shininess, s.envmap.width, s.envmap.height) if prefiltered else None
         )
-        self.normals = NormalsStage(s.normals, device=device)
-        self.relight = RelightStage(s.material, s.relight, device=device)
-        self.times = WarmStageTimes()
         self.build_s = {"tables": tables - start, "stages": time.perf_counter() - tables}
         """Seconds spent making the unwrap tables (cached on disk) and the other stages."""
         self._current: Lighting | None = None
 
-    def light(self, bracket: Bracket) -> Lighting:
+    def light(self, bracket: Bracket, captured_s: float | None = None) -> Lighting:
+        """The lighting of one bracket (``captured_s``: when it was captured, epoch seconds)."""
         hdr = self.times.run("merge", lambda: self.merge(bracket))
         env = self.times.run("unwrap", lambda: self.unwrap(hdr))
         current = self._current
         if current is not None and probe_change(env, current.env) < self.settings.lights.reuse_threshold:
-            return replace(current, hdr=hdr, reused=True)
+            return replace(current, hdr=hdr, reused=True, captured_s=captured_s)
         lights = self.times.run("lights", lambda: self.sample_lights(env))
         specular = None
         prefilter = self.prefilter
         if prefilter is not None:
             specular = self.times.run("specular", lambda: prefilter(env.radiance, env.sequence))
-        self._current = Lighting(hdr=hdr, env=env, lights=lights, specular=specular)
+        self._current = Lighting(hdr=hdr, env=env, lights=lights, specular=specular, captured_s=captured_s)
         return self._current
+
+
+class Pipeline:
+    """The relighting stages for one set of settings: Site A's (:attr:`lighting`, None without
+    a calibration, when the lighting comes from Site A) and Site B's normals and relight."""
+
+    def __init__(self, calibration: Calibration | None, settings: Settings | None = None) -> None:
+        self.settings = s = settings or Settings()
+        self.times = WarmStageTimes()
+        self.lighting = None if calibration is None else LightingStages(calibration, s, self.times)
+        start = time.perf_counter()
+        self.normals = NormalsStage(s.normals, device=s.kernels.device)
+        self.relight = RelightStage(s.material, s.relight, device=s.kernels.device)
+        lighting_s = {} if self.lighting is None else self.lighting.build_s
+        self.build_s = {**lighting_s, "stages": lighting_s.get("stages", 0.0) + time.perf_counter() - start}
+        """Seconds spent making the unwrap tables (cached on disk) and the other stages."""
+
+    def light(self, bracket: Bracket, captured_s: float | None = None) -> Lighting:
+        if self.lighting is None:
+            raise StationError("this pipeline has no calibration: its lighting comes from Site A")
+        return self.lighting.light(bracket, captured_s)
 
     def shade(self, frame: SubjectFrame, lighting: Lighting) -> tuple[NormalMap, RelitFrame]:
         normals = self.times.run("normals", lambda: self.normals(frame))

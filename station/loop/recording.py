@@ -1,29 +1,40 @@
 """``station record`` and ``station replay``: make fixtures from any sources, and check them.
 
 A camera source records ``frames`` brackets; a subject source records ``frames``
-frames. Sources that know their ground truth (the fakes) also store it: the true
-radiance image and response of a camera, the analytic normals of a subject, and a
-``calib.json`` built from the first camera's truth.
+frames; Site A's lighting (``tcp://HOST:PORT`` or ``ipc://PATH``, ``station publish``) records
+``frames`` messages, lightings and confirms alike, each byte for byte as received and stamped
+with its receive time, into a lighting stream that Site B replays
+(:class:`~station.drivers.replay.ReplayLighting`). Sources that know their ground truth (the
+fakes) also store it: the true radiance image and response of a camera, the analytic normals of
+a subject, and a ``calib.json`` built from the first camera's truth.
 
 A recording stopped by Ctrl-C or SIGTERM (which :mod:`station.entry` turns into an
 exception from the first instruction), or failing, leaves nothing: the fixture writer
 removes its hidden work folder as the exception unwinds. Checking a fixture reads one
-bracket or frame at a time, so its memory does not grow with the recording's length.
+bracket, frame or message at a time, so its memory does not grow with the recording's length;
+every recorded lighting message must decode as Site B decodes it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from contextlib import ExitStack
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from station.core.errors import EndOfStream, StationError
-from station.drivers.camera import Camera
+from station.core.errors import EndOfStream, FixtureError, StationError
+from station.core.lighting_message import Confirm, MessageError, decode
+from station.drivers.camera import Camera, DepthSource
 from station.drivers.fixture import MAX_BRACKETS, Fixture, FixtureWriter
-from station.drivers.replay import ReplayCamera, ReplaySubject
+from station.drivers.replay import MAX_GAP_S, ReplayCamera, ReplayLighting, ReplaySubject
 from station.drivers.sources import open_source
+from station.loop.settings import RunSettings, SitesSettings
+from station.loop.sites.lighting_sources import open_lighting
+from station.loop.sites.remote_worker import POLL_S, MessageSource
 
 __all__ = ["record", "verify_fixture"]
 
@@ -36,18 +47,23 @@ def record(
     brackets: int | None = None,
     exposures_s: Sequence[float] | None = None,
     overwrite: bool = False,
+    keys: str | None = None,
+    lighting_timeout_s: float = RunSettings.first_lighting_timeout_s,
 ) -> Path:
-    """Record ``frames`` frames of each subject and ``brackets`` (default ``frames``) of each camera."""
+    """Record ``frames`` frames of each subject and messages of each lighting source, and
+    ``brackets`` (default ``frames``) of each camera. ``keys`` is Site B's key folder, for a
+    lighting source off this machine; a lighting source silent for ``lighting_timeout_s`` fails
+    the recording."""
     brackets = frames if brackets is None else brackets
     if frames < 1 or brackets < 1:
         raise StationError(f"--frames {frames} and --brackets {brackets} must be at least 1")
     with ExitStack() as stack:
-        opened = [stack.enter_context(open_source(text)) for text in sources]
+        opened = [stack.enter_context(_open(text, keys)) for text in sources]
         writer = stack.enter_context(FixtureWriter(out, overwrite=overwrite))
         calibrated = False
-        counts = {"camera": 0, "subject": 0}
+        counts = {"camera": 0, "subject": 0, "lighting": 0}
         for text, source in zip(sources, opened, strict=True):
-            kind = "camera" if isinstance(source, Camera) else "subject"
+            kind = _kind(source)
             name = f"{kind}{counts[kind]}"
             counts[kind] += 1
             if isinstance(source, Camera):
@@ -56,9 +72,25 @@ def record(
                     writer.add_calibration(calibration)
                     calibrated = True
                 _record_camera(writer, name, text, source, brackets, exposures_s)
-            else:
+            elif kind == "subject":
                 _record_subject(writer, name, text, source, frames)
+            else:
+                _record_lighting(writer, name, text, source, frames, lighting_timeout_s)
     return Path(out)
+
+
+def _open(text: str, keys: str | None) -> AbstractContextManager[Any]:
+    """The source ``text`` names: Site A's lighting (``tcp://``, ``ipc://``), else a camera or
+    a subject (:func:`~station.drivers.sources.open_source`)."""
+    if text.startswith(("tcp://", "ipc://")):
+        return open_lighting(text, SitesSettings(keys=keys), option="--source")
+    return open_source(text)
+
+
+def _kind(source: object) -> str:
+    if isinstance(source, Camera):
+        return "camera"
+    return "subject" if isinstance(source, DepthSource) else "lighting"
 
 
 def _record_camera(
@@ -96,13 +128,48 @@ def _record_subject(writer: FixtureWriter, name: str, uri: str, source, frames: 
         writer.add_subject_frame(name, frame, None if truth is None else truth.normals)
 
 
+def _record_lighting(
+    writer: FixtureWriter, name: str, uri: str, source: MessageSource, messages: int, timeout_s: float
+) -> None:
+    """Store ``messages`` messages as they come, each stamped with its receive time; refused
+    when none comes for ``timeout_s``."""
+    writer.add_stream(name, "lighting", uri, source_id=source.source_id)
+    received_s = _receive_clock()
+    recorded = 0
+    last_heard = time.monotonic()
+    while recorded < messages:
+        try:
+            batch = source.receive(POLL_S)[: messages - recorded]
+        except EndOfStream:
+            break
+        if batch:
+            last_heard, stamp = time.monotonic(), received_s()
+            for frames in batch:
+                writer.add_lighting_message(name, frames, stamp)
+            recorded += len(batch)
+        elif time.monotonic() - last_heard > timeout_s:
+            after = f" after {recorded} of {messages} messages" if recorded else ""
+            heard = "it is not reachable" if not source.connected else "it is connected but sent nothing"
+            raise StationError(
+                f"no lighting message came from {source.source_id} for {timeout_s:g} s{after} ({heard}); "
+                "is station publish running there, and do the keys match?"
+            )
+
+
+def _receive_clock() -> Callable[[], float]:
+    """Epoch seconds that never go back (the wall clock at the start, then the monotonic one),
+    as a fixture's timestamps must."""
+    start_wall, start = time.time(), time.monotonic()
+    return lambda: start_wall + (time.monotonic() - start)
+
+
 def verify_fixture(path: str | Path, *, pace: bool = False, max_brackets: int = MAX_BRACKETS) -> list[str]:
     """Read every frame of every stream, the truth images and ``calib.json`` (checking each
     file) and describe each stream in a line, then the calibration."""
     fixture = Fixture(path, max_brackets=max_brackets)
     lines = []
     for name, stream in fixture.streams.items():
-        describe = _describe_camera if stream["kind"] == "camera" else _describe_subject
+        describe = _DESCRIBERS[stream["kind"]]
         lines.append(f"{name}: {describe(fixture, name, pace, max_brackets)}, from {stream.get('uri')}")
         for field in ("radiance", "ball_mask"):
             if field in stream.get("truth", {}):
@@ -144,3 +211,40 @@ def _describe_subject(fixture: Fixture, name: str, pace: bool, max_brackets: int
     rate = (count - 1) / span if span > 0 else 0.0
     height, width = first.depth_m.shape
     return f"{count} subject frames, {width}×{height}, recorded at {rate:.1f} fps"
+
+
+def _describe_lighting(fixture: Fixture, name: str, pace: bool, max_brackets: int) -> str:
+    """Each message decoded as Site B decodes it, one batch at a time; a message that does not
+    decode refuses the fixture, naming it."""
+    replay = ReplayLighting(str(fixture.path), stream=name, pace=pace, max_brackets=max_brackets)
+    kinds: Counter[str] = Counter()
+    while True:
+        try:
+            batch = replay.receive(MAX_GAP_S)
+        except EndOfStream:
+            break
+        for frames in batch:
+            index = kinds.total()
+            try:
+                message = decode(frames)
+            except MessageError as error:
+                raise FixtureError(
+                    f"fixture {fixture.path}: message {index} of lighting stream {name!r} does not decode "
+                    f"({error})"
+                ) from None
+            kinds["confirm" if isinstance(message, Confirm) else "lighting"] += 1
+    if not kinds:
+        return "no lighting messages"
+    times = fixture.timestamps(name)
+    return (
+        f"{kinds.total()} lighting messages ({kinds['lighting']} lightings, {kinds['confirm']} confirms), "
+        f"received over {times[-1] - times[0]:.1f} s"
+    )
+
+
+_DESCRIBERS: dict[str, Callable[[Fixture, str, bool, int], str]] = {
+    "camera": _describe_camera,
+    "subject": _describe_subject,
+    "lighting": _describe_lighting,
+}
+"""How ``station replay`` reads and describes each kind of stream."""

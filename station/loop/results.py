@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from station.core.products import Lighting, NormalMap
+from station.loop.telemetry import percentiles_ms
 
 __all__ = ["FORMAT", "VERSION", "LastFrame", "RunResult"]
 
@@ -68,6 +69,12 @@ class RunResult:
     stopped_by: str | None = None
     """What ended the run early: ``"interrupt"`` (Ctrl-C), ``"terminate"`` (SIGTERM) or None."""
     last: LastFrame | None = None
+    lighting_latencies_ms: list[float] = field(default_factory=list)
+    """For each new lighting, from its bracket's capture (Site A's clock) to the first frame
+    shaded with it done (this one's): the light's delay on the wall."""
+    site_a: dict[str, Any] | None = None
+    """Site B: what came from Site A
+    (:meth:`~station.loop.sites.remote_worker.RemoteLightingWorker.report`)."""
 
     @property
     def interrupted(self) -> bool:
@@ -96,6 +103,11 @@ class RunResult:
             "fps": round(self.fps, 2),
             "elapsed_s": round(self.elapsed_s, 3),
             "latency_ms": self.latency_ms,
+            "lighting_latency_ms": {
+                **percentiles_ms(self.lighting_latencies_ms),
+                "count": len(self.lighting_latencies_ms),
+            },
+            "site_a": self.site_a,
             "lighting_updates": self.lighting_updates,
             "lighting_reused": self.lighting_reused,
             "brackets_discarded": self.brackets_discarded,
@@ -121,14 +133,23 @@ class RunResult:
         if self.first_ms:
             rows.append(("first runs (ms)", _stages(self.first_ms)))
         lights = self.last.lighting.lights if self.last else None
+        delay = percentiles_ms(self.lighting_latencies_ms)
+        on_wall = (
+            ""
+            if delay["p50"] is None or delay["p99"] is None
+            else f"; on the wall {delay['p50']:.0f} ms (p99 {delay['p99']:.0f}) after capture"
+        )
         rows.append(
             (
                 "lighting",
                 f"{self.lighting_updates} updates ({self.lighting_reused} reused), "
                 f"{self.brackets_discarded} brackets discarded, {self.camera_reconnects} reconnects; "
-                f"{lights.count if lights else 0} of {lights.sampled_count if lights else 0} lights kept",
+                f"{lights.count if lights else 0} of {lights.sampled_count if lights else 0} lights kept"
+                + on_wall,
             )
         )
+        if self.site_a is not None:
+            rows.append(("Site A", _site_a(self.site_a)))
         dropped = ", ".join(f"{name} {count}" for name, count in self.dropped.items() if count) or "none"
         rows.append(("frames", f"{self.frames} relit, {self.frames_skipped} skipped; dropped: {dropped}"))
         rows.append(("warnings", f"{self.warnings}" + (f"; stopped by {self.stopped_by}" * self.interrupted)))
@@ -150,6 +171,15 @@ class RunResult:
         p50, p99 = self.latency_ms.get("p50"), self.latency_ms.get("p99")
         latency = "" if p50 is None or p99 is None else f", latency p50 {p50:.0f} ms, p99 {p99:.0f} ms"
         return f"{self.fps:.1f} fps ({self.warm_frames} frames in {self.warm_s:.2f} s){latency}"
+
+
+def _site_a(report: dict[str, Any]) -> str:
+    rejected = ", ".join(f"{reason} {n}" for reason, n in report.get("rejected", {}).items() if n)
+    return (
+        f"{report.get('source')}: {report.get('applied', 0)} lightings applied, "
+        f"{report.get('confirms', 0)} confirms, rejected: {rejected or 'none'}; "
+        f"{report.get('connects', 0)} connects, {report.get('disconnects', 0)} disconnects"
+    )
 
 
 def _rounded(value: float | None) -> float | None:

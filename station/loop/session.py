@@ -13,24 +13,25 @@ opening, the pipeline's builds) :mod:`station.entry` handles them, with the same
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import ExitStack, closing, contextmanager
-from types import FrameType
+from collections.abc import Callable
+from contextlib import ExitStack, closing
 
 from station.core.calibration import Calibration
 from station.core.errors import StationError
+from station.drivers.camera import Camera
 from station.drivers.sources import open_camera, open_subject
 from station.loop.live import LiveLoop
 from station.loop.pipeline import Pipeline
 from station.loop.results import RunResult
 from station.loop.settings import Settings
+from station.loop.signals import stop_on_signals
+from station.loop.sites.lighting_sources import open_lighting
+from station.loop.sites.remote_worker import MessageSource
 from station.loop.telemetry import Telemetry
 from station.walls import open_wall
 
-__all__ = ["run_session"]
+__all__ = ["open_probe", "run_session"]
 
 
 def run_session(
@@ -43,21 +44,21 @@ def run_session(
     """Run the loop that ``settings.run`` describes; ``on_status`` gets the once-a-second line,
     ``on_url`` the address of each wall that has one (the web wall) once it listens."""
     run = settings.run
-    if not run.camera or not run.subject:
+    if not (run.camera or run.lighting) or not run.subject:
         raise StationError(
-            "station run needs --camera URI and --subject URI (or [run] camera/subject in --config)"
+            "station run needs --camera URI (or Site A's --lighting tcp://HOST:PORT) and --subject URI "
+            "(or [run] camera/lighting/subject in --config)"
         )
     if not run.wall:
         raise StationError("station run needs at least one --wall, such as files:out/frames or null:")
     started_at = time.perf_counter()
     with ExitStack() as stack:
-        camera = stack.enter_context(open_camera(run.camera))
+        lighting: Camera | MessageSource
+        if run.lighting:
+            lighting, calibration = stack.enter_context(open_lighting(run.lighting, settings.sites)), None
+        else:
+            lighting, calibration = open_probe(stack, run.camera or "", run.calib)
         subject = stack.enter_context(open_subject(run.subject))
-        calibration = Calibration.load(run.calib) if run.calib else camera.factory_calibration()
-        if calibration is None:
-            raise StationError(f"{run.camera} has no calibration of its own; pass --calib calib.json")
-        if camera.live and calibration.latency_frames is not None:
-            camera.exposure_latency = calibration.latency_frames  # what the step test measured
         opened = time.perf_counter()
         pipeline = Pipeline(calibration, settings)
         built = time.perf_counter()
@@ -72,32 +73,19 @@ def run_session(
         telemetry = stack.enter_context(closing(Telemetry(telemetry_path, on_status=on_status)))
         startup = {"open": (opened - started_at) + (time.perf_counter() - built), **pipeline.build_s}
         loop = LiveLoop(
-            camera, subject, walls, pipeline, run, telemetry, startup=startup, started_at=started_at
+            lighting, subject, walls, pipeline, run, telemetry, startup=startup, started_at=started_at
         )
-        with _stop_on_signals(loop):
+        with stop_on_signals(loop.stop):
             return loop.run()
 
 
-@contextmanager
-def _stop_on_signals(loop: LiveLoop) -> Iterator[None]:
-    """Ctrl-C and SIGTERM stop the loop cleanly (in the main thread only, where signals land)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def terminate(signum: int, frame: FrameType | None) -> None:
-        loop.stop("terminate")
-
-    def interrupt(signum: int, frame: FrameType | None) -> None:
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C: out at once
-        loop.stop("interrupt")
-
-    previous = {
-        number: signal.signal(number, handler)
-        for number, handler in ((signal.SIGTERM, terminate), (signal.SIGINT, interrupt))
-    }
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+def open_probe(stack: ExitStack, uri: str, calib: str | None) -> tuple[Camera, Calibration]:
+    """The probe camera at ``uri`` (closed with ``stack``) and its calibration: ``calib``, or the
+    camera's own."""
+    camera = stack.enter_context(open_camera(uri))
+    calibration = Calibration.load(calib) if calib else camera.factory_calibration()
+    if calibration is None:
+        raise StationError(f"{uri} has no calibration of its own; pass --calib calib.json")
+    if camera.live and calibration.latency_frames is not None:
+        camera.exposure_latency = calibration.latency_frames  # what the step test measured
+    return camera, calibration

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from station.core.errors import StationError
 from station.core.frames import check_exposures
+from station.core.lighting_message import MAX_MESSAGE_BYTES, PAYLOADS
 from station.core.material import Material
 from station.hdr.merge import MergeSettings
 from station.lighting.lights import LightsSettings
@@ -22,7 +23,7 @@ from station.probe.unwrap import EnvmapSettings
 from station.subject.normals import NormalsSettings
 from station.subject.relight import RelightSettings
 
-__all__ = ["KernelSettings", "RunSettings", "Settings"]
+__all__ = ["KernelSettings", "RunSettings", "Settings", "SitesSettings"]
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,10 @@ class RunSettings:
     """``[run]``: what the loop connects, how long it runs and how often it lights."""
 
     camera: str | None = None
-    """Probe camera URI."""
+    """Probe camera URI (one machine: both sites in this process)."""
+    lighting: str | None = None
+    """Site B's lighting URI instead of a camera (Site A's tcp://HOST:5556, or a recorded
+    replay://DIR?stream=lighting)."""
     subject: str | None = None
     """Subject depth + texture URI."""
     wall: tuple[str, ...] = ()
@@ -60,6 +64,11 @@ class RunSettings:
     """The longest wait between tries to reopen a lost camera."""
 
     def __post_init__(self) -> None:
+        if self.camera and self.lighting:
+            raise StationError(
+                "--camera and --lighting exclude each other: the lighting comes from this station's "
+                "camera or from Site A, not both"
+            )
         if self.frames is not None and self.frames < 1:
             raise StationError(f"--frames {self.frames} must be at least 1")
         if self.record_frames is not None and self.record_frames < 1:
@@ -102,6 +111,45 @@ class KernelSettings:
 
 
 @dataclass(frozen=True)
+class SitesSettings:
+    """``[sites]``: Site A publishing its lighting and Site B subscribing (:mod:`station.loop.sites`)."""
+
+    site: str = ""
+    """This site's name in the messages it publishes (unset: the host name)."""
+    bind: str = "tcp://127.0.0.1:5556"
+    """Where Site A publishes (``station publish --bind``); another address than loopback needs keys."""
+    keys: str | None = None
+    """This site's key folder from ``station keys`` (unset: loopback only, unencrypted)."""
+    payload: str = "maps"
+    """What Site A sends (maps: the environment, irradiance and specular maps, 0.57 MB at 360×180;
+    env: the environment only, 0.46 MB, and Site B prefilters it)."""
+    maps_dtype: str = "float16"
+    """How lat-long maps travel: float16 (half the bytes; 2⁻¹¹ relative rounding) or float32."""
+    heartbeat_s: float = 1.0
+    """ZMTP heartbeat interval: each end pings the other this often."""
+    heartbeat_timeout_s: float = 3.0
+    """A peer silent for this long is taken as gone: its connection is closed and redialled."""
+    max_message_bytes: int = MAX_MESSAGE_BYTES
+    """Site B drops a larger lighting message (and libzmq a larger frame, MAXMSGSIZE)."""
+
+    def __post_init__(self) -> None:
+        if self.payload not in PAYLOADS:
+            raise StationError(f"[sites] payload = {self.payload!r} must be one of {', '.join(PAYLOADS)}")
+        if self.maps_dtype not in ("float16", "float32"):
+            raise StationError(f"[sites] maps_dtype = {self.maps_dtype!r} must be float16 or float32")
+        for name in ("heartbeat_s", "heartbeat_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.01 <= value <= 3600):
+                raise StationError(f"[sites] {name} = {value} must be between 0.01 and 3600 seconds")
+        if self.heartbeat_timeout_s <= self.heartbeat_s:
+            raise StationError("[sites] heartbeat_timeout_s must be longer than heartbeat_s")
+        if not 4096 <= self.max_message_bytes <= 2**31 - 1:
+            raise StationError(
+                f"[sites] max_message_bytes = {self.max_message_bytes} must be 4096 to 2³¹ − 1"
+            )
+
+
+@dataclass(frozen=True)
 class Settings:
     """All sections; a section the config file leaves out keeps its defaults."""
 
@@ -113,3 +161,4 @@ class Settings:
     relight: RelightSettings = field(default_factory=RelightSettings)
     material: Material = field(default_factory=Material)
     kernels: KernelSettings = field(default_factory=KernelSettings)
+    sites: SitesSettings = field(default_factory=SitesSettings)

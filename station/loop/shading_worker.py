@@ -56,6 +56,7 @@ class ShadingWorker:
         """``time.perf_counter()`` when the first frame was relit (the end of start-up)."""
         self.ended_at: float | None = None
         """... and when the last one was."""
+        self._shown_lighting: Lighting | None = None
 
     def read_ahead(self) -> None:
         """The reader thread's body, for a paced source."""
@@ -128,4 +129,14 @@ class ShadingWorker:
             wall.put(shown)
         self.result.frames += 1
         self.result.last = LastFrame(lighting, normals, srgb8)
+        self._first_use(lighting)
         return True
+
+    def _first_use(self, lighting: Lighting) -> None:
+        """The first frame shaded with a new lighting: how long after its capture it was done."""
+        if lighting is self._shown_lighting:
+            return
+        self._shown_lighting = lighting
+        latencies = self.result.lighting_latencies_ms
+        if not lighting.reused and lighting.captured_s is not None and len(latencies) < 100_000:
+            latencies.append((time.time() - lighting.captured_s) * 1e3)

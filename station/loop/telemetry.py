@@ -152,6 +152,9 @@ def status_line(record: dict) -> str:
     )
     camera = record.get("camera", "ok")
     state = "" if camera == "ok" else f", camera {camera}"
+    site_a = record.get("site_a")
+    if site_a is not None and not site_a.get("connected", True):
+        state += ", Site A not reachable"
     warming = "" if record.get("warm", True) else " (starting)"
     return (
         f"{record['frames']} frames{warming}, {record['fps']:.1f} fps, latency p50 {p50} p99 {p99} ms, "

@@ -27,14 +27,18 @@ def _tile(image: np.ndarray, label: str) -> np.ndarray:
 
 
 def contact_sheet(lighting: Lighting, normals: NormalMap, relit_srgb8: np.ndarray) -> np.ndarray:
-    """The four tiles side by side, 8-bit sRGB: a lighting, and a frame's normals and relit picture."""
-    hdr = lighting.hdr.radiance
-    probe = tonemap_srgb8(hdr, auto_exposure(hdr))
+    """The four tiles side by side, 8-bit sRGB: a lighting, and a frame's normals and relit
+    picture. A Site B has no probe (it stays at Site A): its tile says so."""
+    if lighting.hdr is None:
+        probe, probe_label = np.zeros((TILE_HEIGHT, TILE_HEIGHT, 3), np.uint8), "probe: at Site A"
+    else:
+        hdr = lighting.hdr.radiance
+        probe, probe_label = tonemap_srgb8(hdr, auto_exposure(hdr)), "probe (HDR)"
     env8 = environment_with_lights(lighting.env.radiance, lighting.lights)
     shown = np.where(normals.valid[..., None], normals.normals * 0.5 + 0.5, 0.0)
     normals8 = np.rint(np.clip(shown, 0, 1) * 255).astype(np.uint8)
     tiles = [
-        _tile(probe, "probe (HDR)"),
+        _tile(probe, probe_label),
         _tile(env8, f"environment, {_light_count(lighting.lights)}"),
         _tile(normals8, "normals"),
         _tile(relit_srgb8, "relit"),

@@ -142,7 +142,10 @@ def _corrupt_copy(tmp_path):
     [
         (["run", "--camera", "fake://ball", "--subject", SMALL_SUBJECT, *NULL_WALL], "not fake://ball"),
         (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT], "needs at least one --wall"),
-        (["run", "--camera", SMALL_CAMERA], "needs --camera URI and --subject URI"),
+        (["run", "--camera", SMALL_CAMERA], "and --subject URI"),
+        (["run", "--camera", SMALL_CAMERA, "--lighting", "tcp://127.0.0.1:5556"], "exclude each other"),
+        (["run", "--lighting", "tcp://10.1.2.3:5556", "--subject", SMALL_SUBJECT, *NULL_WALL], "station keys"),
+        (["publish", "--camera", SMALL_CAMERA, "--bind", "tcp://*:5556"], "station keys"),
         (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--wall", "screen:"], "is not one of"),
         (
             ["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, *NULL_WALL, "--frames", "0"],

@@ -60,7 +60,8 @@ def test_bad_material_values_are_refused(tmp_path):
 def test_the_help_lists_every_section_with_the_settings_defaults_as_toml():
     text = describe()
     assert '[lights] method = "median-cut", count = 128' in text and '[relight] backend = "opencl"' in text
-    assert "camera = unset, subject = unset, wall = [], frames = unset" in text
+    assert "camera = unset, lighting = unset, subject = unset, wall = [], frames = unset" in text
+    assert '[sites] site = "", bind = "tcp://127.0.0.1:5556", keys = unset' in text
     assert "None" not in text and "'" not in text and "()" not in text
     sections = [line for line in text.splitlines() if not line.startswith("  ")]
     assert [line.split("]")[0] + "]" for line in sections] == [

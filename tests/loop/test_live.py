@@ -209,15 +209,17 @@ class _Repeating(_SometimesSaturated):
 def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again(station_log):
     with open_camera(SMALL_CAMERA) as inner, open_subject(SMALL_SUBJECT) as subject:
         loop = _loop(_Repeating(inner), subject, [RecordingWall()], lighting_interval_s=0.02)
-        light, calls = loop.pipeline.light, []
+        stages = loop.pipeline.lighting
+        assert stages is not None
+        light, calls = stages.light, []
 
-        def light_failing_once(bracket):
+        def light_failing_once(bracket, captured_s=None):
             calls.append(bracket)
             if len(calls) == 1:
                 raise StationError("the first lighting failed")
-            return light(bracket)
+            return light(bracket, captured_s)
 
-        loop.pipeline.light = light_failing_once
+        stages.light = light_failing_once
         _stop_after(loop, 1.5)
         result = loop.run()
     logged = _logged(station_log)

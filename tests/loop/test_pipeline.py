@@ -59,14 +59,25 @@ def test_each_section_of_the_settings_reaches_its_stage():
         kernels=KernelSettings(device="no such device"),
     )
     pipeline = Pipeline(FakeMirrorBallCamera(**SMALL).factory_calibration(), settings)
-    assert pipeline.merge.settings is settings.merge
-    assert pipeline.unwrap.valid.shape == (32, 64) and pipeline.unwrap.k == 1
-    assert pipeline.sample_lights.settings is settings.lights
-    assert pipeline.sample_lights.sh9 and pipeline.sample_lights.point_specular  # SH9 diffuse, point specular
-    assert pipeline.prefilter is None  # the specular comes from the lights: no map to build
-    assert not pipeline.sample_lights.irradiance  # nor an irradiance map: SH9 gives the diffuse
+    site_a = pipeline.lighting
+    assert site_a is not None and site_a.times is pipeline.times
+    assert site_a.merge.settings is settings.merge
+    assert site_a.unwrap.valid.shape == (32, 64) and site_a.unwrap.k == 1
+    assert site_a.sample_lights.settings is settings.lights
+    assert site_a.sample_lights.sh9 and site_a.sample_lights.point_specular  # SH9 diffuse, point specular
+    assert site_a.prefilter is None  # the specular comes from the lights: no map to build
+    assert not site_a.sample_lights.irradiance  # nor an irradiance map: SH9 gives the diffuse
     assert pipeline.normals.settings is settings.normals and pipeline.relight.settings is settings.relight
-    assert pipeline.normals.device == pipeline.relight.device == pipeline.merge.device == "no such device"
+    assert pipeline.normals.device == pipeline.relight.device == site_a.merge.device == "no such device"
+
+
+def test_a_site_b_pipeline_has_no_lighting_stages_and_says_so():
+    """Without a calibration (Site B: the lighting comes from Site A) only the shading is built."""
+    pipeline = Pipeline(None, Settings(kernels=KernelSettings(device="no such device")))
+    assert pipeline.lighting is None and set(pipeline.build_s) == {"stages"}
+    bracket = FakeMirrorBallCamera(**SMALL).capture_bracket()
+    with pytest.raises(StationError, match="comes from Site A"):
+        pipeline.light(bracket)
 
 
 def test_the_whole_chain_gives_a_finite_frame_on_numpy_without_touching_a_device():
