@@ -677,6 +677,13 @@ def test_web_wall_in_headless_chromium_labels_the_faces_counts_the_lighting_age_
             assert "lighting is stale" in banner and "Site A camera is disconnected" in banner
             wait.until(lambda b: "bracket lost" in text("warnings"))
             assert text("camera") == "disconnected"
+            assert text("site-a") == "this machine"  # one machine: no link to show
+
+            site_a = {"source": "tcp://site-a:5556", "connected": False, "rejected": {"values": 2}}
+            feeder.changes = {"lighting_stale": True, "site_a": site_a}
+            wait.until(lambda b: "not reachable" in text("banner"))
+            assert "Site A (tcp://site-a:5556) is not reachable" in text("banner")
+            assert text("site-a") == "not reachable: tcp://site-a:5556 (2 messages dropped)"
     finally:
         browser.quit()
         wall.close()
