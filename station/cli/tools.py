@@ -24,6 +24,7 @@ BENCHMARKS = {
     "sources": "fake_sources",
     "loop": "live_loop",
     "web": "web_wall",
+    "sites": "sites",
 }
 """``station bench NAME`` → the module ``station.bench.<module>``."""
 

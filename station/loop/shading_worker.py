@@ -137,6 +137,8 @@ class ShadingWorker:
         if lighting is self._shown_lighting:
             return
         self._shown_lighting = lighting
+        if self.warm_at is None:  # the lighting the run starts with: its first frame is start-up
+            return
         latencies = self.result.lighting_latencies_ms
         if not lighting.reused and lighting.captured_s is not None and len(latencies) < 100_000:
             latencies.append((time.time() - lighting.captured_s) * 1e3)

@@ -195,7 +195,7 @@ class LightingPublisher:
             logger.warning(
                 "refused a connection to %s that failed the CURVE handshake (a Site B holding "
                 "another Site A's key, or none; %d so far)",
-                self.endpoint,
+                self.address,
                 self.stats.failed_handshakes,
             )
 
