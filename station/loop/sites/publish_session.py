@@ -32,6 +32,7 @@ from station.loop.results import RunResult
 from station.loop.session import open_probe
 from station.loop.settings import Settings
 from station.loop.signals import stop_on_signals
+from station.loop.sites.endpoints import check_endpoint
 from station.loop.sites.keys import PublisherKeys
 from station.loop.sites.publisher import LightingPublisher
 from station.loop.telemetry import Telemetry
@@ -166,6 +167,7 @@ def publish_session(
     stop = threading.Event()
     with ExitStack() as stack:
         keys = PublisherKeys.load(sites.keys) if sites.keys else None
+        check_endpoint(sites.bind, role="bind", keys=keys is not None)  # before any device opens
         camera, calibration = open_probe(stack, run.camera, run.calib)
         stages = LightingStages(calibration, settings, WarmStageTimes())
         publisher = stack.enter_context(LightingPublisher(sites.bind, sites, keys))

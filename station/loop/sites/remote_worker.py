@@ -38,7 +38,7 @@ from station.core.lighting_message import (
 )
 from station.core.products import Lighting
 from station.core.timing import StageTimes
-from station.lighting.irradiance import IrradiancePrefilter
+from station.lighting.irradiance import IRRADIANCE_ROWS, IrradiancePrefilter
 from station.lighting.sh9 import sh9_coefficients
 from station.lighting.specular import PhongPrefilter
 from station.loop.results import RunResult
@@ -83,13 +83,11 @@ class LightingCompletion:
     def __call__(self, lighting: Lighting) -> Lighting:
         lights, env, specular = lighting.lights, lighting.env, lighting.specular
         height, width = env.radiance.shape[:2]
-        material, relight = self.material, self.relight
-        if relight.diffuse == "irradiance" and material.kd > 0 and lights.irradiance is None:
+        if self._needs_irradiance(lighting):
             lights = replace(lights, irradiance=self._pair(width, height)[1](env.radiance))
-        if relight.diffuse == "sh9" and lights.sh9 is None:
+        if self._needs_sh9(lighting):
             lights = replace(lights, sh9=sh9_coefficients(env.radiance, env.solid_angle_sr))
-        wants_map = relight.specular == "prefiltered" and material.ks > 0
-        if wants_map and (specular is None or specular.shininess != material.shininess):
+        if self._needs_specular(lighting):
             specular = self._pair(width, height)[0](env.radiance, env.sequence)
         if lights is lighting.lights and specular is lighting.specular:
             return lighting
@@ -97,13 +95,29 @@ class LightingCompletion:
 
     def missing(self, lighting: Lighting) -> bool:
         """Whether ``lighting`` lacks a map this site shades with (so :meth:`__call__` has work)."""
-        relight, material = self.relight, self.material
-        has_map = lighting.specular is not None and lighting.specular.shininess == material.shininess
-        return not (
-            (relight.diffuse != "irradiance" or material.kd == 0 or lighting.lights.irradiance is not None)
-            and (relight.diffuse != "sh9" or lighting.lights.sh9 is not None)
-            and (relight.specular != "prefiltered" or material.ks == 0 or has_map)
-        )
+        return self._needs_irradiance(lighting) or self._needs_sh9(lighting) or self._needs_specular(lighting)
+
+    def _needs_irradiance(self, lighting: Lighting) -> bool:
+        """The irradiance diffuse path without a map of the rows the relight kernel is built for
+        (any other size is made again here, so a peer cannot make the shading thread build
+        kernels for sizes of its choosing)."""
+        received = lighting.lights.irradiance
+        wanted = self.relight.diffuse == "irradiance" and self.material.kd > 0
+        return wanted and (received is None or received.shape[0] != IRRADIANCE_ROWS)
+
+    def _needs_sh9(self, lighting: Lighting) -> bool:
+        return self.relight.diffuse == "sh9" and lighting.lights.sh9 is None
+
+    def _needs_specular(self, lighting: Lighting) -> bool:
+        """The prefiltered path without a map of this site's exponent, at the size its own
+        prefilter makes for the received environment."""
+        if self.relight.specular != "prefiltered" or self.material.ks == 0:
+            return False
+        received = lighting.specular
+        if received is None or received.shininess != self.material.shininess:
+            return True
+        height, width = lighting.env.radiance.shape[:2]
+        return received.radiance.shape[0] != self._pair(width, height)[0].height
 
     def _pair(self, width: int, height: int) -> tuple[PhongPrefilter, IrradiancePrefilter]:
         key = (width, height)

@@ -9,7 +9,7 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -104,8 +104,11 @@ def _lighting(seed: int, *, shininess: float | None = 20.0, irradiance: bool = T
         sequence=seed,
         irradiance=received_irradiance if irradiance else None,
     )
-    specular_map = rng.uniform(0.0, 1.0, (8, 16, 3)).astype(np.float32)
-    specular = None if shininess is None else SpecularMap(specular_map, shininess, seed)
+    specular = None
+    if shininess is not None:  # of the size Site B's own prefilter makes, as Site A's is
+        rows = PhongPrefilter(shininess, 2 * HEIGHT, HEIGHT).height
+        specular_map = rng.uniform(0.0, 1.0, (rows, 2 * rows, 3)).astype(np.float32)
+        specular = SpecularMap(specular_map, shininess, seed)
     return Lighting(hdr=None, env=env, lights=lights, specular=specular)
 
 
@@ -372,3 +375,22 @@ def test_a_refused_newest_lighting_falls_back_to_the_one_before_it_in_the_batch(
     report = site.worker.report()
     assert report["sequence"] == 6 and report["rejected"]["arrays"] == 1
     assert report["superseded"] == 0 and report["applied"] == 2
+
+
+def test_received_maps_of_another_size_are_made_again_at_the_size_the_kernels_take():
+    """An irradiance map of 8 rows (the relight kernel is built for 48) or a specular map of
+    another size than this site's prefilter makes would make the shading thread build kernels
+    for sizes a peer chose: both are made again from the received environment."""
+    site = Site()
+    lighting = _lighting(3)
+    assert lighting.specular is not None
+    odd = replace(
+        lighting,
+        lights=replace(lighting.lights, irradiance=np.ones((8, 16, 3), np.float32)),
+        specular=replace(lighting.specular, radiance=np.ones((8, 16, 3), np.float32)),
+    )
+    site.send([bytes(memoryview(f)) for f in encode_lighting(odd, _origin(3), material=MATERIAL)])
+    applied = site.worker.latest
+    assert applied.lights.irradiance.shape == (IRRADIANCE_ROWS, 2 * IRRADIANCE_ROWS, 3)
+    assert applied.specular.radiance.shape[0] == PhongPrefilter(20.0, 2 * HEIGHT, HEIGHT).height
+    assert "complete" in site.worker.times.first_ms
