@@ -2,8 +2,10 @@
 
 Each receive drains what has arrived and hands back the messages in order, so after a stall
 the caller can skip to the newest instead of replaying a backlog. The socket keeps one
-message (``RCVHWM``) and refuses any frame over ``max_message_bytes`` (``MAXMSGSIZE``: libzmq
-closes that connection and redials). With keys it is a CURVE client that knows Site A's
+message (``RCVHWM``). A message over ``max_message_bytes`` is refused by the caller's decode,
+counted and warned of; libzmq itself refuses any frame over twice that (``MAXMSGSIZE``, so
+memory stays bounded), by closing the connection, which is redialled and logged once until a
+message comes again. With keys it is a CURVE client that knows Site A's
 public key, so a publisher holding another key fails the handshake and is never read.
 Connection changes come from the monitor socket (:mod:`.sockets`), within the heartbeat
 timeout of a Site A that stopped answering.
@@ -29,6 +31,9 @@ __all__ = ["LightingSubscriber", "SubscriberState"]
 
 logger = logging.getLogger(__name__)
 
+FRAME_LIMIT_FACTOR = 2
+"""libzmq's frame limit is this many times the message limit: a message a little over the
+limit reaches the decode, to be counted and warned of, and none can take memory without end."""
 MAX_BATCH = 64
 """The most messages one receive drains (a backlog beyond it waits for the next receive)."""
 
@@ -63,7 +68,7 @@ class LightingSubscriber:
         self._context = zmq.Context()
         socket = configure(self._context.socket(zmq.SUB), settings)
         socket.setsockopt(zmq.RCVHWM, 1)
-        socket.setsockopt(zmq.MAXMSGSIZE, settings.max_message_bytes)
+        socket.setsockopt(zmq.MAXMSGSIZE, FRAME_LIMIT_FACTOR * settings.max_message_bytes)
         if keys is not None:
             socket.curve_secretkey = keys.secret
             socket.curve_publickey = keys.public
@@ -77,6 +82,7 @@ class LightingSubscriber:
         self._poller.register(self._monitor, zmq.POLLIN)
         self._closed = False
         self._refusing = False
+        self._heard_since_lost = True
         self._redial_at: float | None = None
 
     @property
@@ -107,6 +113,7 @@ class LightingSubscriber:
             self._redial()
         if self._socket in ready:
             messages.extend(self._drain())
+            self._heard_since_lost = True
         return messages
 
     def close(self) -> None:
@@ -146,8 +153,9 @@ class LightingSubscriber:
             state.connects += 1
             logger.info("connected to Site A at %s", self.endpoint)
         elif event.kind == "disconnected":
-            if state.connected:
+            if state.connected and self._heard_since_lost:  # once until a message comes again
                 logger.warning("lost Site A at %s; redialling", self.endpoint)
+                self._heard_since_lost = False
             state.connected = False
             state.disconnects += 1
             self._redial_at = time.monotonic() + RECONNECT_S[1]  # unless libzmq says it redials

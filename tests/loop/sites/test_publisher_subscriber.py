@@ -16,7 +16,14 @@ import numpy as np
 import pytest
 
 from station.core.envmap import latlong_solid_angles
-from station.core.lighting_message import Origin, encode_confirm, encode_lighting, header_kind
+from station.core.lighting_message import (
+    MessageError,
+    Origin,
+    decode,
+    encode_confirm,
+    encode_lighting,
+    header_kind,
+)
 from station.core.lightset import LightSet
 from station.core.products import EnvironmentMap, Lighting
 from station.loop.settings import SitesSettings
@@ -210,11 +217,11 @@ def test_a_site_b_without_keys_gets_nothing_from_a_curve_publisher(keys):
     assert got == [] and publisher.stats.refused > 0
 
 
-def test_a_message_over_max_message_bytes_never_arrives_and_later_ones_do():
+def test_a_frame_over_twice_max_message_bytes_never_arrives_and_later_ones_do():
     small = SitesSettings(heartbeat_s=0.2, heartbeat_timeout_s=0.6, max_message_bytes=4096)
     large = _message(8, height=32, maps_dtype="float32")  # a 24 kB environment frame
     later = _message(9)
-    assert max(memoryview(frame).nbytes for frame in large) > 4096
+    assert max(memoryview(frame).nbytes for frame in large) > 2 * 4096
     assert max(memoryview(frame).nbytes for frame in later) <= 4096
     with LightingPublisher(ANY_PORT, QUICK) as publisher, LightingSubscriber(publisher.address, small) as sub:
         _until(sub, lambda: sub.connected)
@@ -226,3 +233,21 @@ def test_a_message_over_max_message_bytes_never_arrives_and_later_ones_do():
         got = _received(sub, within_s=2.5)  # a redial after at most 1 s
     assert got and got[0] == _bytes(later)
     assert sub.state.connects >= 2
+
+
+def test_a_message_a_little_over_max_message_bytes_reaches_the_decode_to_be_counted():
+    """Under libzmq's frame limit (twice the message limit) the message arrives, and the
+    decode refuses it by its size, so Site B counts and warns of it."""
+    settings = SitesSettings(max_message_bytes=16 * 1024)
+    message = _message(8, height=40)  # float16: a 19 kB environment frame, 23 kB in all
+    assert 16 * 1024 < sum(memoryview(frame).nbytes for frame in message) < 2 * 16 * 1024
+    with LightingPublisher(ANY_PORT, QUICK) as publisher:
+        sub = LightingSubscriber(publisher.address, settings)
+        _until(sub, lambda: sub.connected)
+        publisher.publish(message)
+        got = _received(sub, within_s=2.5)
+        sub.close()
+    assert got and got[0] == _bytes(message)
+    with pytest.raises(MessageError) as refused:
+        decode(got[0], settings.max_message_bytes)
+    assert refused.value.reason == "size"
