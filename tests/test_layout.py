@@ -51,7 +51,10 @@ def test_the_wheel_takes_every_package_and_no_generic_top_level_one():
 
 def test_every_benchmark_imports():
     """Benchmarks are not run in the tests, but an API they call that moved must fail here."""
-    names = sorted(path.stem for path in (CHECKOUT / "station" / "bench").glob("*.py"))
+    bench = CHECKOUT / "station" / "bench"
+    modules = [path.stem for path in bench.glob("*.py")]
+    packages = [path.parent.name for path in bench.glob("*/__main__.py")]  # run as python -m
+    names = sorted(modules + [f"{name}.__main__" for name in packages])
     for name in names:
         importlib.import_module(f"station.bench.{name}")
     assert len(names) > 5

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from station.core.errors import EndOfStream, FixtureError, StationError
-from station.core.lighting_message import Confirm, MessageError, decode
+from station.core.lighting_decode import decode
+from station.core.lighting_message import Confirm, MessageError
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.fixture import MAX_BRACKETS, Fixture, FixtureWriter
 from station.drivers.replay import MAX_GAP_S, ReplayCamera, ReplayLighting, ReplaySubject

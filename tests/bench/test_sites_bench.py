@@ -1,15 +1,22 @@
 """``station bench sites``'s own pieces, not the benchmark: the bytes-per-update table of a small
 lighting (every payload and maps dtype, Site B's completion only where the message lacks maps),
-and the stall proxy forwarding both ways, holding while held and sending what it held on release."""
+the stall proxy forwarding both ways, holding while held and sending what it held on release, and
+the package run as ``python -m station.bench.sites`` (how ``station bench sites`` and the
+benchmark's own ``--child`` processes start it)."""
 
 from __future__ import annotations
 
 import socket
+import subprocess
+import sys
 import threading
 
 import pytest
 
 from station.bench.sites import HoldingProxy, Plan, bytes_per_update, bytes_rows
+from station.bench.sites.plan import MODULE
+from station.bench.sites.roles import ROLES
+from station.cli.tools import BENCHMARKS
 from station.core.lighting_message import PAYLOADS
 from station.loop.settings import Settings
 from tests.loop.sites.peer import good_lighting
@@ -115,3 +122,13 @@ def test_quick_is_shorter_than_full():
     quick, full = Plan.quick(None, None), Plan.full(None, None)
     assert quick.repeats < full.repeats and quick.seconds < full.seconds
     assert Plan.full(5, 2.0).repeats == 5 and Plan.full(5, 2.0).seconds == 2.0
+
+
+def test_the_package_runs_as_a_module_with_its_child_roles():
+    assert f"station.bench.{BENCHMARKS['sites']}" == MODULE == "station.bench.sites"
+    run = subprocess.run(
+        [sys.executable, "-m", MODULE, "--help"], capture_output=True, text=True, check=False, timeout=60
+    )
+    assert run.returncode == 0 and "Two sites on loopback" in run.stdout
+    assert "--child" not in run.stdout  # hidden: the benchmark's own processes
+    assert set(ROLES) == {"subscriber", "publisher", "updates"}

@@ -144,7 +144,10 @@ def _corrupt_copy(tmp_path):
         (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT], "needs at least one --wall"),
         (["run", "--camera", SMALL_CAMERA], "and --subject URI"),
         (["run", "--camera", SMALL_CAMERA, "--lighting", "tcp://127.0.0.1:5556"], "exclude each other"),
-        (["run", "--lighting", "tcp://10.1.2.3:5556", "--subject", SMALL_SUBJECT, *NULL_WALL], "station keys"),
+        (
+            ["run", "--lighting", "tcp://10.1.2.3:5556", "--subject", SMALL_SUBJECT, *NULL_WALL],
+            "station keys",
+        ),
         (["publish", "--camera", SMALL_CAMERA, "--bind", "tcp://*:5556"], "station keys"),
         (["run", "--camera", SMALL_CAMERA, "--subject", SMALL_SUBJECT, "--wall", "screen:"], "is not one of"),
         (
@@ -330,7 +333,8 @@ def test_unwrap_refuses_missing_or_bad_geometry(tmp_path, extra, message):
 def test_station_bench_names_every_benchmark_file_and_refuses_others():
     from station.cli.tools import BENCHMARKS
 
-    for name, script in BENCHMARKS.items():
-        assert (ROOT / "station" / "bench" / f"{script}.py").is_file(), name
+    bench = ROOT / "station" / "bench"
+    for name, script in BENCHMARKS.items():  # a module, or a package run by its __main__
+        assert (bench / f"{script}.py").is_file() or (bench / script / "__main__.py").is_file(), name
     result = run_station(["bench", "nonsense"])
     assert result.returncode == 2 and "invalid choice: 'nonsense'" in result.stderr

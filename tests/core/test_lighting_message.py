@@ -12,16 +12,15 @@ import numpy as np
 import pytest
 
 from station.core.envmap import latlong_solid_angles
+from station.core.lighting_decode import decode, header_kind
 from station.core.lighting_message import (
     MAX_HEADER_BYTES,
     Confirm,
     LightingMessage,
     MessageError,
     Origin,
-    decode,
     encode_confirm,
     encode_lighting,
-    header_kind,
     message_bytes,
 )
 from station.core.lightset import LightSet

@@ -12,12 +12,12 @@ import pytest
 
 from station.core.envmap import latlong_solid_angles
 from station.core.errors import EndOfStream, FixtureError, StationError
+from station.core.lighting_decode import decode
 from station.core.lighting_message import (
     MAX_MESSAGE_BYTES,
     Confirm,
     LightingMessage,
     Origin,
-    decode,
     encode_confirm,
     encode_lighting,
 )

@@ -3,7 +3,7 @@ site's material, and publish the newest good lighting to the shading thread and 
 
 It stands where :class:`~station.loop.lighting_worker.LightingWorker` stands on one machine,
 with the same face to :class:`~station.loop.live.LiveLoop`. Nothing from the network reaches
-a wall unchecked: each message is decoded by :func:`~station.core.lighting_message.decode`
+a wall unchecked: each message is decoded by :func:`~station.core.lighting_decode.decode`
 (format, version, shapes, size, values) and its sequence is checked (an older one of the same
 session is refused; the same one again, a late joiner's snapshot sent to all, is a duplicate).
 Each refusal is one warning (per reason, until a good message comes) and a count in the
@@ -28,14 +28,8 @@ from dataclasses import asdict, replace
 from typing import Any, Protocol
 
 from station.core.errors import EndOfStream, StationError
-from station.core.lighting_message import (
-    REJECT_REASONS,
-    Confirm,
-    LightingMessage,
-    MessageError,
-    decode,
-    header_kind,
-)
+from station.core.lighting_decode import decode, header_kind
+from station.core.lighting_message import REJECT_REASONS, Confirm, LightingMessage, MessageError
 from station.core.products import Lighting
 from station.core.timing import StageTimes
 from station.lighting.irradiance import IRRADIANCE_ROWS, IrradiancePrefilter

@@ -16,14 +16,8 @@ import numpy as np
 import pytest
 
 from station.core.envmap import latlong_solid_angles
-from station.core.lighting_message import (
-    MessageError,
-    Origin,
-    decode,
-    encode_confirm,
-    encode_lighting,
-    header_kind,
-)
+from station.core.lighting_decode import decode, header_kind
+from station.core.lighting_message import MessageError, Origin, encode_confirm, encode_lighting
 from station.core.lightset import LightSet
 from station.core.products import EnvironmentMap, Lighting
 from station.loop.settings import SitesSettings

@@ -14,7 +14,8 @@ import pytest
 
 from station.core.checkout import SHARED_DATA
 from station.core.envmap import latlong_solid_angles, sample_latlong
-from station.core.lighting_message import Origin, decode, encode_lighting
+from station.core.lighting_decode import decode
+from station.core.lighting_message import Origin, encode_lighting
 from station.core.material import Material
 from station.core.products import EnvironmentMap, Lighting
 from station.lighting.lights import LightsSettings, LightsStage

@@ -18,7 +18,8 @@ import pytest
 
 from station.core.envmap import latlong_solid_angles
 from station.core.errors import EndOfStream, StationError
-from station.core.lighting_message import Origin, decode, encode_confirm, encode_lighting, message_bytes
+from station.core.lighting_decode import decode
+from station.core.lighting_message import Origin, encode_confirm, encode_lighting, message_bytes
 from station.core.lightset import LightSet
 from station.core.material import Material
 from station.core.products import EnvironmentMap, Lighting, SpecularMap

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from station.core.lighting_message import REJECT_REASONS, Confirm, LightingMessage, decode, encode_lighting
+from station.core.lighting_decode import decode
+from station.core.lighting_message import REJECT_REASONS, Confirm, LightingMessage, encode_lighting
 from station.loop.sites.keys import SubscriberKeys, make_keys
 from station.loop.sites.subscriber import LightingSubscriber
 from tests.conftest import ROOT, SMALL_CAMERA, SMALL_SUBJECT
