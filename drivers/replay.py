@@ -31,7 +31,8 @@ from typing import Any
 from station.core.calibration import Calibration
 from station.core.errors import EndOfStream, StationError
 from station.core.frames import Bracket, Frame, Intrinsics, SubjectFrame
-from station.core.lighting_message import MAX_HEADER_BYTES
+from station.core.lighting_decode import read_header
+from station.core.lighting_message import MessageError
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.fixture import MAX_BRACKETS, Fixture
 
@@ -278,12 +279,10 @@ class ReplayLighting:
 def _renamed_session(header: bytes, suffix: str) -> bytes:
     """A lighting header whose session ends in ``suffix``; a frame that is not a readable header
     stays as it was, for Site B to refuse as it would have."""
-    if len(header) > MAX_HEADER_BYTES:
-        return header
     try:
-        fields = json.loads(header)
-    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        fields = read_header(header)
+    except MessageError:
         return header
-    if not isinstance(fields, dict) or not isinstance(fields.get("session"), str):
+    if not isinstance(fields.get("session"), str):
         return header
     return json.dumps({**fields, "session": fields["session"] + suffix}).encode()

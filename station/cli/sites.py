@@ -14,7 +14,7 @@ from dataclasses import replace
 
 from station.cli.arguments import CONFIG_HELP, exposures
 from station.core.console import StatusLine
-from station.core.errors import EXIT_INTERRUPTED
+from station.core.errors import EXIT_INTERRUPTED, StationError
 from station.core.formats import save_json
 from station.core.lighting_message import PAYLOADS
 from station.loop.config import load_config
@@ -87,11 +87,17 @@ def publish_command(args: argparse.Namespace) -> int:
 
 def keys_command(args: argparse.Namespace) -> int:
     if args.add:
+        if args.site_b:
+            raise StationError("--add names one new Site B; leave out --site-b")
         folder = add_subscriber(args.out, args.add)
-        print(f"added {args.add}: copy {folder} to that Site B (Site A's allow list now holds its key)")
+        print(
+            f"added {args.add}: copy {folder} to that Site B, and {args.out}/site-a/subscribers/"
+            f"{args.add}.key into Site A's site-a/subscribers/ if Site A runs from another copy "
+            "(it reads the allow list at every new connection: no restart)"
+        )
         return 0
-    out = make_keys(args.out, tuple(args.site_b or ("site-b",)))
-    names = args.site_b or ["site-b"]
+    names = tuple(args.site_b or ("site-b",))
+    out = make_keys(args.out, names)
     print(f"copy {out / 'site-a'} to Site A: station publish --keys {out / 'site-a'} --bind tcp://*:5556")
     for name in names:
         print(

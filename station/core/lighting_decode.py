@@ -35,10 +35,10 @@ from station.core.lighting_message import (
     MessageError,
     Origin,
 )
-from station.core.lightset import LightSet
+from station.core.lightset import MAX_LIGHTS, LightSet
 from station.core.products import EnvironmentMap, Lighting, SpecularMap
 
-__all__ = ["decode", "header_kind"]
+__all__ = ["decode", "header_kind", "read_header"]
 
 
 def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> LightingMessage | Confirm:
@@ -50,9 +50,7 @@ def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Lightin
     if not views:
         raise MessageError("header", "an empty lighting message (no header frame)")
     if total > max_bytes:
-        raise MessageError(
-            "size", f"a lighting message of {total / 1e6:.1f} MB, over the {max_bytes / 1e6:.1f} MB allowed"
-        )
+        raise MessageError("size", f"a lighting message of {total} bytes, over the {max_bytes} allowed")
     header = _header(views[0])
     origin = _origin(header)
     if header["kind"] == "confirm":
@@ -77,9 +75,15 @@ def header_kind(frame: Any) -> str | None:
     """The kind a message's first frame names, or None when it is not a readable header (a
     cheap look, to skip to the newest lighting of a backlog before decoding it)."""
     try:
-        return str(_header(memoryview(frame))["kind"])
+        return str(read_header(frame)["kind"])
     except MessageError:
         return None
+
+
+def read_header(frame: Any) -> dict[str, Any]:
+    """A message's first frame as its header's fields, once its size, JSON, format, version and
+    kind check out (:class:`MessageError` otherwise); the other fields are :func:`decode`'s."""
+    return _header(memoryview(frame))
 
 
 def _header(view: memoryview) -> dict[str, Any]:
@@ -106,6 +110,7 @@ def _origin(header: dict[str, Any]) -> Origin:
     site, session, sequence = header.get("site"), header.get("session"), header.get("sequence")
     captured, exposures = header.get("captured"), header.get("exposures_s", [])
     calibration, camera = header.get("calibration", ""), header.get("camera", "ok")
+    interval = header.get("interval_s", 0.0)
     if not (
         isinstance(site, str)
         and isinstance(session, str)
@@ -117,6 +122,8 @@ def _origin(header: dict[str, Any]) -> Origin:
         and isinstance(camera, str)
         and isinstance(exposures, list)
         and all(_finite(e) for e in exposures)
+        and _finite(interval)
+        and interval >= 0
     ):
         raise MessageError(
             "header", "a lighting header with a missing or mistyped site, session, sequence or time"
@@ -129,6 +136,7 @@ def _origin(header: dict[str, Any]) -> Origin:
         calibration[:200],
         camera[:40],
         tuple(float(e) for e in exposures),
+        float(interval),
     )
 
 
@@ -237,6 +245,8 @@ def _section(header: dict[str, Any], name: str) -> dict[str, Any]:
 def _check_shapes(arrays: dict[str, np.ndarray]) -> None:
     """Refuse arrays whose shapes disagree (reason ``arrays``) before the products see them."""
     count = len(arrays["directions"])
+    if count > MAX_LIGHTS:  # eq. 4 costs pixels × lights: a peer may not set Site B's frame time
+        raise MessageError("arrays", f"a lighting message of {count} lights, over the {MAX_LIGHTS} allowed")
     wanted = {"directions": (count, 3), "power_rgb": (count, 3), "solid_angle_sr": (count,)}
     wanted.update(ambient_rgb=(3,), sh9=(9, 3))
     for name, shape in wanted.items():

@@ -97,7 +97,8 @@ class MessageError(StationError):
 class Origin:
     """Where and when a message was made: Site A's name and session (one per start), the
     sequence within that session, the capture time (epoch seconds) of the bracket it came
-    from, the calibration's id and the probe camera's state."""
+    from, the calibration's id, the probe camera's state, the bracket's exposures and Site A's
+    shortest time between brackets."""
 
     site: str
     session: str
@@ -106,6 +107,8 @@ class Origin:
     calibration: str = ""
     camera: str = "ok"
     exposures_s: tuple[float, ...] = ()
+    interval_s: float = 0.0
+    """Site A's shortest time between brackets, so Site B knows how long a silence is normal."""
 
 
 @dataclass(frozen=True)
@@ -213,4 +216,5 @@ def _origin_fields(origin: Origin, kind: str) -> dict[str, Any]:
         "calibration": origin.calibration,
         "camera": origin.camera,
         "exposures_s": list(origin.exposures_s),
+        "interval_s": origin.interval_s,
     }

@@ -134,20 +134,20 @@ class RunResult:
             rows.append(("first runs (ms)", _stages(self.first_ms)))
         lights = self.last.lighting.lights if self.last else None
         delay = percentiles_ms(self.lighting_latencies_ms)
+        clocks = "" if self.site_a is None else " (Site A's clock against this one's)"
         on_wall = (
             ""
             if delay["p50"] is None or delay["p99"] is None
-            else f"; on the wall {delay['p50']:.0f} ms (p99 {delay['p99']:.0f}) after capture"
+            else f"; on the wall {delay['p50']:.0f} ms (p99 {delay['p99']:.0f}) after capture{clocks}"
         )
-        rows.append(
-            (
-                "lighting",
-                f"{self.lighting_updates} updates ({self.lighting_reused} reused), "
-                f"{self.brackets_discarded} brackets discarded, {self.camera_reconnects} reconnects; "
-                f"{lights.count if lights else 0} of {lights.sampled_count if lights else 0} lights kept"
-                + on_wall,
-            )
+        here = (  # brackets and the camera are Site A's to count when the lighting comes from there
+            f"{self.lighting_updates} updates ({self.lighting_reused} reused), "
+            f"{self.brackets_discarded} brackets discarded, {self.camera_reconnects} reconnects; "
+            if self.site_a is None
+            else f"{self.lighting_updates} updates ({self.lighting_reused} confirms); "
         )
+        kept = f"{lights.count if lights else 0} of {lights.sampled_count if lights else 0} lights kept"
+        rows.append(("lighting", here + kept + on_wall))
         if self.site_a is not None:
             rows.append(("Site A", _site_a(self.site_a)))
         dropped = ", ".join(f"{name} {count}" for name, count in self.dropped.items() if count) or "none"

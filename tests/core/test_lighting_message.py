@@ -23,7 +23,7 @@ from station.core.lighting_message import (
     encode_lighting,
     message_bytes,
 )
-from station.core.lightset import LightSet
+from station.core.lightset import MAX_LIGHTS, LightSet
 from station.core.products import EnvironmentMap, Lighting, SpecularMap
 
 ORIGIN = Origin("site-a", "session-1", 4, 1.7e9, "calib-0123", "ok", (0.001, 0.01, 0.1))
@@ -393,9 +393,21 @@ def test_a_message_over_the_size_allowed_is_refused_before_its_header_is_read():
     frames = _good()
     size = message_bytes(frames)
     assert isinstance(decode(frames, max_bytes=size), LightingMessage)
-    with pytest.raises(MessageError, match="MB allowed") as refused:
+    with pytest.raises(MessageError, match=f"of {size} bytes, over the {size - 1} allowed") as refused:
         decode(frames, max_bytes=size - 1)
     assert refused.value.reason == "size"
     with pytest.raises(MessageError) as refused:
         decode([b"junk", b"\0" * 100], max_bytes=50)
     assert refused.value.reason == "size"
+
+
+def test_a_message_of_more_lights_than_allowed_is_refused_by_its_shapes():
+    """Eq. 4 costs pixels × lights: a peer may not send 10⁶ lights to set Site B's frame time."""
+    count = MAX_LIGHTS + 1
+    directions = np.tile([0.0, 1.0, 0.0], (count, 1))
+    lights = LightSet(directions, np.ones((count, 3)), np.full(count, 1e-5))
+    env = EnvironmentMap(np.ones((4, 8, 3), np.float32), np.ones((4, 8), bool), latlong_solid_angles(8, 4), 0)
+    frames = encode_lighting(Lighting(None, env, lights), Origin("a", "s", 1, 0.0))
+    with pytest.raises(MessageError, match=f"{count} lights") as refused:
+        decode(frames)
+    assert refused.value.reason == "arrays"

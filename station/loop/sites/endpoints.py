@@ -16,7 +16,7 @@ from station.core.errors import StationError
 __all__ = ["DEFAULT_PORT", "check_endpoint", "is_loopback"]
 
 DEFAULT_PORT = 5556
-_TCP = re.compile(r"^tcp://(?P<host>\[[0-9A-Fa-f:.]+\]|[^:/\[\]]+):(?P<port>\d+)$")
+_TCP = re.compile(r"tcp://(?P<host>\[[0-9A-Fa-f:.]+\]|[^:/\[\]\s]+):(?P<port>\d+)")
 
 
 def is_loopback(host: str) -> bool:
@@ -35,9 +35,9 @@ def check_endpoint(text: str, *, role: str, keys: bool, option: str | None = Non
     refused in one sentence naming ``option`` (default ``--bind`` or ``--lighting``) when it is
     not ``tcp://HOST:PORT`` or ``ipc://PATH``, or when it leaves this machine without ``keys``."""
     option = option or ("--bind" if role == "bind" else "--lighting")
-    if text.startswith("ipc://") and len(text) > len("ipc://"):
+    if text.startswith("ipc://") and len(text) > len("ipc://") and text.isprintable():
         return text
-    match = _TCP.match(text)
+    match = _TCP.fullmatch(text)
     if match is None:
         raise StationError(
             f"{option} {text!r} is not a ZeroMQ address; write tcp://HOST:{DEFAULT_PORT} "

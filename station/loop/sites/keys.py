@@ -22,8 +22,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-import zmq
 import zmq.auth
+from zmq.utils import z85
 
 from station.core.errors import StationError
 
@@ -57,8 +57,8 @@ class PublisherKeys:
         keys = set()
         for path in sorted(self.allow_list.glob("*.key")):
             try:
-                public, _ = zmq.auth.load_certificate(path)
-            except (OSError, ValueError):
+                public = _key(zmq.auth.load_certificate(path)[0], path, "public")
+            except (OSError, ValueError, StationError):
                 continue  # a stray file is not a key; the connection it was meant for is refused
             keys.add(public)
         return keys
@@ -83,7 +83,7 @@ class SubscriberKeys:
             raise StationError(
                 f"key folder {folder} has no readable {path.name}, Site A's public key"
             ) from None
-        return cls(public, secret, publisher)
+        return cls(public, secret, _key(publisher, path, "public"))
 
 
 def make_keys(out: str | Path, subscribers: tuple[str, ...] = ("site-b",)) -> Path:
@@ -112,7 +112,7 @@ def add_subscriber(out: str | Path, name: str) -> Path:
     (name,) = _names((name,))
     if not (out / "site-a" / f"{PUBLISHER}.key").is_file():
         raise StationError(f"{out} holds no keys from station keys (no site-a/{PUBLISHER}.key)")
-    if (out / name).exists() or name == "site-a":
+    if (out / name).exists():
         raise StationError(f"{out / name} already exists; pick another name for the new Site B")
     return _add(out, name)
 
@@ -146,9 +146,18 @@ def _pair(folder: Path, name: str, who: str) -> tuple[bytes, bytes]:
             f"key folder {folder} has no readable {path.name}; {who} takes the folder station keys "
             "made for it"
         ) from None
-    if secret is None:
-        raise StationError(f"{path} holds no secret key")
-    return public, secret
+    return _key(public, path, "public"), _key(secret, path, "secret")
+
+
+def _key(value: bytes | None, path: Path, what: str) -> bytes:
+    """``value`` when it is a CURVE key (40 Z85 characters for 32 bytes); else one sentence
+    (libzmq would refuse it with a bare "Invalid argument")."""
+    try:
+        if value is not None and len(value) == 40 and len(z85.decode(value)) == 32:
+            return value
+    except (KeyError, ValueError, TypeError):
+        pass
+    raise StationError(f"{path} holds no valid {what} CURVE key; make the keys again with station keys")
 
 
 def _names(names: tuple[str, ...]) -> tuple[str, ...]:

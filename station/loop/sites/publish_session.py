@@ -98,8 +98,8 @@ class PublishResult:
             ("stages (ms)", "  ".join(f"{name} {ms:.1f}" for name, ms in self.stage_ms.items())),
             (
                 "Site Bs",
-                f"{len(p.get('connections', ()))} connected at the end, {p.get('snapshots', 0)} snapshots "
-                f"for late joiners, {p.get('refused', 0)} refused",
+                f"{len(p.get('connections', ()))} connections open at the end, {p.get('snapshots', 0)} "
+                f"snapshots for late joiners, {p.get('refused', 0)} refused",
             ),
         ]
         width = max(len(name) for name, _ in rows)
@@ -148,6 +148,7 @@ class _Sender:
             self.calibration,
             worker.camera_state if worker is not None else "ok",
             worker.exposures if worker is not None else (),
+            self.settings.run.lighting_interval_s,
         )
 
 
@@ -235,6 +236,6 @@ def _tick(
         ms = " ".join(f"{name} {value:.1f}" for name, value in stages.times.medians().items())
         on_status(
             f"{result.lightings} lightings, {result.confirms} confirms, "
-            f"{len(stats.connections)} Site Bs connected, {stats.refused} refused, "
+            f"{len(stats.connections)} connections open, {stats.refused} refused, "
             f"discarded {result.run.brackets_discarded} | ms: {ms}"
         )

@@ -11,13 +11,12 @@ building a backlog.
 With keys, the socket is a CURVE server and a ZAP handler (:class:`zmq.auth.thread.
 ThreadAuthenticator`) accepts only the public keys in the allow list, read again for every new
 connection; each refusal is logged with the key. One thread owns the socket; :meth:`publish`
-may be called from any thread, and wakes it through a pipe.
+may be called from any thread, and wakes it (:class:`~.sockets.Wakeup`).
 """
 
 from __future__ import annotations
 
 import logging
-import os
 import threading
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,10 +25,11 @@ import zmq
 from zmq.auth.thread import ThreadAuthenticator
 
 from station.core.errors import StationError
+from station.core.lighting_message import message_bytes
 from station.loop.settings import SitesSettings
 from station.loop.sites.endpoints import check_endpoint
 from station.loop.sites.keys import PublisherKeys
-from station.loop.sites.sockets import configure, read_event
+from station.loop.sites.sockets import Wakeup, configure, read_event
 
 __all__ = ["LightingPublisher", "PublisherStats"]
 
@@ -46,12 +46,19 @@ class PublisherStats:
     snapshots: int = 0
     """Last-value answers to a new subscription."""
     connections: set[int] = field(default_factory=set)
-    """The subscribers' connections open now (by file descriptor; a refused one closes at once)."""
-    refused: int = 0
-    """Connections refused: a key not on the allow list, or a failed CURVE handshake."""
+    """TCP connections open now, by file descriptor (a refused one closes at once; one that never
+    starts its handshake stays until libzmq's handshake timeout, 30 s)."""
+    refused_keys_count: int = 0
+    """Handshakes refused by the allow list (counted in the ZAP thread)."""
     refused_keys: list[str] = field(default_factory=list)
     """The last 100 keys refused, each logged once."""
     failed_handshakes: int = 0
+    """Handshakes that failed before a key was shown (counted in the publisher's thread)."""
+
+    @property
+    def refused(self) -> int:
+        """Connections refused: a key not on the allow list, or a failed CURVE handshake."""
+        return self.refused_keys_count + self.failed_handshakes
 
 
 class _AllowList:
@@ -64,7 +71,7 @@ class _AllowList:
         if key in self.keys.allowed():
             return True
         text = key.decode(errors="replace")
-        self.stats.refused += 1
+        self.stats.refused_keys_count += 1
         if text in self.stats.refused_keys:  # it redials every second: logged once per key
             return False
         self.stats.refused_keys = [*self.stats.refused_keys[-99:], text]
@@ -85,35 +92,30 @@ class LightingPublisher:
         self.stats = PublisherStats()
         self._context = zmq.Context()
         self._auth: ThreadAuthenticator | None = None
-        socket = configure(self._context.socket(zmq.XPUB), settings)
-        socket.setsockopt(zmq.XPUB_VERBOSE, 1)
-        socket.setsockopt(zmq.SNDHWM, 1)
-        if keys is not None:
-            self._auth = ThreadAuthenticator(self._context, log=logger)
-            self._auth.start()
-            self._auth.configure_curve_callback("*", credentials_provider=_AllowList(keys, self.stats))
-            socket.curve_secretkey = keys.secret
-            socket.curve_publickey = keys.public
-            socket.curve_server = True
+        self._socket = socket = configure(self._context.socket(zmq.XPUB), settings, self.endpoint)
         self._monitor = socket.get_monitor_socket()
         try:
+            socket.setsockopt(zmq.XPUB_VERBOSE, 1)
+            socket.setsockopt(zmq.SNDHWM, 1)
+            if keys is not None:
+                self._auth = ThreadAuthenticator(self._context, log=logger)
+                self._auth.start()
+                self._auth.configure_curve_callback("*", credentials_provider=_AllowList(keys, self.stats))
+                socket.curve_secretkey = keys.secret
+                socket.curve_publickey = keys.public
+                socket.curve_server = True
             socket.bind(self.endpoint)
+            self.address = socket.getsockopt_string(zmq.LAST_ENDPOINT)  # tcp://HOST:0: the port chosen
         except zmq.ZMQError as error:
-            self._close_sockets(socket)
+            self._close_sockets()
             raise StationError(f"cannot publish on {endpoint}: {error.strerror}") from None
-        self._socket = socket
         self._lock = threading.Lock()
         self._pending: list[list[Any]] = []
         self._latest: list[Any] | None = None
-        self._wake_read, self._wake_write = os.pipe()
+        self._wakeup = Wakeup()
         self._closed = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="publisher", daemon=True)
         self._thread.start()
-
-    @property
-    def address(self) -> str:
-        """The address bound (with the port the system chose for ``tcp://HOST:0``)."""
-        return self._socket.getsockopt_string(zmq.LAST_ENDPOINT) if not self._closed.is_set() else ""
 
     def publish(self, frames: list[Any], *, keep: bool = True) -> None:
         """Send one message (its frames: bytes or contiguous arrays, sent without copies) to every
@@ -124,16 +126,15 @@ class LightingPublisher:
                 self._latest, self._pending = frames, [frames]
             else:  # after the lighting it confirms, in place of an older confirm
                 self._pending = [*(waiting for waiting in self._pending if waiting is self._latest), frames]
-        os.write(self._wake_write, b"\0")
+        self._wakeup.set()
 
     def close(self) -> None:
         if self._closed.is_set():
             return
         self._closed.set()
-        os.write(self._wake_write, b"\0")
+        self._wakeup.set()
         self._thread.join(timeout=5)
-        os.close(self._wake_read)
-        os.close(self._wake_write)
+        self._wakeup.close()
 
     def __enter__(self) -> LightingPublisher:
         return self
@@ -145,12 +146,12 @@ class LightingPublisher:
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
         poller.register(self._monitor, zmq.POLLIN)
-        poller.register(self._wake_read, zmq.POLLIN)
+        poller.register(self._wakeup.fd, zmq.POLLIN)
         try:
             while not self._closed.is_set():
                 ready = dict(poller.poll(1000))
-                if self._wake_read in ready:
-                    os.read(self._wake_read, 4096)
+                if self._wakeup.fd in ready:
+                    self._wakeup.clear()
                     with self._lock:
                         pending, self._pending = self._pending, []
                     for frames in pending:
@@ -160,7 +161,7 @@ class LightingPublisher:
                 if self._monitor in ready:
                     self._event()
         finally:
-            self._close_sockets(self._socket)
+            self._close_sockets()
 
     def _subscription(self, message: bytes) -> None:
         """A subscribe (``\\x01`` + topic) is answered with the last lighting."""
@@ -179,7 +180,7 @@ class LightingPublisher:
             logger.warning("could not publish a lighting message: %s", error.strerror)
             return
         self.stats.sent += 1
-        self.stats.bytes_sent += sum(memoryview(frame).nbytes for frame in frames)
+        self.stats.bytes_sent += message_bytes(frames)
 
     def _event(self) -> None:
         event = read_event(self._monitor)
@@ -188,7 +189,6 @@ class LightingPublisher:
         elif event.kind == "disconnected":
             self.stats.connections.discard(event.code)
         elif event.kind == "handshake":
-            self.stats.refused += 1
             self.stats.failed_handshakes += 1
             if self.stats.failed_handshakes not in (1, 10, 100, 1000):  # a redial each second
                 return
@@ -199,10 +199,10 @@ class LightingPublisher:
                 self.stats.failed_handshakes,
             )
 
-    def _close_sockets(self, socket: zmq.Socket) -> None:
-        socket.disable_monitor()
+    def _close_sockets(self) -> None:
+        self._socket.disable_monitor()
         self._monitor.close(linger=0)
-        socket.close(linger=0)
+        self._socket.close(linger=0)
         if self._auth is not None:
             self._auth.stop()
         self._context.term()

@@ -42,8 +42,10 @@ from station.loop.telemetry import Telemetry
 __all__ = ["LightingCompletion", "MessageSource", "RemoteLightingWorker"]
 
 POLL_S = 0.1
-SNAPSHOT_EVERY_S = 1.0
-"""The most often Site B asks Site A again for a lighting it missed (a confirm of another)."""
+SNAPSHOT_BACKOFF_S = (1.0, 60.0)
+"""Site B asks Site A again for a lighting it missed (a confirm named another) after 1 s, then
+ever more rarely up to once a minute while it is the same one: each ask makes Site A send its
+lighting to every Site B, and a Site B that refuses that lighting would otherwise ask for ever."""
 
 
 class MessageSource(Protocol):
@@ -114,12 +116,15 @@ class LightingCompletion:
         return received.radiance.shape[0] != self._pair(width, height)[0].height
 
     def _pair(self, width: int, height: int) -> tuple[PhongPrefilter, IrradiancePrefilter]:
+        """The prefilters for maps of this size, kept for the last size only (a Site A sends one)."""
         key = (width, height)
         if key not in self._prefilters:
-            self._prefilters[key] = (
-                PhongPrefilter(self.material.shininess, width, height),
-                IrradiancePrefilter(width, height),
-            )
+            self._prefilters = {
+                key: (
+                    PhongPrefilter(self.material.shininess, width, height),
+                    IrradiancePrefilter(width, height),
+                )
+            }
         return self._prefilters[key]
 
 
@@ -163,6 +168,9 @@ class RemoteLightingWorker:
         self._heard_at: float | None = None
         self._material_warned: str | None = None
         self._asked_at: float | None = None
+        self._asked_for: tuple[str, int] | None = None
+        self._ask_every_s = SNAPSHOT_BACKOFF_S[0]
+        self._interval_s = 0.0
 
     def run(self) -> None:
         try:
@@ -198,9 +206,11 @@ class RemoteLightingWorker:
         return self.latest
 
     def stale(self, after_s: float) -> bool:
-        """Whether the lighting shown is stale: Site A unreachable, or silent for ``after_s``."""
+        """Whether the lighting shown is stale: Site A unreachable, or silent for ``after_s`` or
+        three of its own bracket intervals, whichever is longer."""
         heard = self._heard_at
-        return heard is not None and (not self.source.connected or time.monotonic() - heard > after_s)
+        silence = max(after_s, 3.0 * self._interval_s)
+        return heard is not None and (not self.source.connected or time.monotonic() - heard > silence)
 
     def report(self) -> dict[str, Any]:
         """Where the lighting comes from and what came, for the telemetry and the summary."""
@@ -267,7 +277,8 @@ class RemoteLightingWorker:
         self._session, self._sequence = origin.session, origin.sequence
         self.latest = lighting
         self.exposures, self.camera_state = origin.exposures_s, origin.camera
-        self.lighting_time = origin.captured_s
+        self.lighting_time, self._interval_s = origin.captured_s, origin.interval_s
+        self._asked_for = None
         self.counts["applied"] += 1
         self.result.lighting_updates += 1
         self._heard()
@@ -279,22 +290,30 @@ class RemoteLightingWorker:
     def _confirm(self, message: Confirm) -> None:
         origin = message.origin
         if origin.session != self._session or origin.sequence != self._sequence:
-            self._missed()  # a confirm of a lighting this site never got
+            self._missed((origin.session, origin.sequence))  # a confirm of a lighting never got
             return
         self.counts["confirms"] += 1
         self.result.lighting_reused += 1
         self.result.lighting_updates += 1
         self.lighting_time, self.camera_state = origin.captured_s, origin.camera
+        self._interval_s = origin.interval_s
         self.exposures = origin.exposures_s
         self._heard()
 
-    def _missed(self) -> None:
-        """Ask Site A for its current lighting again (at most once a second)."""
+    def _missed(self, wanted: tuple[str, int]) -> None:
+        """Ask Site A again for the lighting ``wanted`` (session, sequence), backing off."""
         now = time.monotonic()
-        if self._asked_at is None or now - self._asked_at >= SNAPSHOT_EVERY_S:
-            self._asked_at = now
-            self.counts["snapshots_asked"] += 1
-            self.source.request_snapshot()
+        if wanted != self._asked_for:
+            self._asked_for, self._ask_every_s = wanted, SNAPSHOT_BACKOFF_S[0]
+            if self._asked_at is not None and now - self._asked_at < SNAPSHOT_BACKOFF_S[0]:
+                return
+        elif self._asked_at is not None and now - self._asked_at < self._ask_every_s:
+            return
+        else:
+            self._ask_every_s = min(2 * self._ask_every_s, SNAPSHOT_BACKOFF_S[1])
+        self._asked_at = now
+        self.counts["snapshots_asked"] += 1
+        self.source.request_snapshot()
 
     def _heard(self) -> None:
         self._heard_at = time.monotonic()

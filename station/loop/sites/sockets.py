@@ -9,6 +9,7 @@ The monitor socket reports connections and handshake failures (a wrong key shows
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import zmq
@@ -16,7 +17,7 @@ from zmq.utils.monitor import recv_monitor_message
 
 from station.loop.settings import SitesSettings
 
-__all__ = ["ConnectionEvent", "configure", "read_event"]
+__all__ = ["ConnectionEvent", "Wakeup", "configure", "read_event"]
 
 RECONNECT_S = (0.1, 1.0)
 """Site B redials a lost Site A after 0.1 s, doubling up to 1 s."""
@@ -46,14 +47,16 @@ _KINDS: dict[int, str] = {
 }
 
 
-def configure(socket: zmq.Socket, settings: SitesSettings) -> zmq.Socket:
-    """Heartbeats, reconnection, a bounded queue of one message and no linger on close."""
+def configure(socket: zmq.Socket, settings: SitesSettings, endpoint: str) -> zmq.Socket:
+    """Heartbeats, reconnection, no linger on close, and IPv6 for an ``[address]``."""
     socket.setsockopt(zmq.HEARTBEAT_IVL, round(settings.heartbeat_s * 1000))
     socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, round(settings.heartbeat_timeout_s * 1000))
     socket.setsockopt(zmq.HEARTBEAT_TTL, round(settings.heartbeat_timeout_s * 1000))
     socket.setsockopt(zmq.RECONNECT_IVL, round(RECONNECT_S[0] * 1000))
     socket.setsockopt(zmq.RECONNECT_IVL_MAX, round(RECONNECT_S[1] * 1000))
     socket.setsockopt(zmq.LINGER, 0)
+    if "[" in endpoint:  # only then: with IPv6 on, 127.0.0.1 is bound as [::ffff:127.0.0.1]
+        socket.setsockopt(zmq.IPV6, 1)
     return socket
 
 
@@ -63,3 +66,21 @@ def read_event(monitor: zmq.Socket) -> ConnectionEvent:
     endpoint = event.get("endpoint", b"")
     text = endpoint.decode(errors="replace") if isinstance(endpoint, bytes) else str(endpoint)
     return ConnectionEvent(_KINDS.get(event["event"], "other"), text, int(event.get("value", 0)))
+
+
+class Wakeup:
+    """A pipe a socket's own thread polls beside its sockets, so another thread can wake it
+    (ZeroMQ sockets may not be touched from two threads)."""
+
+    def __init__(self) -> None:
+        self.fd, self._write = os.pipe()
+
+    def set(self) -> None:
+        os.write(self._write, b"\0")
+
+    def clear(self) -> None:
+        os.read(self.fd, 4096)
+
+    def close(self) -> None:
+        os.close(self.fd)
+        os.close(self._write)

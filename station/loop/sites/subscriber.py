@@ -1,20 +1,25 @@
-"""Site B's end: one SUB socket connected to Site A, read by one thread.
+"""Site B's end: one SUB socket connected to Site A, owned by a reader thread of its own.
 
-Each receive drains what has arrived and hands back the messages in order, so after a stall
-the caller can skip to the newest instead of replaying a backlog. The socket keeps one
-message (``RCVHWM``). A message over ``max_message_bytes`` is refused by the caller's decode,
-counted and warned of; libzmq itself refuses any frame over twice that (``MAXMSGSIZE``, so
-memory stays bounded), by closing the connection, which is redialled and logged once until a
-message comes again. With keys it is a CURVE client that knows Site A's
-public key, so a publisher holding another key fails the handshake and is never read.
-Connection changes come from the monitor socket (:mod:`.sockets`), within the heartbeat
-timeout of a Site A that stopped answering.
+The reader thread reads everything as it arrives, so libzmq always sees Site A's heartbeats
+(a socket left unread behind a full queue is dropped at the heartbeat timeout, and libzmq
+4.3.5 then aborts the process: zeromq/libzmq#3937). What it read waits in an inbox that keeps
+only the newest lighting (and the one before, should the newest be refused) with the
+messages after it: a stall or a busy Site B gets the newest lighting, not a backlog
+(``backlog_dropped`` counts what was skipped). :meth:`receive` hands the inbox over.
+
+A message over ``max_message_bytes`` is refused by the caller's decode, counted and warned of;
+libzmq itself refuses any frame over twice that (``MAXMSGSIZE``, so memory stays bounded) by
+closing the connection. libzmq does not redial after such a protocol error, nor after a
+refused handshake, so the reader does, backing off from 1 s to 30 s. With keys it is a CURVE
+client that knows Site A's public key, so a publisher holding another key fails the handshake
+and is never read. Connection changes come from the monitor socket (:mod:`.sockets`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -22,10 +27,12 @@ from typing import Any
 
 import zmq
 
+from station.core.errors import StationError
+from station.core.lighting_decode import header_kind
 from station.loop.settings import SitesSettings
 from station.loop.sites.endpoints import check_endpoint
 from station.loop.sites.keys import SubscriberKeys
-from station.loop.sites.sockets import RECONNECT_S, ConnectionEvent, configure, read_event
+from station.loop.sites.sockets import ConnectionEvent, Wakeup, configure, read_event
 
 __all__ = ["LightingSubscriber", "SubscriberState"]
 
@@ -34,8 +41,13 @@ logger = logging.getLogger(__name__)
 FRAME_LIMIT_FACTOR = 2
 """libzmq's frame limit is this many times the message limit: a message a little over the
 limit reaches the decode, to be counted and warned of, and none can take memory without end."""
-MAX_BATCH = 64
-"""The most messages one receive drains (a backlog beyond it waits for the next receive)."""
+QUEUE = 16
+"""Messages libzmq may hold for the reader thread (RCVHWM): slack, never reached while it reads."""
+INBOX = 64
+"""The most messages the inbox holds after its newest lighting (the oldest go first)."""
+REDIAL_S = (1.0, 30.0)
+"""The reader's own redials after libzmq gave up on a connection: after 1 s, doubling to 30 s."""
+POLL_MS = 100
 
 
 @dataclass
@@ -48,10 +60,12 @@ class SubscriberState:
     disconnects: int = 0
     refused: int = 0
     """Handshakes that failed: Site A refused this Site B's key, or holds another key than the one given."""
+    backlog_dropped: int = 0
+    """Messages a newer lighting replaced in the inbox before Site B took them."""
 
 
 class LightingSubscriber:
-    """Connect to Site A at ``endpoint``; :meth:`receive` from one thread only."""
+    """Connect to Site A at ``endpoint`` and read it until :meth:`close`."""
 
     def __init__(
         self,
@@ -66,24 +80,32 @@ class LightingSubscriber:
         self.endpoint = check_endpoint(endpoint, role="connect", keys=keys is not None, option=option)
         self.state = SubscriberState()
         self._context = zmq.Context()
-        socket = configure(self._context.socket(zmq.SUB), settings)
-        socket.setsockopt(zmq.RCVHWM, 1)
-        socket.setsockopt(zmq.MAXMSGSIZE, FRAME_LIMIT_FACTOR * settings.max_message_bytes)
-        if keys is not None:
-            socket.curve_secretkey = keys.secret
-            socket.curve_publickey = keys.public
-            socket.curve_serverkey = keys.publisher
-        socket.setsockopt(zmq.SUBSCRIBE, b"")
+        self._socket = socket = configure(self._context.socket(zmq.SUB), settings, self.endpoint)
         self._monitor = socket.get_monitor_socket()
-        socket.connect(self.endpoint)
-        self._socket = socket
-        self._poller = zmq.Poller()
-        self._poller.register(socket, zmq.POLLIN)
-        self._poller.register(self._monitor, zmq.POLLIN)
-        self._closed = False
+        try:
+            socket.setsockopt(zmq.RCVHWM, QUEUE)
+            socket.setsockopt(zmq.MAXMSGSIZE, FRAME_LIMIT_FACTOR * settings.max_message_bytes)
+            if keys is not None:
+                socket.curve_secretkey = keys.secret
+                socket.curve_publickey = keys.public
+                socket.curve_serverkey = keys.publisher
+            socket.setsockopt(zmq.SUBSCRIBE, b"")
+            socket.connect(self.endpoint)
+        except zmq.ZMQError as error:
+            self._close_sockets()
+            raise StationError(f"{option} {endpoint}: {error.strerror}") from None
+        self._inbox: list[list[zmq.Frame]] = []
+        self._ready = threading.Condition()
+        self._wakeup = Wakeup()
+        self._closed = threading.Event()
+        self._snapshot_wanted = False
         self._refusing = False
         self._heard_since_lost = True
         self._redial_at: float | None = None
+        self._redial_every_s = REDIAL_S[0]
+        self._failure: str | None = None
+        self._thread = threading.Thread(target=self._read, name="subscriber", daemon=True)
+        self._thread.start()
 
     @property
     def source_id(self) -> str:
@@ -95,35 +117,37 @@ class LightingSubscriber:
 
     def report(self) -> dict[str, Any]:
         state = self.state
-        return {"connects": state.connects, "disconnects": state.disconnects, "refused": state.refused}
+        return {
+            "connects": state.connects,
+            "disconnects": state.disconnects,
+            "refused": state.refused,
+            "backlog_dropped": state.backlog_dropped,
+        }
 
     def request_snapshot(self) -> None:
         """Subscribe again: Site A answers every subscription with its current lighting."""
-        self._socket.setsockopt(zmq.SUBSCRIBE, b"")
+        self._snapshot_wanted = True
+        self._wakeup.set()
 
     def receive(self, timeout_s: float) -> list[list[zmq.Frame]]:
-        """The messages that arrived, oldest first, waiting up to ``timeout_s`` for the first
-        (an empty list when none came); each message is its frames, not copied."""
-        messages: list[list[zmq.Frame]] = []
-        ready = dict(self._poller.poll(round(timeout_s * 1000)))
-        while self._monitor in ready:
-            self._event(read_event(self._monitor))
-            ready = dict(self._poller.poll(0))
-        if self._redial_at is not None and time.monotonic() >= self._redial_at:
-            self._redial()
-        if self._socket in ready:
-            messages.extend(self._drain())
-            self._heard_since_lost = True
+        """The messages read since the last call, oldest first (the newest lighting and what
+        came after it), waiting up to ``timeout_s`` for one; each message is its frames."""
+        with self._ready:
+            self._ready.wait_for(lambda: self._inbox or self._closed.is_set(), timeout_s)
+            messages, self._inbox = self._inbox, []
+        if self._failure is not None and not messages:
+            raise StationError(f"reading Site A at {self.endpoint} failed: {self._failure}")
         return messages
 
     def close(self) -> None:
-        if self._closed:
+        if self._closed.is_set():
             return
-        self._closed = True
-        self._socket.disable_monitor()
-        self._monitor.close(linger=0)
-        self._socket.close(linger=0)
-        self._context.term()
+        self._closed.set()
+        self._wakeup.set()
+        self._thread.join(timeout=5)
+        self._wakeup.close()
+        with self._ready:
+            self._ready.notify_all()
 
     def __enter__(self) -> LightingSubscriber:
         return self
@@ -131,16 +155,58 @@ class LightingSubscriber:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _read(self) -> None:
+        poller = zmq.Poller()
+        for item in (self._socket, self._monitor, self._wakeup.fd):
+            poller.register(item, zmq.POLLIN)
+        try:
+            while not self._closed.is_set():
+                ready = dict(poller.poll(POLL_MS))
+                if self._wakeup.fd in ready:
+                    self._wakeup.clear()
+                while self._monitor.poll(0):
+                    self._event(read_event(self._monitor))
+                self._redial_if_due()
+                if self._snapshot_wanted:
+                    self._snapshot_wanted = False
+                    self._socket.setsockopt(zmq.SUBSCRIBE, b"")
+                if self._socket in ready:
+                    self._keep(list(self._drain()))
+        except zmq.ZMQError as error:  # the caller's next receive says so
+            self._failure = error.strerror
+        finally:
+            self._close_sockets()
+            self._closed.set()
+            with self._ready:
+                self._ready.notify_all()
+
     def _drain(self) -> Iterator[list[zmq.Frame]]:
-        for _ in range(MAX_BATCH):
+        while True:
             try:
                 yield self._socket.recv_multipart(zmq.NOBLOCK, copy=False)
             except zmq.Again:
                 return
 
-    def _redial(self) -> None:
+    def _keep(self, messages: list[list[zmq.Frame]]) -> None:
+        """Add what was read to the inbox, which keeps its two newest lightings and the rest
+        after the older of them (at most :data:`INBOX` messages)."""
+        if not messages:
+            return
+        self._heard_since_lost = True
+        with self._ready:
+            inbox = self._inbox + messages
+            lightings = [i for i, frames in enumerate(inbox) if header_kind(frames[0].buffer) == "lighting"]
+            start = lightings[-2] if len(lightings) >= 2 else 0
+            start = max(start, len(inbox) - INBOX)
+            self.state.backlog_dropped += start
+            self._inbox = inbox[start:]
+            self._ready.notify_all()
+
+    def _redial_if_due(self) -> None:
         """Dial Site A again where libzmq will not: it ends a connection that broke the protocol
         (a frame over MAXMSGSIZE, a refused or failed CURVE handshake) without redialling it."""
+        if self._redial_at is None or time.monotonic() < self._redial_at:
+            return
         self._redial_at = None
         with contextlib.suppress(zmq.ZMQError):  # libzmq forgot the endpoint already
             self._socket.disconnect(self.endpoint)
@@ -149,16 +215,19 @@ class LightingSubscriber:
     def _event(self, event: ConnectionEvent) -> None:
         state = self.state
         if event.kind == "connected":
-            state.connected, self._refusing, self._redial_at = True, False, None
+            state.connected, self._refusing = True, False
             state.connects += 1
             logger.info("connected to Site A at %s", self.endpoint)
         elif event.kind == "disconnected":
-            if state.connected and self._heard_since_lost:  # once until a message comes again
-                logger.warning("lost Site A at %s; redialling", self.endpoint)
+            if self._heard_since_lost:  # the first loss since a message came: say so, redial soon
+                if state.connected:
+                    logger.warning("lost Site A at %s; redialling", self.endpoint)
                 self._heard_since_lost = False
+                self._redial_every_s = REDIAL_S[0]
             state.connected = False
             state.disconnects += 1
-            self._redial_at = time.monotonic() + RECONNECT_S[1]  # unless libzmq says it redials
+            self._redial_at = time.monotonic() + self._redial_every_s  # unless libzmq redials
+            self._redial_every_s = min(2 * self._redial_every_s, REDIAL_S[1])
         elif event.kind == "retrying":
             self._redial_at = None
         elif event.kind in ("refused", "handshake"):
@@ -171,3 +240,9 @@ class LightingSubscriber:
                 "(the CURVE handshake failed); check the keys from station keys",
                 self.endpoint,
             )
+
+    def _close_sockets(self) -> None:
+        self._socket.disable_monitor()
+        self._monitor.close(linger=0)
+        self._socket.close(linger=0)
+        self._context.term()

@@ -3,6 +3,7 @@ per site, secrets readable by their owner only, an allow list Site A reads again
 
 from __future__ import annotations
 
+import re
 import stat
 
 import pytest
@@ -203,5 +204,22 @@ def test_a_public_key_in_place_of_the_secret_is_refused(tmp_path):
     secret = out / "site-a" / "publisher.key_secret"
     secret.write_bytes((out / "site-a" / "publisher.key").read_bytes())
     assert zmq.auth.load_certificate(secret)[1] is None
-    with pytest.raises(StationError, match="no secret key"):
+    with pytest.raises(StationError, match="no valid secret CURVE key"):
         PublisherKeys.load(out / "site-a")
+
+
+def test_a_truncated_key_is_refused_in_one_sentence_not_by_libzmq(tmp_path):
+    """A secret cut short loads as a certificate, and libzmq would refuse it only at the socket,
+    with a bare "Invalid argument" (exit 1) and the authenticator's thread left running."""
+    out = make_keys(tmp_path / "keys")
+    secret = out / "site-a" / "publisher.key_secret"
+    text = secret.read_text()
+    secret.write_text(re.sub(r'secret-key = "(.{35}).{5}"', r'secret-key = "\1"', text))
+    with pytest.raises(StationError, match="no valid secret CURVE key"):
+        PublisherKeys.load(out / "site-a")
+
+
+def test_an_address_with_a_newline_or_a_space_is_refused():
+    for text in ("tcp://127.0.0.1:5556\n", "tcp://a b:5556", "ipc://a\nb"):
+        with pytest.raises(StationError, match="not a ZeroMQ address"):
+            check_endpoint(text, role="connect", keys=True)

@@ -4,12 +4,11 @@ over ``max_message_bytes`` never arrives while later ones do."""
 
 from __future__ import annotations
 
+import json
 import logging
-import os
 import shutil
 import time
 from collections.abc import Callable
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,6 @@ from station.core.lighting_message import MessageError, Origin, encode_confirm, 
 from station.core.lightset import LightSet
 from station.core.products import EnvironmentMap, Lighting
 from station.loop.settings import SitesSettings
-from station.loop.sites import publisher as publisher_module
 from station.loop.sites.keys import PublisherKeys, SubscriberKeys, add_subscriber, make_keys
 from station.loop.sites.publisher import LightingPublisher
 from station.loop.sites.subscriber import LightingSubscriber
@@ -84,7 +82,6 @@ def test_the_publisher_says_the_port_the_system_picked():
     with LightingPublisher(ANY_PORT) as publisher:
         address = publisher.address
         assert address.startswith("tcp://127.0.0.1:") and not address.endswith(":0")
-    assert publisher.address == ""
 
 
 def test_a_lighting_arrives_bit_for_bit():
@@ -127,14 +124,12 @@ def test_a_lighting_followed_at_once_by_its_confirm_reaches_a_connected_site_b(m
         with LightingSubscriber(publisher.address, QUICK) as subscriber:
             assert _received(subscriber)  # the snapshot: this Site B's subscription is in
             lighting = _message(2)
-            wakes: list[tuple[int, bytes]] = []
+            wake = publisher._wakeup.set
             with monkeypatch.context() as patch:  # the publisher's thread wakes after both calls
-                fake_os = SimpleNamespace(write=lambda *wake: wakes.append(wake), read=os.read)
-                patch.setattr(publisher_module, "os", fake_os)
+                patch.setattr(publisher._wakeup, "set", lambda: None)
                 publisher.publish(lighting)
                 publisher.publish(encode_confirm(_origin(2)), keep=False)
-            for wake in wakes:
-                os.write(*wake)
+            wake()
             got = _received(subscriber, within_s=0.5, count=10)
     assert _bytes(lighting) in got
 
@@ -245,3 +240,25 @@ def test_a_message_a_little_over_max_message_bytes_reaches_the_decode_to_be_coun
     with pytest.raises(MessageError) as refused:
         decode(got[0], settings.max_message_bytes)
     assert refused.value.reason == "size"
+
+
+def _wait(done: Callable[[], bool], within_s: float = 3.0) -> bool:
+    deadline = time.monotonic() + within_s
+    while not done() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return done()
+
+
+def test_a_site_b_that_does_not_read_for_longer_than_the_heartbeat_timeout_keeps_its_connection():
+    """With libzmq's queue full and unread, the heartbeats go unseen, the connection drops and
+    libzmq 4.3.5 aborts the process (zeromq/libzmq#3937): the reader thread reads on."""
+    with LightingPublisher(ANY_PORT, QUICK) as publisher, LightingSubscriber(publisher.address, QUICK) as sub:
+        assert _wait(lambda: sub.connected)
+        for sequence in range(1, 31):  # 3 s of lightings, 5 heartbeat timeouts, none of them taken
+            publisher.publish(_message(sequence))
+            time.sleep(0.1)
+        got = sub.receive(0.5)
+        assert sub.connected and sub.state.disconnects == 0 and sub.state.connects == 1
+    sequences = [json.loads(message[0].bytes)["sequence"] for message in got]
+    assert sequences[-1] == 30 and len(sequences) <= 2  # the newest, and the one before it
+    assert sub.state.backlog_dropped >= 28

@@ -10,6 +10,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import asdict, replace
+from itertools import pairwise
 from types import SimpleNamespace
 from typing import Any
 
@@ -395,3 +396,43 @@ def test_received_maps_of_another_size_are_made_again_at_the_size_the_kernels_ta
     assert applied.lights.irradiance.shape == (IRRADIANCE_ROWS, 2 * IRRADIANCE_ROWS, 3)
     assert applied.specular.radiance.shape[0] == PhongPrefilter(20.0, 2 * HEIGHT, HEIGHT).height
     assert "complete" in site.worker.times.first_ms
+
+
+def _clock(monkeypatch) -> list[float]:
+    """A monotonic clock the test moves, patched into the worker's module only."""
+    now = [100.0]
+    clock = SimpleNamespace(monotonic=lambda: now[0], perf_counter=time.perf_counter, time=time.time)
+    monkeypatch.setattr(remote_worker, "time", clock)
+    return now
+
+
+def test_a_missed_lighting_is_asked_for_again_ever_more_rarely(monkeypatch):
+    """Each ask makes Site A send its lighting to every Site B: a Site B that keeps missing (or
+    refusing) the same one asks after 1 s, 2 s, 4 s ... not once a second for ever."""
+    now = _clock(monkeypatch)
+    site = Site()
+    site.send(_message(5))
+    asked = []
+    for _ in range(80):  # a confirm of lighting 6, which never came, every 0.25 s for 20 s
+        now[0] += 0.25
+        site.send(_confirm(6))
+        asked.append(site.source.snapshots_asked)
+    times = [0.25 * (i + 1) for i, n in enumerate(asked) if i == 0 or n != asked[i - 1]]
+    assert asked[-1] == 5  # at 0.25 s, then 1, 2, 4 and 8 s later (15.25 s); the next is due at 31
+    assert [round(b - a, 2) for a, b in pairwise(times)] == [1.0, 2.0, 4.0, 8.0]
+    site.send(_message(6))  # it came: a later miss starts again at 1 s
+    now[0] += 0.25
+    site.send(_confirm(7))
+    assert site.source.snapshots_asked == 6
+
+
+def test_a_site_a_that_brackets_rarely_is_not_stale_between_its_brackets(monkeypatch):
+    """Site A says its bracket interval: a silence of up to three of them is normal."""
+    now = _clock(monkeypatch)
+    site = Site()
+    frames = encode_lighting(_lighting(1), replace(_origin(1), interval_s=5.0), material=MATERIAL)
+    site.send([bytes(memoryview(frame)) for frame in frames])
+    now[0] += 12.0
+    assert not site.worker.stale(3.0)
+    now[0] += 4.0
+    assert site.worker.stale(3.0)
