@@ -59,7 +59,7 @@ def measure(plan: Plan) -> None:
     """Every part, its table printed as it is done."""
     began = time.perf_counter()
     machine = _machine()
-    steps = 2 * plan.repeats + 6 + len(plan.fanout)
+    steps = 4 * plan.repeats + 6 + len(plan.fanout)
     with (
         tempfile.TemporaryDirectory(prefix="station-bench-sites-") as name,
         Processes(Path(name)) as procs,
@@ -70,6 +70,9 @@ def measure(plan: Plan) -> None:
         config = write_config(folder / "sites.toml")
         settings = load_config(config)
         runs = site_b_runs(procs, plan, keys, config, bar)
+        defaults = folder / "defaults.toml"
+        defaults.write_text("")  # the station as it ships: a bracket a second, unchanged ones confirmed
+        default_runs = site_b_runs(procs, plan, keys, defaults, bar)
         print(f"machine: {machine}", flush=True)
         print(f"OpenCL (Site B's log): {runs['remote'][0]['opencl']}", flush=True)
         latency_table(runs, plan)
@@ -81,7 +84,7 @@ def measure(plan: Plan) -> None:
         bar.step("update rate of Site A")
         update_rate(procs, plan, keys, config)
         bar.step()
-        site_b_table(runs, plan)
+        site_b_table({"a new lighting every 0.3 s": runs, "the defaults": default_runs}, plan)
         curve_cost(procs, plan, keys, config, saved, bar)
         fanout(procs, plan, keys, config, saved, bar)
         faults(procs, plan, keys, config, bar)
