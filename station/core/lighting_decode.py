@@ -100,7 +100,9 @@ def _header(view: memoryview) -> dict[str, Any]:
         raise MessageError("format", f"a message of format {named!r}, not {FORMAT}")
     if header.get("version") != VERSION:
         named = str(header.get("version"))[:20]
-        raise MessageError("version", f"a {FORMAT} message of version {named}; this station reads {VERSION}")
+        raise MessageError(
+            "version", f"a {FORMAT} message of version {named!r}; this station reads {VERSION}"
+        )
     if header.get("kind") not in KINDS:
         raise MessageError("kind", f"a {FORMAT} message of kind {str(header.get('kind'))[:40]!r}")
     return header
@@ -120,6 +122,7 @@ def _origin(header: dict[str, Any]) -> Origin:
         and _finite(captured)
         and isinstance(calibration, str)
         and isinstance(camera, str)
+        and all(text.isprintable() for text in (site, session, calibration, camera))  # terminals, logs
         and isinstance(exposures, list)
         and all(_finite(e) for e in exposures)
         and _finite(interval)

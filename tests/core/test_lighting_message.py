@@ -325,6 +325,8 @@ MALFORMED: dict[str, tuple[Callable[[], list[Any]], str]] = {
     "a header that is not JSON": (lambda: [b"\xff{not json", *_good()[1:]], "header"),
     "a header that is a JSON list": (lambda: [b"[1, 2, 3]", *_good()[1:]], "header"),
     "another format": (_set(format="station-lights"), "format"),
+    "a camera state with terminal escapes": (_set(camera="\x1b[2J\x1b]0;owned\x07"), "header"),
+    "a site name with a newline": (_set(site="site-a\nFAKE LOG LINE"), "header"),
     "another version": (_set(version=2), "version"),
     "an unknown kind": (_set(kind="snapshot"), "kind"),
     "fewer frames than listed": (lambda: _good()[:-1], "arrays"),

@@ -58,7 +58,7 @@ class PublisherKeys:
         for path in sorted(self.allow_list.glob("*.key")):
             try:
                 public = _key(zmq.auth.load_certificate(path)[0], path, "public")
-            except (OSError, ValueError, StationError):
+            except (OSError, ValueError, IndexError, StationError):  # IndexError: a key line without =
                 continue  # a stray file is not a key; the connection it was meant for is refused
             keys.add(public)
         return keys
@@ -79,7 +79,7 @@ class SubscriberKeys:
         path = folder / f"{PUBLISHER}.key"
         try:
             publisher, _ = zmq.auth.load_certificate(path)
-        except (OSError, ValueError):
+        except (OSError, ValueError, IndexError):
             raise StationError(
                 f"key folder {folder} has no readable {path.name}, Site A's public key"
             ) from None
@@ -112,8 +112,11 @@ def add_subscriber(out: str | Path, name: str) -> Path:
     (name,) = _names((name,))
     if not (out / "site-a" / f"{PUBLISHER}.key").is_file():
         raise StationError(f"{out} holds no keys from station keys (no site-a/{PUBLISHER}.key)")
-    if (out / name).exists():
-        raise StationError(f"{out / name} already exists; pick another name for the new Site B")
+    if (out / name).exists() or (out / "site-a" / ALLOW_LIST / f"{name}.key").exists():
+        raise StationError(
+            f"{out / name} or its key on Site A's allow list already exists; "
+            "pick another name for the new Site B"
+        )
     return _add(out, name)
 
 
@@ -141,7 +144,7 @@ def _pair(folder: Path, name: str, who: str) -> tuple[bytes, bytes]:
     path = folder / f"{name}.key_secret"
     try:
         public, secret = zmq.auth.load_certificate(path)
-    except (OSError, ValueError):
+    except (OSError, ValueError, IndexError):
         raise StationError(
             f"key folder {folder} has no readable {path.name}; {who} takes the folder station keys "
             "made for it"

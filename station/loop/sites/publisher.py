@@ -68,7 +68,12 @@ class _AllowList:
         self.keys, self.stats = keys, stats
 
     def callback(self, domain: str, key: bytes) -> bool:
-        if key in self.keys.allowed():
+        try:
+            allowed = key in self.keys.allowed()
+        except Exception:  # the authenticator's thread must live on: this one connection is refused
+            logger.exception("could not read the allow list %s", self.keys.allow_list)
+            allowed = False
+        if allowed:
             return True
         text = key.decode(errors="replace")
         self.stats.refused_keys_count += 1
@@ -129,12 +134,12 @@ class LightingPublisher:
         self._wakeup.set()
 
     def close(self) -> None:
-        if self._closed.is_set():
-            return
+        """Stop the publisher's thread (it closes the socket and its wake-up pipe on its way
+        out); safe to call again, from any thread."""
         self._closed.set()
         self._wakeup.set()
-        self._thread.join(timeout=5)
-        self._wakeup.close()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=5)
 
     def __enter__(self) -> LightingPublisher:
         return self
@@ -160,8 +165,12 @@ class LightingPublisher:
                     self._subscription(self._socket.recv())
                 if self._monitor in ready:
                     self._event()
+        except Exception:  # a bug: said, and no Site B is served any more
+            logger.exception("publishing on %s failed; no more lightings are sent", self.address)
         finally:
+            self._closed.set()
             self._close_sockets()
+            self._wakeup.close()
 
     def _subscription(self, message: bytes) -> None:
         """A subscribe (``\\x01`` + topic) is answered with the last lighting."""

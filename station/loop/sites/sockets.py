@@ -9,7 +9,9 @@ The monitor socket reports connections and handshake failures (a wrong key shows
 
 from __future__ import annotations
 
+import contextlib
 import os
+import threading
 from dataclasses import dataclass
 
 import zmq
@@ -70,17 +72,27 @@ def read_event(monitor: zmq.Socket) -> ConnectionEvent:
 
 class Wakeup:
     """A pipe a socket's own thread polls beside its sockets, so another thread can wake it
-    (ZeroMQ sockets may not be touched from two threads)."""
+    (ZeroMQ sockets may not be touched from two threads). Setting it after it is closed does
+    nothing; a full pipe already wakes the thread, so a set never blocks."""
 
     def __init__(self) -> None:
         self.fd, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._lock = threading.Lock()
+        self._open = True
 
     def set(self) -> None:
-        os.write(self._write, b"\0")
+        with self._lock:
+            if self._open:
+                with contextlib.suppress(BlockingIOError):
+                    os.write(self._write, b"\0")
 
     def clear(self) -> None:
         os.read(self.fd, 4096)
 
     def close(self) -> None:
-        os.close(self.fd)
-        os.close(self._write)
+        with self._lock:
+            if self._open:
+                self._open = False
+                os.close(self.fd)
+                os.close(self._write)

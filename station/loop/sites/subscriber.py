@@ -29,6 +29,7 @@ import zmq
 
 from station.core.errors import StationError
 from station.core.lighting_decode import header_kind
+from station.core.lighting_message import ARRAYS
 from station.loop.settings import SitesSettings
 from station.loop.sites.endpoints import check_endpoint
 from station.loop.sites.keys import SubscriberKeys
@@ -48,6 +49,10 @@ INBOX = 64
 REDIAL_S = (1.0, 30.0)
 """The reader's own redials after libzmq gave up on a connection: after 1 s, doubling to 30 s."""
 POLL_MS = 100
+MAX_FRAMES = 1 + len(ARRAYS)
+"""The most frames a lighting message holds: its header and each array once."""
+MAX_DRAIN = 1024
+"""The most messages one pass of the reader takes before it looks at its events again."""
 
 
 @dataclass
@@ -100,6 +105,7 @@ class LightingSubscriber:
         self._closed = threading.Event()
         self._snapshot_wanted = False
         self._refusing = False
+        self._handshake_failed = False
         self._heard_since_lost = True
         self._redial_at: float | None = None
         self._redial_every_s = REDIAL_S[0]
@@ -140,12 +146,12 @@ class LightingSubscriber:
         return messages
 
     def close(self) -> None:
-        if self._closed.is_set():
-            return
+        """Stop the reader thread (it closes the socket and its wake-up pipe on its way out);
+        safe to call again, from any thread."""
         self._closed.set()
         self._wakeup.set()
-        self._thread.join(timeout=5)
-        self._wakeup.close()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=5)
         with self._ready:
             self._ready.notify_all()
 
@@ -174,16 +180,23 @@ class LightingSubscriber:
                     self._keep(list(self._drain()))
         except zmq.ZMQError as error:  # the caller's next receive says so
             self._failure = error.strerror
+        except Exception as error:  # a bug: said, not a silent thread and a receive that spins
+            self._failure = f"{type(error).__name__}: {error}"
+            logger.exception("reading Site A at %s failed", self.endpoint)
         finally:
+            self.state.connected = False
             self._close_sockets()
+            self._wakeup.close()
             self._closed.set()
             with self._ready:
                 self._ready.notify_all()
 
     def _drain(self) -> Iterator[list[zmq.Frame]]:
-        while True:
+        """What has arrived, each message cut to the frames a lighting can hold (MAXMSGSIZE caps
+        each frame, not their number: a longer one is then refused by its listing, and counted)."""
+        for _ in range(MAX_DRAIN):
             try:
-                yield self._socket.recv_multipart(zmq.NOBLOCK, copy=False)
+                yield self._socket.recv_multipart(zmq.NOBLOCK, copy=False)[:MAX_FRAMES]
             except zmq.Again:
                 return
 
@@ -196,10 +209,12 @@ class LightingSubscriber:
         with self._ready:
             inbox = self._inbox + messages
             lightings = [i for i, frames in enumerate(inbox) if header_kind(frames[0].buffer) == "lighting"]
-            start = lightings[-2] if len(lightings) >= 2 else 0
-            start = max(start, len(inbox) - INBOX)
-            self.state.backlog_dropped += start
-            self._inbox = inbox[start:]
+            start = max(lightings[-2] if len(lightings) >= 2 else 0, len(inbox) - INBOX)
+            kept = inbox[start:]
+            if lightings and lightings[-1] < start:  # never the newest lighting, behind many confirms
+                kept = [inbox[lightings[-1]], *inbox[start + 1 :]]
+            self.state.backlog_dropped += len(inbox) - len(kept)
+            self._inbox = kept
             self._ready.notify_all()
 
     def _redial_if_due(self) -> None:
@@ -207,7 +222,7 @@ class LightingSubscriber:
         (a frame over MAXMSGSIZE, a refused or failed CURVE handshake) without redialling it."""
         if self._redial_at is None or time.monotonic() < self._redial_at:
             return
-        self._redial_at = None
+        self._redial_at, self._handshake_failed = None, False
         with contextlib.suppress(zmq.ZMQError):  # libzmq forgot the endpoint already
             self._socket.disconnect(self.endpoint)
         self._socket.connect(self.endpoint)
@@ -215,7 +230,7 @@ class LightingSubscriber:
     def _event(self, event: ConnectionEvent) -> None:
         state = self.state
         if event.kind == "connected":
-            state.connected, self._refusing = True, False
+            state.connected, self._refusing, self._handshake_failed = True, False, False
             state.connects += 1
             logger.info("connected to Site A at %s", self.endpoint)
         elif event.kind == "disconnected":
@@ -229,15 +244,23 @@ class LightingSubscriber:
             self._redial_at = time.monotonic() + self._redial_every_s  # unless libzmq redials
             self._redial_every_s = min(2 * self._redial_every_s, REDIAL_S[1])
         elif event.kind == "retrying":
-            self._redial_at = None
+            if self._handshake_failed:  # libzmq would redial a failed handshake every 0.1 s (Site A
+                self._handshake_failed = False  # holds another key): the backed-off redial does it
+                with contextlib.suppress(zmq.ZMQError):
+                    self._socket.disconnect(self.endpoint)
+            else:
+                self._redial_at = None  # a lost connection: libzmq redials it itself
         elif event.kind in ("refused", "handshake"):
             state.refused += 1
+            self._handshake_failed = True
             if self._refusing:  # logged once until a handshake succeeds; each redial fails the same
                 return
             self._refusing = True
             logger.warning(
-                "Site A at %s refused this Site B, or is not the publisher whose key it holds "
-                "(the CURVE handshake failed); check the keys from station keys",
+                "Site A at %s refused this Site B's key (check the keys from station keys)"
+                if event.kind == "refused"
+                else "the handshake with Site A at %s failed: it holds another key than this Site B's "
+                "publisher.key, speaks no CURVE, or stalled before answering",
                 self.endpoint,
             )
 

@@ -223,3 +223,12 @@ def test_an_address_with_a_newline_or_a_space_is_refused():
     for text in ("tcp://127.0.0.1:5556\n", "tcp://a b:5556", "ipc://a\nb"):
         with pytest.raises(StationError, match="not a ZeroMQ address"):
             check_endpoint(text, role="connect", keys=True)
+
+
+def test_adding_a_site_b_whose_key_is_already_allowed_is_refused(tmp_path):
+    """Its folder may have been moved away after it was copied: the allow list still holds its
+    key, and replacing it would lock that Site B out."""
+    out = make_keys(tmp_path / "keys")
+    (out / "site-b").rename(tmp_path / "copied-away")
+    with pytest.raises(StationError, match="already"):
+        add_subscriber(out, "site-b")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -262,3 +263,38 @@ def test_a_site_b_that_does_not_read_for_longer_than_the_heartbeat_timeout_keeps
     sequences = [json.loads(message[0].bytes)["sequence"] for message in got]
     assert sequences[-1] == 30 and len(sequences) <= 2  # the newest, and the one before it
     assert sub.state.backlog_dropped >= 28
+
+
+def test_a_site_b_holding_another_publisher_key_redials_backing_off_not_ten_times_a_second(keys, other_keys):
+    """Site A drops the handshake, and libzmq would redial every 0.1 s for ever (each TCP connect
+    succeeds): the subscriber takes the redials over, after 1, 2, 4 s."""
+    publisher_keys, _ = keys
+    _, stranger = other_keys
+    with LightingPublisher(ANY_PORT, QUICK, publisher_keys) as publisher:
+        publisher.publish(_message(1))
+        with LightingSubscriber(publisher.address, QUICK, stranger) as sub:
+            time.sleep(4.0)
+            assert sub.state.refused <= 4 and not sub.connected
+
+
+def test_a_stray_file_on_the_allow_list_does_not_stop_site_a_authenticating(tmp_path):
+    out = make_keys(tmp_path / "keys")
+    (out / "site-a" / "subscribers" / "junk.key").write_text("public-key\n")  # no '=': pyzmq IndexError
+    publisher_keys, subscriber_keys = PublisherKeys.load(out / "site-a"), SubscriberKeys.load(out / "site-b")
+    with LightingPublisher(ANY_PORT, QUICK, publisher_keys) as publisher:
+        publisher.publish(_message(1))
+        with LightingSubscriber(publisher.address, QUICK, subscriber_keys) as sub:
+            assert _received(sub) and sub.connected
+
+
+def test_a_closed_subscriber_can_be_closed_again_and_asked_for_nothing(tmp_path):
+    """close() twice, a snapshot asked for after it (a lighting thread late to stop) and a
+    receive after it neither raise nor leak the wake-up pipe."""
+    before = len(os.listdir("/proc/self/fd"))
+    for _ in range(5):
+        sub = LightingSubscriber(ANY_PORT.replace(":0", ":9"), QUICK)
+        sub.close()
+        sub.close()
+        sub.request_snapshot()
+        assert sub.receive(0.01) == []
+    assert len(os.listdir("/proc/self/fd")) <= before + 1
