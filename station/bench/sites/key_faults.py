@@ -33,23 +33,35 @@ def key_faults(procs: Processes, keys: Path, config: Path) -> list[list[str]]:
     """The wrong keys' rows of table 7: each case's Site A and subscriber started together."""
     wrong_b, wrong_a = _key_folders(procs.folder, keys)
     cases = [
-        ("subscriber with a wrong key", keys / "site-a", wrong_b, "is not on the allow list"),
-        ("publisher with a wrong key", wrong_a, keys / "site-b", "failed the CURVE handshake"),
+        (
+            "subscriber with a wrong key",
+            keys / "site-a",
+            wrong_b,
+            "is not on the allow list",
+            "refused this Site B",
+        ),
+        (
+            "publisher with a wrong key",
+            wrong_a,
+            keys / "site-b",
+            "failed the CURVE handshake",
+            "handshake with Site A",
+        ),
     ]
     started = []
-    for index, (_, site_a_keys, site_b_keys, _) in enumerate(cases):
+    for index, (_, site_a_keys, site_b_keys, _, _) in enumerate(cases):
         site_a, address = start_site_a(procs, f"keys-a{index}", site_a_keys, config)
         started.append(
             (site_a, start_subscriber(procs, f"keys-b{index}", address, config, site_b_keys, "decode"))
         )
     rows = []
     try:
-        for (label, _, _, site_a_says), (site_a, subscriber) in zip(cases, started, strict=True):
+        for (label, _, _, site_a_says, site_b_says), (site_a, subscriber) in zip(cases, started, strict=True):
             refused = subscriber.wait_record("refused", 20.0)
             begun = subscriber.wait_record("started", 1.0)
             time.sleep(0.5)
             a_log = _log_line(site_a.stderr(), site_a_says)
-            b_log = _log_line(subscriber.stderr(), "refused this Site B")
+            b_log = _log_line(subscriber.stderr(), site_b_says)
             received = len(subscriber.records("msg"))
             rows += [
                 [
