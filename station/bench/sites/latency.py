@@ -50,6 +50,6 @@ def latency_table(runs: dict[str, list[dict[str, Any]]], plan: Plan) -> None:
         "Site B's process). Rest of p50: p50 minus that: encoding (table 2), publishing through CURVE, "
         "receiving and checking at Site B (remote), then the wait for Site B's next subject frame to start "
         f"and that frame's shading (a frame every {frame_ms[0]:.0f} ms remote, {frame_ms[1]:.0f} ms local). "
-        "Each run's first sample is the lighting Site B started with, whose first frame also holds Site B's "
-        "start-up (its OpenCL builds), and with a few dozen samples a run p99 is close to that one sample."
+        "The lighting Site B starts with is not a sample (its first frame is start-up: the OpenCL builds); "
+        "with a few dozen samples a run, p99 is close to its slowest one."
     )
