@@ -201,3 +201,12 @@ def test_camera_and_subject_fixtures_still_open():
     assert demo.stream_names("camera") == ["camera0"] and demo.stream_names("subject") == ["subject0"]
     assert demo.count("camera0") == len(demo.timestamps("camera0")) > 0
     assert demo.stream_names("lighting") == []
+
+
+def test_stream_lighting_names_a_fixture_s_one_lighting_stream(tmp_path):
+    """The issue's spelling, replay://DIR?stream=lighting, picks the only lighting stream."""
+    fx = write_lighting(tmp_path / "fx", site_a_messages(1), [1.0])
+    assert ReplayLighting(str(fx), stream="lighting").stream == STREAM
+    two = write_lighting(tmp_path / "two", site_a_messages(1), [1.0], streams=("lighting0", "lighting1"))
+    with pytest.raises(StationError, match="pick one"):
+        ReplayLighting(str(two), stream="lighting")
