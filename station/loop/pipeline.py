@@ -90,7 +90,7 @@ class WarmStageTimes(StageTimes):
 class LightingStages:
     """Site A's stages for one calibration: Bracket → merge → unwrap → lights (+ maps)."""
 
-    def __init__(self, calibration: Calibration, settings: Settings, times: StageTimes) -> None:
+    def __init__(self, calibration: Calibration, settings: Settings, times: WarmStageTimes) -> None:
         self.settings = s = settings
         self.times = times
         if calibration.ball is None or calibration.intrinsics is None:

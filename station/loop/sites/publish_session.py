@@ -65,6 +65,9 @@ class PublishResult:
     run: RunResult = field(default_factory=RunResult)
     publisher: dict[str, Any] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=dict)
+    """Warm medians per stage (each stage's first run left out, as in ``station run``)."""
+    first_ms: dict[str, float] = field(default_factory=dict)
+    """Each stage's first run (start-up: OpenCL builds, first touches)."""
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -80,6 +83,7 @@ class PublishResult:
             "startup_s": round(self.startup_s, 3),
             "elapsed_s": round(self.elapsed_s, 3),
             "stage_ms": {name: round(ms, 3) for name, ms in self.stage_ms.items()},
+            "first_ms": {name: round(ms, 3) for name, ms in self.first_ms.items()},
             "publisher": self.publisher,
             "interrupted": self.run.stopped_by is not None,
         }
@@ -199,6 +203,7 @@ def publish_session(
                     deadline.cancel()
                 ticker.join(timeout=2)
                 result.stage_ms = stages.times.medians()
+                result.first_ms = dict(stages.times.first_ms)
                 result.publisher = _publisher_report(publisher)
                 result.elapsed_s = time.perf_counter() - started
     return result
