@@ -11,11 +11,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import zmq
-
 from station.bench.sites.plan import START_TIMEOUT_S
 from station.bench.sites.processes import wait_for
-from station.bench.sites.role_io import Acks, Output
+from station.bench.sites.role_io import Acks, Output, acked_publisher
 from station.bench.sites.shared import cpu_s, material
 from station.core.errors import StationError
 from station.core.lighting_message import Origin, encode_lighting, message_bytes
@@ -52,23 +50,16 @@ def publisher_role(options: dict[str, Any], stop: threading.Event) -> None:
         encode_lighting(lighting, Origin("bench", "bench-a", 0, time.time()), material=material(settings))
     )
     out = Output()
-    context = zmq.Context()
-    acks = Acks(context)
-    try:
-        with LightingPublisher("tcp://127.0.0.1:0", settings.sites, keys) as publisher:
-            out.write("address", address=publisher.address, ack=acks.address)
-            first = stamp(0)
-            publisher.publish(first)
-            size = message_bytes(first)
-            if options["mode"] == "lockstep":
-                cpu, wall, sent, lost = _lockstep(publisher, stamp, acks, options["count"])
-            else:
-                cpu, wall, sent, lost = _at_rate(publisher, stamp, options["hz"], options["seconds"])
-            out.write("result", cpu=cpu, wall=wall, sent=sent, lost=lost, bytes=size)
-            sys.stdin.readline()  # the socket closes without linger: wait for SIGTERM, once all arrived
-    finally:
-        acks.socket.close()
-        context.term()
+    with acked_publisher(settings.sites, keys, out) as (publisher, acks):
+        first = stamp(0)
+        publisher.publish(first)
+        size = message_bytes(first)
+        if options["mode"] == "lockstep":
+            cpu, wall, sent, lost = _lockstep(publisher, stamp, acks, options["count"])
+        else:
+            cpu, wall, sent, lost = _at_rate(publisher, stamp, options["hz"], options["seconds"])
+        out.write("result", cpu=cpu, wall=wall, sent=sent, lost=lost, bytes=size)
+        sys.stdin.readline()  # the socket closes without linger: wait for SIGTERM, once all arrived
 
 
 def _lockstep(

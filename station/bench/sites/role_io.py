@@ -1,17 +1,23 @@
 """What the child roles write and read: :class:`Output`, their ``KIND {json}`` records on
-stdout (read back by :meth:`~station.bench.sites.processes.Child.records`), and :class:`Acks`,
-a publisher role's subscriber acknowledgements."""
+stdout (read back by :meth:`~station.bench.sites.processes.Child.records`), :class:`Acks`,
+a publisher role's subscriber acknowledgements, and :func:`acked_publisher`, the two together."""
 
 from __future__ import annotations
 
 import json
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import zmq
 
-__all__ = ["Acks", "Output"]
+from station.loop.settings import SitesSettings
+from station.loop.sites.keys import PublisherKeys
+from station.loop.sites.publisher import LightingPublisher
+
+__all__ = ["Acks", "Output", "acked_publisher"]
 
 
 class Output:
@@ -38,3 +44,20 @@ class Acks:
             if self.socket.poll(round(left * 1000)) and int(self.socket.recv_string()) == sequence:
                 return True
         return False
+
+
+@contextmanager
+def acked_publisher(
+    sites: SitesSettings, keys: PublisherKeys | None, out: Output
+) -> Iterator[tuple[LightingPublisher, Acks]]:
+    """A publisher on a free loopback port and the socket its subscriber acknowledges on, both
+    announced on ``out`` (an ``address`` record), closed on the way out."""
+    context = zmq.Context()
+    acks = Acks(context)
+    try:
+        with LightingPublisher("tcp://127.0.0.1:0", sites, keys) as publisher:
+            out.write("address", address=publisher.address, ack=acks.address)
+            yield publisher, acks
+    finally:
+        acks.socket.close()
+        context.term()

@@ -10,10 +10,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import zmq
-
 from station.bench.sites.plan import BRACKETS, START_TIMEOUT_S, URI
-from station.bench.sites.role_io import Acks, Output
+from station.bench.sites.role_io import Acks, Output, acked_publisher
 from station.bench.sites.shared import cpu_s, material
 from station.core.errors import StationError
 from station.core.lighting_message import Origin, encode_lighting, message_bytes
@@ -57,32 +55,25 @@ def updates_role(options: dict[str, Any], stop: threading.Event) -> None:
         brackets = [camera.capture_bracket() for _ in range(BRACKETS)]
         pipeline = Pipeline(camera.factory_calibration(), settings)
     out = Output()
-    context = zmq.Context()
-    acks = Acks(context)
-    try:
-        with LightingPublisher("tcp://127.0.0.1:0", settings.sites, keys) as publisher:
-            out.write("address", address=publisher.address, ack=acks.address)
-            sender = _Sender(publisher, acks, settings)
-            for bracket in brackets[:2]:  # warm-up: the OpenCL builds and first touches
-                lighting = pipeline.light(bracket, time.time())
-            publisher.publish(sender.encode(lighting, 0))
-            if not acks.wait(0, START_TIMEOUT_S):
-                raise StationError("the subscriber never acknowledged the first message")
-            count = options["count"]
-            full, lighting = _full_updates(pipeline, brackets, sender, count, lighting)
-            only, size = _ready_publishes(sender, lighting, range(count + 1, 3 * count + 1))
-            out.write(
-                "result",
-                **_loop_fields("full", full, count),
-                **_loop_fields("only", only, 2 * count),
-                lost=sender.lost,
-                bytes=size,
-                stages=pipeline.times.medians(),
-                device=runtime(settings.kernels.device).device.describe(),
-            )
-    finally:
-        acks.socket.close()
-        context.term()
+    with acked_publisher(settings.sites, keys, out) as (publisher, acks):
+        sender = _Sender(publisher, acks, settings)
+        for bracket in brackets[:2]:  # warm-up: the OpenCL builds and first touches
+            lighting = pipeline.light(bracket, time.time())
+        publisher.publish(sender.encode(lighting, 0))
+        if not acks.wait(0, START_TIMEOUT_S):
+            raise StationError("the subscriber never acknowledged the first message")
+        count = options["count"]
+        full, lighting = _full_updates(pipeline, brackets, sender, count, lighting)
+        only, size = _ready_publishes(sender, lighting, range(count + 1, 3 * count + 1))
+        out.write(
+            "result",
+            **_loop_fields("full", full, count),
+            **_loop_fields("only", only, 2 * count),
+            lost=sender.lost,
+            bytes=size,
+            stages=pipeline.times.medians(),
+            device=runtime(settings.kernels.device).device.describe(),
+        )
 
 
 _Loop = tuple[dict[str, list[float]], float, float]

@@ -57,10 +57,9 @@ class PublisherKeys:
         keys = set()
         for path in sorted(self.allow_list.glob("*.key")):
             try:
-                public = _key(zmq.auth.load_certificate(path)[0], path, "public")
-            except (OSError, ValueError, IndexError, StationError):  # IndexError: a key line without =
+                keys.add(_public(path, f"{path} is not a readable public key"))
+            except StationError:
                 continue  # a stray file is not a key; the connection it was meant for is refused
-            keys.add(public)
         return keys
 
 
@@ -77,13 +76,8 @@ class SubscriberKeys:
         folder = Path(folder)
         public, secret = _pair(folder, SUBSCRIBER, "Site B (station run --lighting)")
         path = folder / f"{PUBLISHER}.key"
-        try:
-            publisher, _ = zmq.auth.load_certificate(path)
-        except (OSError, ValueError, IndexError):
-            raise StationError(
-                f"key folder {folder} has no readable {path.name}, Site A's public key"
-            ) from None
-        return cls(public, secret, _key(publisher, path, "public"))
+        publisher = _public(path, f"key folder {folder} has no readable {path.name}, Site A's public key")
+        return cls(public, secret, publisher)
 
 
 def make_keys(out: str | Path, subscribers: tuple[str, ...] = ("site-b",)) -> Path:
@@ -150,6 +144,15 @@ def _pair(folder: Path, name: str, who: str) -> tuple[bytes, bytes]:
             "made for it"
         ) from None
     return _key(public, path, "public"), _key(secret, path, "secret")
+
+
+def _public(path: Path, unreadable: str) -> bytes:
+    """The public key in the certificate ``path``, or the sentence ``unreadable``."""
+    try:
+        public, _ = zmq.auth.load_certificate(path)
+    except (OSError, ValueError, IndexError):  # IndexError: a key line without '='
+        raise StationError(unreadable) from None
+    return _key(public, path, "public")
 
 
 def _key(value: bytes | None, path: Path, what: str) -> bytes:
