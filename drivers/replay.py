@@ -36,7 +36,7 @@ from station.core.lighting_message import MessageError
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.fixture import MAX_BRACKETS, Fixture
 
-__all__ = ["MAX_BATCH", "MAX_GAP_S", "ReplayCamera", "ReplayLighting", "ReplaySubject"]
+__all__ = ["MAX_BATCH", "MAX_GAP_S", "PlaybackCursor", "ReplayCamera", "ReplayLighting", "ReplaySubject"]
 
 log = logging.getLogger(__name__)
 
@@ -46,11 +46,13 @@ MAX_BATCH = 64
 """The most messages one receive of a paced lighting replay returns (as Site B's subscriber)."""
 
 
-class _Cursor:
+class PlaybackCursor:
     """Position in a stream, with optional looping and recorded-pace sleeping; ``passes``
     counts how many times a looping replay has started again from the first record."""
 
-    def __init__(self, label: str, timestamps: list[float], *, pace: bool, loop: bool) -> None:
+    def __init__(
+        self, label: str, timestamps: list[float], *, pace: bool, loop: bool, loop_gap_s: float | None = None
+    ) -> None:
         self.count = len(timestamps)
         self.pace = pace
         self.loop = loop
@@ -66,8 +68,9 @@ class _Cursor:
             longest = max(longest, gap)
             self.offsets_s[k] = self.offsets_s[k - 1] + min(gap, MAX_GAP_S)
         span = self.offsets_s[-1] if self.count else 0.0
-        self.loop_gap_s = span / (self.count - 1) if span > 0 else MAX_GAP_S
-        """How long after a pass's last record a paced loop plays the first again."""
+        self.loop_gap_s = loop_gap_s or (span / (self.count - 1) if span > 0 else MAX_GAP_S)
+        """How long after a pass's last record a paced loop plays the first again (the mean
+        recorded gap unless the caller knows the source's own rate)."""
         if pace and longest > MAX_GAP_S:
             log.warning(
                 "%s has a recorded gap of %.3g s; a paced replay waits at most %g s between frames",
@@ -122,7 +125,9 @@ class ReplayCamera(Camera):
         info = self.fixture.streams[self.stream]
         self.source_id = f"replay:{self.stream}"
         self.exposure_latency = 0
-        self._cursor = _Cursor(self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+        self._cursor = PlaybackCursor(
+            self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop
+        )
         self._pending: list[Frame] = []
         self._recorded = sorted({float(f["exposure_s"]) for b in info["brackets"] for f in b})
 
@@ -184,7 +189,9 @@ class ReplaySubject(DepthSource):
         self.stream = self.fixture.pick_stream("subject", stream)
         self.source_id = f"replay:{self.stream}"
         self.paced = pace
-        self._cursor = _Cursor(self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+        self._cursor = PlaybackCursor(
+            self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop
+        )
         self._decoded: dict[int, SubjectFrame] | None = (
             {} if loop and self._cursor.count <= self.CACHED_FRAMES else None
         )
@@ -217,7 +224,9 @@ class ReplayLighting:
         self.fixture = Fixture(folder, max_brackets=max_brackets)
         self.stream = self.fixture.pick_stream("lighting", stream)
         self.source_id = f"replay://{folder}?stream={self.stream}"
-        self._cursor = _Cursor(self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop)
+        self._cursor = PlaybackCursor(
+            self.source_id, self.fixture.timestamps(self.stream), pace=pace, loop=loop
+        )
         self._playing = True
 
     @property

@@ -4,7 +4,7 @@
 ``fake://mirrorball?…``    :class:`~.fake_camera.FakeMirrorBallCamera` (keys: its keyword arguments)
 ``fake://subject?…``       :class:`~.fake_subject.FakeSubject`
 ``replay://DIR?…``         :class:`~.replay.ReplayCamera` / :class:`~.replay.ReplaySubject`
-``files://DIR``            :class:`~.files.FilesCamera` (cameras only)
+``files://DIR``            :class:`~.files.FilesCamera`, or as a subject :class:`~.depth_folder.DepthFolder`
 ``v4l2:///dev/videoN?…``   :class:`~.v4l2.V4L2Camera` (width, height, fps, format, latency)
 ``usb://VID:PID?…``        :class:`~.ptp.PtpCamera`, or a UVC webcam (:mod:`~.uvc`; ``index``)
 =========================  ==========================================================
@@ -19,6 +19,7 @@ from typing import TypeVar
 from station.core.errors import StationError
 from station.core.uri import Uri, keyword_arguments, parse_uri
 from station.drivers.camera import Camera, DepthSource
+from station.drivers.depth_folder import DepthFolder, is_depth_folder
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 from station.drivers.files import FilesCamera
@@ -92,6 +93,7 @@ CAMERA_SCHEMES: dict[str, Callable[[Uri], Camera]] = {
 SUBJECT_SCHEMES: dict[str, Callable[[Uri], DepthSource]] = {
     "fake": _fake("subject", FakeSubject),
     "replay": _with_folder(ReplaySubject),
+    "files": _with_folder(DepthFolder),
 }
 
 
@@ -100,6 +102,8 @@ def open_source(text: str) -> Camera | DepthSource:
     uri = parse_uri(text)
     if uri.scheme == "fake":
         return open_subject(text) if uri.target == "subject" else open_camera(text)
+    if uri.scheme == "files" and is_depth_folder(uri.target):
+        return open_subject(text)
     if uri.scheme == "replay" and uri.target:
         limit = keyword_arguments(uri, ReplayCamera).get("max_brackets", MAX_BRACKETS)
         fixture = Fixture(uri.target, max_brackets=limit)
