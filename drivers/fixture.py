@@ -34,14 +34,13 @@ from __future__ import annotations
 
 import hashlib
 import os
-import secrets
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from station.core.atomic import atomic_folder
 from station.core.calibration import Calibration
 from station.core.errors import FixtureError, StationError
 from station.core.formats import load_versioned, save_versioned
@@ -71,53 +70,35 @@ class FixtureWriter:
 
     def __init__(self, path: str | Path, *, overwrite: bool = False) -> None:
         self.path = Path(path)
+        advice = "choose a new folder or pass --overwrite"
         if self.path.exists() and not overwrite:
-            raise StationError(f"{self.path} already exists; choose a new folder or pass --overwrite")
+            raise StationError(f"{self.path} already exists; {advice}")
         self.overwrite = overwrite
         self.streams: dict[str, dict[str, Any]] = {}
         self.files: dict[str, dict[str, Any]] = {}
-        self._replaced: Path | None = None
-        """Where an overwritten fixture waits while the new one is renamed into place."""
+        self._folder = atomic_folder(self.path, overwrite=overwrite, advice=advice)
+        """The hidden work folder, renamed into place once the manifest is written."""
 
     def __enter__(self) -> FixtureWriter:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # The name is chosen before the folder exists, so an interruption at any instruction
-        # after the mkdir still knows what to remove.
-        self.work = self.path.parent / f".{self.path.name}.{secrets.token_hex(4)}"
-        try:
-            self.work.mkdir(mode=0o755)
-        except OSError:
-            raise  # nothing was made, so there is nothing to remove
-        except BaseException:  # interrupted as the folder was made: it is ours
-            shutil.rmtree(self.work, ignore_errors=True)
-            raise
+        self.work = self._folder.__enter__()
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        """Put the finished folder in place; on any exception (Ctrl-C included) remove it."""
-        try:
-            if exc_type is None:
-                self._finish()
-        finally:
-            shutil.rmtree(self.work, ignore_errors=True)  # gone already after a finish
-            if self._replaced is not None and self.path.is_dir():
-                shutil.rmtree(self._replaced, ignore_errors=True)
-
-    def _finish(self) -> None:
-        """Write the manifest, then swap the folder in (an overwritten one is set aside first)."""
-        save_versioned(
-            self.work / MANIFEST, FORMAT, VERSION, {"streams": self.streams, "files": self.files}, indent=1
-        )
-        if self.path.exists() and self.overwrite:
-            self._replaced = self.path.parent / f".{self.path.name}.old.{secrets.token_hex(4)}"
-            self.path.rename(self._replaced)
-        try:
-            self.work.rename(self.path)
-        except BaseException:
-            if self._replaced is not None:
-                self._replaced.rename(self.path)
-                self._replaced = None
-            raise
+        """Write the manifest and put the finished folder in place (an overwritten one is set
+        aside first and removed after); on any exception (Ctrl-C included) remove it."""
+        if exc_type is None:
+            try:
+                save_versioned(
+                    self.work / MANIFEST,
+                    FORMAT,
+                    VERSION,
+                    {"streams": self.streams, "files": self.files},
+                    indent=1,
+                )
+            except BaseException as error:
+                self._folder.__exit__(type(error), error, error.__traceback__)
+                raise
+        self._folder.__exit__(exc_type, exc, tb)
 
     def _write(self, relative: str, pixels: np.ndarray) -> str:
         target = self.work / relative

@@ -25,6 +25,7 @@ from pathlib import Path
 import zmq.auth
 from zmq.utils import z85
 
+from station.core.atomic import atomic_folder
 from station.core.errors import StationError
 
 __all__ = ["PublisherKeys", "SubscriberKeys", "add_subscriber", "make_keys"]
@@ -84,19 +85,17 @@ def make_keys(out: str | Path, subscribers: tuple[str, ...] = ("site-b",)) -> Pa
     """Write a new set of keys for one Site A and ``subscribers`` Site Bs to ``out`` (which
     must not exist: keys are never overwritten, since the other sites hold their halves)."""
     out = Path(out)
+    advice = "keys are never overwritten (add a Site B with --add NAME)"
     if out.exists():
-        raise StationError(f"{out} already exists; keys are never overwritten (add a Site B with --add NAME)")
+        raise StationError(f"{out} already exists; {advice}")
     names = _names(subscribers)
-    work = out.with_name(f".{out.name}.partial")
-    shutil.rmtree(work, ignore_errors=True)
-    site_a = work / "site-a"
-    work.mkdir(parents=True, mode=0o700)
-    site_a.mkdir(mode=0o700)
-    (site_a / ALLOW_LIST).mkdir(mode=0o700)
-    _create(site_a, PUBLISHER)
-    for name in names:
-        _add(work, name)
-    work.rename(out)
+    with atomic_folder(out, mode=0o700, advice=advice) as work:
+        site_a = work / "site-a"
+        site_a.mkdir(mode=0o700)
+        (site_a / ALLOW_LIST).mkdir(mode=0o700)
+        _create(site_a, PUBLISHER)
+        for name in names:
+            _add(work, name)
     return out
 
 
