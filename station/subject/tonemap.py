@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from station.core.colour import LUMINANCE32
+from station.core.colour import LUMINANCE32, srgb8_exact
 
-__all__ = ["auto_exposure", "srgb8_exact", "tonemap_srgb8"]
+__all__ = ["auto_exposure", "tonemap_srgb8"]
 
 MID_GREY = 0.18
 _DROPPED_BITS = 13
@@ -31,14 +31,6 @@ def auto_exposure(linear_rgb: np.ndarray, mask: np.ndarray | None = None) -> flo
     if luminance.size == 0:
         return 1.0
     return float(MID_GREY / np.median(luminance))
-
-
-def srgb8_exact(linear: np.ndarray) -> np.ndarray:
-    """The sRGB curve's 8-bit codes of linear values, clipped to [0, 1]; NaN becomes black."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        x = np.clip(np.nan_to_num(linear, nan=0.0, posinf=1.0), 0.0, 1.0)
-        srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-    return np.rint(srgb * 255.0).astype(np.uint8)
 
 
 def _code_table() -> np.ndarray:

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from station.subject.tonemap import MID_GREY, auto_exposure, srgb8_exact, tonemap_srgb8
+from station.core.colour import srgb8_exact
+from station.subject.tonemap import MID_GREY, auto_exposure, tonemap_srgb8
 
 
 def test_tonemap_puts_the_median_at_mid_grey_and_never_emits_nan():
