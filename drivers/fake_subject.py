@@ -12,6 +12,11 @@ ringed by holes as a real Kinect's is. Measured with 7×7 plane fits, σ/z² is 
 against 1.24e-3 /m on the real frames, and seen as they were (640×480, a 525 px lens,
 ``distance_m=0.9``) σ is 0.80, 0.86, 1.00 mm at 0.75–0.9 m against their 0.74, 0.87, 0.92 mm.
 The texture is linear RGB: skin on the head, a striped shirt on the torso.
+
+The body is cast by one function for every fake that films it, :func:`cast_body`: any world
+rays (this camera's, or :mod:`~station.drivers.fake_rig`'s ring of cameras) against the body
+posed by a :class:`BodyPose`, returning the exact hit distance, normal, part and point.
+:func:`sway` is its motion and :func:`body_albedo` its texture, shared the same way.
 """
 
 from __future__ import annotations
@@ -25,12 +30,23 @@ from station.core.errors import StationError
 from station.core.frames import Intrinsics, SubjectFrame
 from station.drivers.camera import DepthSource
 
-__all__ = ["BODY", "Ellipsoid", "FakeSubject", "SubjectTruth"]
+__all__ = [
+    "BODY",
+    "BodyHits",
+    "BodyPose",
+    "Ellipsoid",
+    "FakeSubject",
+    "SubjectTruth",
+    "body_albedo",
+    "cast_body",
+    "sway",
+]
 
 
 @dataclass(frozen=True)
 class Ellipsoid:
-    """An ellipsoid in body coordinates (metres; body origin at the torso centre)."""
+    """An ellipsoid in body coordinates (metres; +Y up, the face towards +Z; the origin on the torso's
+    axis at its top, the shoulders' height)."""
 
     name: str
     centre: tuple[float, float, float]
@@ -52,6 +68,112 @@ DISPARITY_STEP = 2.8e-3
 """The sensor's depth step as 1/z (per metre): a step of 2.8e-3 · z² metres, 2 mm at 0.85 m."""
 GRAZING_COSINE = 0.3
 """|n·v| under which the sensor gets no reading (beyond about 73° from the view)."""
+FOCAL_PER_PIXEL = 1.6
+"""The default focal length in pixels per pixel of the image's longer side."""
+STRIPE_M = 0.04
+"""The height of each of the shirt's horizontal stripes; every other one is STRIPE_GAIN brighter."""
+STRIPE_GAIN = 1.8
+
+
+@dataclass(frozen=True)
+class BodyPose:
+    """Where the body stands and how it is turned, in some world frame (metres).
+
+    A body point p (body coordinates: +Y up, the face towards +Z) is at
+    ``position_m + body_rotation · p`` in the world; the head's pieces turn by ``head_rotation``
+    about :data:`HEAD_PIVOT` instead: ``position_m + body_rotation · HEAD_PIVOT +
+    head_rotation · (p − HEAD_PIVOT)``.
+    """
+
+    position_m: np.ndarray
+    body_rotation: np.ndarray
+    head_rotation: np.ndarray
+
+
+@dataclass(frozen=True)
+class BodyHits:
+    """Where rays (…) first meet the body: ``distance_m`` along each unit ray (NaN: a miss),
+    the world unit ``normals`` (…, 3) and ``points_m`` (…, 3) (NaN on a miss), and ``part``,
+    the index into :data:`BODY` (−1 on a miss)."""
+
+    distance_m: np.ndarray
+    normals: np.ndarray
+    points_m: np.ndarray
+    part: np.ndarray
+
+
+def sway(t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Body and head rotations (3×3) at time ``t_s``: a 12° yaw every 6 s, an 8° nod every 4 s."""
+    yaw = np.radians(12.0) * np.sin(2 * np.pi * t_s / 6.0)
+    nod = np.radians(8.0) * np.sin(2 * np.pi * t_s / 4.0)
+    return _rotation_y(yaw), _rotation_y(yaw) @ _rotation_x(nod)
+
+
+def cast_body(origins_m: np.ndarray, directions: np.ndarray, pose: BodyPose) -> BodyHits:
+    """The first hit of each ray (``origins_m`` (…, 3) or one (3,) for all, unit ``directions``
+    (…, 3), world frame) with the body in ``pose``: exact ray–ellipsoid intersections.
+
+    Each ellipsoid is tried only on the rays that pass within its bounding sphere, so a piece
+    costs in proportion to the pixels it may cover.
+    """
+    shape = directions.shape[:-1]
+    rays = directions.reshape(-1, 3)
+    origins = np.broadcast_to(origins_m, directions.shape).reshape(-1, 3)
+    best_t = np.full(rays.shape[0], np.inf)
+    normals = np.full(rays.shape, np.nan)
+    part = np.full(rays.shape[0], -1, dtype=np.int8)
+    for k, piece in enumerate(BODY):
+        rot = pose.head_rotation if piece.moves_with_head else pose.body_rotation
+        pivot = HEAD_PIVOT if piece.moves_with_head else np.zeros(3)
+        centre = pose.position_m + pose.body_rotation @ pivot + rot @ (np.asarray(piece.centre) - pivot)
+        near = np.flatnonzero(_near_sphere(origins_m, directions, centre, max(piece.radii)))
+        radii = np.asarray(piece.radii)
+        # Each ray in the ellipsoid's frame, scaled to a unit sphere.
+        origin = ((origins[near] - centre) @ rot) / radii
+        direction = (rays[near] @ rot) / radii
+        a = np.sum(direction * direction, axis=-1)
+        b = np.sum(direction * origin, axis=-1)
+        disc = b * b - a * (np.sum(origin * origin, axis=-1) - 1.0)
+        t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
+        closer = (disc >= 0) & (t > 0) & (t < best_t[near])
+        local = origin[closer] + t[closer][:, None] * direction[closer]
+        n = (local / radii) @ rot.T
+        hit = near[closer]
+        best_t[hit] = t[closer]
+        normals[hit] = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        part[hit] = k
+    distance = np.where(np.isfinite(best_t), best_t, np.nan)
+    points = origins + distance[:, None] * rays
+    return BodyHits(
+        distance_m=distance.reshape(shape),
+        normals=normals.reshape(*shape, 3),
+        points_m=points.reshape(*shape, 3),
+        part=part.reshape(shape),
+    )
+
+
+def body_albedo(part: np.ndarray, height_m: np.ndarray) -> np.ndarray:
+    """Linear RGB albedo (…, 3) float32 of each pixel's ``part`` (−1: none, black): the part's
+    colour, the torso's in :data:`STRIPE_M` horizontal stripes by ``height_m``, the height above
+    the body origin."""
+    palette = np.array([piece.albedo_rgb for piece in BODY] + [(0.0, 0.0, 0.0)], dtype=np.float32)
+    albedo = palette[part]  # part −1 (no subject) picks the final black entry
+    torso = part == 0  # BODY[0]
+    stripes = np.floor(height_m[torso] / STRIPE_M) % 2 == 0
+    albedo[torso] *= np.where(stripes, np.float32(STRIPE_GAIN), np.float32(1.0))[:, None]
+    return albedo
+
+
+def _near_sphere(
+    origins_m: np.ndarray, directions: np.ndarray, centre: np.ndarray, radius: float
+) -> np.ndarray:
+    """Which rays pass within ``radius`` (with a hair of slack) of ``centre``, ahead of their origin."""
+    offset = centre - origins_m
+    along = np.einsum("...i,...i->...", directions, offset)
+    reach = radius * (1.0 + 1e-9) + 1e-9
+    apart = np.einsum("...i,...i->...", offset, offset)
+    # The squared distance from the centre to the ray's closest point (its origin when behind it).
+    return apart - along * np.maximum(along, 0.0) <= reach * reach
 
 
 @dataclass(frozen=True)
@@ -85,7 +207,7 @@ class FakeSubject(DepthSource):
             raise StationError(f"a subject {distance_m} m away would reach the camera; use over 0.5 m")
         if not fps > 0:
             raise StationError(f"fps={fps} must be positive")
-        focal = focal_px if focal_px is not None else 1.6 * max(width, height)
+        focal = focal_px if focal_px is not None else FOCAL_PER_PIXEL * max(width, height)
         self.intrinsics = Intrinsics(focal, focal, (width - 1) / 2, (height - 1) / 2, width, height)
         self.centre_m = np.array([0.0, 0.0, -distance_m])
         self.noise = noise
@@ -106,11 +228,8 @@ class FakeSubject(DepthSource):
         return self._truth
 
     def pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """Body and head rotations (3×3) at frame ``index``: a slow sway and nod."""
-        t = index / self.fps if self.motion else 0.0
-        yaw = np.radians(12.0) * np.sin(2 * np.pi * t / 6.0)
-        nod = np.radians(8.0) * np.sin(2 * np.pi * t / 4.0)
-        return _rotation_y(yaw), _rotation_y(yaw) @ _rotation_x(nod)
+        """Body and head rotations (3×3) at frame ``index``: the :func:`sway`, or none without motion."""
+        return sway(index / self.fps if self.motion else 0.0)
 
     def read(self) -> SubjectFrame:
         depth, normals, part = self.render(self._index)
@@ -132,53 +251,15 @@ class FakeSubject(DepthSource):
     def render(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact z-depth (float32, NaN off the body), unit normals and part index (−1 = none)."""
         body_rot, head_rot = self.pose(index)
-        shape = self._rays.shape[:2]
-        best_t = np.full(shape, np.inf)
-        normals = np.full((*shape, 3), np.nan, dtype=np.float32)
-        part = np.full(shape, -1, dtype=np.int8)
-        for k, piece in enumerate(BODY):
-            rot = head_rot if piece.moves_with_head else body_rot
-            pivot = HEAD_PIVOT if piece.moves_with_head else np.zeros(3)
-            centre = self.centre_m + body_rot @ pivot + rot @ (np.asarray(piece.centre) - pivot)
-            window = self._window(centre, max(piece.radii))
-            rays = self._rays[window]
-            radii = np.asarray(piece.radii)
-            # Ray o = 0, direction r, in the ellipsoid's frame, scaled to a unit sphere.
-            origin = (rot.T @ -centre) / radii
-            direction = (rays @ rot) / radii
-            a = np.sum(direction * direction, axis=-1)
-            b = direction @ origin
-            disc = b * b - a * (origin @ origin - 1.0)
-            t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
-            closer = (disc >= 0) & (t > 0) & (t < best_t[window])
-            local = origin + t[closer][:, None] * direction[closer]
-            n = (local / radii) @ rot.T
-            best_t[window] = np.where(closer, t, best_t[window])
-            normals[window][closer] = n / np.linalg.norm(n, axis=-1, keepdims=True)
-            part[window][closer] = k
-        depth = np.where(np.isfinite(best_t), -best_t * self._rays[..., 2], np.nan).astype(np.float32)
-        return depth, normals, part
-
-    def _window(self, centre: np.ndarray, radius: float) -> tuple[slice, slice]:
-        """The pixel rectangle that a sphere of ``radius`` around ``centre`` can cover."""
-        k = self.intrinsics
-        u, v = k.project(centre)
-        reach = k.fx * radius / max(-centre[2] - radius, 1e-6) + 2.0
-        rows = slice(max(int(v - reach), 0), max(int(v + reach) + 1, 0))
-        cols = slice(max(int(u - reach), 0), max(int(u + reach) + 1, 0))
-        return rows, cols
+        hits = cast_body(np.zeros(3), self._rays, BodyPose(self.centre_m, body_rot, head_rot))
+        depth = (-hits.distance_m * self._rays[..., 2]).astype(np.float32)
+        return depth, hits.normals.astype(np.float32), hits.part
 
     def texture(self, part: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        """Linear RGB albedo per pixel: the part's colour, with 4 cm horizontal stripes on the torso."""
-        palette = np.array([piece.albedo_rgb for piece in BODY] + [(0.0, 0.0, 0.0)], dtype=np.float32)
-        albedo = palette[part]  # part −1 (no subject) picks the final black entry
-        torso = part == 0
-        rows = np.nonzero(torso)[0]
+        """Linear RGB albedo per pixel (:func:`body_albedo`), the stripes by each pixel's height."""
         k = self.intrinsics
-        height_m = -(rows - k.cy) / k.fy * depth[torso].astype(np.float64)
-        stripes = np.floor(height_m / 0.04) % 2 == 0
-        albedo[torso] *= np.where(stripes, np.float32(1.8), np.float32(1.0))[:, None]
-        return albedo
+        _, rows = k.pixel_centres()
+        return body_albedo(part, -(rows - k.cy) / k.fy * depth.astype(np.float64))
 
     def _add_sensor_noise(self, depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Gaussian noise σ = ``noise_scale`` · z², the disparity steps, and holes at grazing angles."""
