@@ -38,7 +38,17 @@ from station.core.errors import StationError
 from station.core.formats import load_versioned, save_versioned
 from station.core.frames import Intrinsics
 
-__all__ = ["FORMAT", "MIN_CAMERAS", "VERSION", "Pose", "Rig", "RigCamera", "load_rig", "save_rig"]
+__all__ = [
+    "FORMAT",
+    "MIN_CAMERAS",
+    "VERSION",
+    "Pose",
+    "Rig",
+    "RigCamera",
+    "RigCapture",
+    "load_rig",
+    "save_rig",
+]
 
 FORMAT = "station-rig"
 VERSION = 1
@@ -183,6 +193,15 @@ class Rig:
         raise StationError(
             f"the rig has no camera {name!r}; it has {', '.join(c.name for c in self.cameras)}"
         )
+
+
+@dataclass(frozen=True)
+class RigCapture:
+    """One capture of the rig: an 8-bit sRGB image (H, W, 3) per camera, in the rig's order."""
+
+    images: tuple[np.ndarray, ...]
+    timestamp_s: float
+    sequence: int
 
 
 def load_rig(path: str | Path) -> Rig:
