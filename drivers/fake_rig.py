@@ -45,7 +45,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from station.core.atomic import atomic_folder
@@ -53,7 +52,8 @@ from station.core.colour import srgb8_exact
 from station.core.errors import StationError
 from station.core.frames import Intrinsics, is_whole
 from station.core.imageio import write_image
-from station.core.rig import MIN_CAMERAS, Pose, Rig, RigCamera, RigCapture, save_rig
+from station.core.rig import MIN_CAMERAS, Rig, RigCamera, RigCapture, save_rig
+from station.drivers.fake_rig_geometry import lens_rays, looking_at, miscalibrated, on_ring, world_rays
 from station.drivers.fake_subject import (
     BODY,
     BODY_CENTRE_M,
@@ -79,11 +79,8 @@ moves no point of the body by more than about 0.05 m)."""
 FOCAL_PER_HEIGHT = 1.5
 """The ring cameras' default focal length per pixel of image height: the volume fills about
 two thirds of the height from 2.2 m."""
-UNDISTORT_TOLERANCE_PX = 0.01
-"""How far ``cv2.projectPoints`` may put an undistorted pixel centre from where it started."""
 CAMOUFLAGE_LIT = 0.5
 """The n · L at which a camouflage panel matches the shaded body part."""
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
 
 
 @dataclass(frozen=True)
@@ -130,44 +127,22 @@ class FakeRig:
         distortion: tuple[float, float, float, float, float] | None = None,
         seed: int = 0,
     ) -> None:
-        if not (is_whole(views) and views >= MIN_CAMERAS):
-            raise StationError(f"a rig of views={views!r} cameras cannot bound a hull; use at least 2")
-        for what, size in (("width", width), ("height", height), ("virtual_size", virtual_size)):
-            if not (is_whole(size) and size >= 8):
-                raise StationError(f"{what}={size!r} is too small for an image; use at least 8 pixels")
-        for what, value, ok, needs in (
-            ("ring_height_m", ring_height_m, True, "a finite number"),
-            ("virtual_azimuth_deg", virtual_azimuth_deg, True, "a finite number"),
-            ("fps", fps, fps > 0, "positive and finite"),
-            ("noise_codes", noise_codes, noise_codes >= 0, "finite and not negative"),
-            (
-                "calibration_error_mm",
-                calibration_error_mm,
-                calibration_error_mm >= 0,
-                "finite and not negative",
-            ),
-            (
-                "calibration_error_deg",
-                calibration_error_deg,
-                0 <= calibration_error_deg <= 45,
-                "from 0 to 45",
-            ),
-        ):
-            if not (ok and np.isfinite(value)):
-                raise StationError(f"{what}={value!r} must be {needs}")
+        _check_options(
+            views,
+            (width, height, virtual_size),
+            ring_height_m,
+            virtual_azimuth_deg,
+            fps,
+            noise_codes,
+            calibration_error_deg,
+            calibration_error_mm,
+        )
         coefficients = () if distortion is None else tuple(float(c) for c in distortion)
         if not (len(coefficients) in (0, 5) and np.all(np.isfinite(coefficients))):
             raise StationError(f"distortion={distortion!r} must be 5 finite numbers (k1, k2, p1, p2, k3)")
         low, high = _body_box()
         volume_min_m, volume_max_m = low - VOLUME_MARGIN_M, high + VOLUME_MARGIN_M
-        # The volume's horizontal half-diagonal: a camera nearer the vertical axis stands inside it.
-        reach_m = float(np.hypot(*np.maximum(-volume_min_m, volume_max_m)[[0, 2]]))
-        for what, metres in (("ring_radius_m", ring_radius_m), ("virtual_distance_m", virtual_distance_m)):
-            if not (np.isfinite(metres) and metres > reach_m):
-                raise StationError(
-                    f"{what}={metres!r} puts a camera inside the capture volume; use over {reach_m:.2f} m"
-                )
-
+        _check_reach(volume_min_m, volume_max_m, ring_radius_m, virtual_distance_m)
         self.motion = motion
         self.fps = fps
         self.noise_codes = noise_codes if noise else 0.0
@@ -179,7 +154,7 @@ class FakeRig:
             RigCamera(
                 f"cam{k:02d}",
                 lens,
-                _looking_at(_on_ring((k + 0.5) * 360.0 / views, ring_radius_m, ring_height_m), target),
+                looking_at(on_ring((k + 0.5) * 360.0 / views, ring_radius_m, ring_height_m), target),
                 coefficients,
             )
             for k in range(views)
@@ -190,14 +165,14 @@ class FakeRig:
             Intrinsics(
                 FOCAL_PER_PIXEL * size, FOCAL_PER_PIXEL * size, (size - 1) / 2, (size - 1) / 2, size, size
             ),
-            _looking_at(_on_ring(virtual_azimuth_deg, virtual_distance_m, 0.0), np.zeros(3)),
+            looking_at(on_ring(virtual_azimuth_deg, virtual_distance_m, 0.0), np.zeros(3)),
         )
         self._true_rig = Rig(cameras, virtual, volume_min_m, volume_max_m)
-        self._rig = _miscalibrated(
+        self._rig = miscalibrated(
             self._true_rig, calibration_error_deg, calibration_error_mm, np.random.default_rng([seed, 1])
         )
-        lens_rays = _lens_rays(cameras[0])  # the ring's cameras share one lens
-        self._rays = tuple(_world_rays(camera, lens_rays) for camera in cameras)
+        shared_lens = lens_rays(cameras[0])  # the ring's cameras share one lens
+        self._rays = tuple(world_rays(camera, shared_lens) for camera in cameras)
         self._virtual_rays = virtual.rays_world()
         room = np.random.default_rng([seed, 2])
         plates = [_room_plate(width, height, room) for _ in cameras]
@@ -273,6 +248,44 @@ class FakeRig:
         return np.clip(np.rint(codes), 0, 255).astype(np.uint8)
 
 
+def _check_options(
+    views: int,
+    sizes: tuple[int, int, int],
+    ring_height_m: float,
+    virtual_azimuth_deg: float,
+    fps: float,
+    noise_codes: float,
+    calibration_error_deg: float,
+    calibration_error_mm: float,
+) -> None:
+    """One sentence for the first option of :class:`FakeRig` that cannot make a rig."""
+    if not (is_whole(views) and views >= MIN_CAMERAS):
+        raise StationError(f"a rig of views={views!r} cameras cannot bound a hull; use at least 2")
+    for what, size in zip(("width", "height", "virtual_size"), sizes, strict=True):
+        if not (is_whole(size) and size >= 8):
+            raise StationError(f"{what}={size!r} is too small for an image; use at least 8 pixels")
+    for what, value, ok, needs in (
+        ("ring_height_m", ring_height_m, True, "a finite number"),
+        ("virtual_azimuth_deg", virtual_azimuth_deg, True, "a finite number"),
+        ("fps", fps, fps > 0, "positive and finite"),
+        ("noise_codes", noise_codes, noise_codes >= 0, "finite and not negative"),
+        ("calibration_error_mm", calibration_error_mm, calibration_error_mm >= 0, "finite and not negative"),
+        ("calibration_error_deg", calibration_error_deg, 0 <= calibration_error_deg <= 45, "from 0 to 45"),
+    ):
+        if not (ok and np.isfinite(value)):
+            raise StationError(f"{what}={value!r} must be {needs}")
+
+
+def _check_reach(low: np.ndarray, high: np.ndarray, ring_radius_m: float, virtual_distance_m: float) -> None:
+    """Refuse a camera inside the capture volume: nearer the vertical axis than its half-diagonal."""
+    reach_m = float(np.hypot(*np.maximum(-low, high)[[0, 2]]))
+    for what, metres in (("ring_radius_m", ring_radius_m), ("virtual_distance_m", virtual_distance_m)):
+        if not (np.isfinite(metres) and metres > reach_m):
+            raise StationError(
+                f"{what}={metres!r} puts a camera inside the capture volume; use over {reach_m:.2f} m"
+            )
+
+
 def write_rig_folder(rig: FakeRig, folder: str | Path, *, captures: int = 1) -> Path:
     """Write the next ``captures`` of ``rig`` as a rig folder (the module docstring) and return
     its ``rig.json``. The folder appears whole or not at all, and an existing one is refused."""
@@ -301,61 +314,6 @@ def _body_box() -> tuple[np.ndarray, np.ndarray]:
     centres = np.array([piece.centre for piece in BODY])
     radii = np.array([piece.radii for piece in BODY])
     return (centres - radii).min(axis=0), (centres + radii).max(axis=0)
-
-
-def _on_ring(azimuth_deg: float, radius_m: float, height_m: float) -> np.ndarray:
-    azimuth = np.radians(azimuth_deg)
-    return np.array([radius_m * np.sin(azimuth), height_m, radius_m * np.cos(azimuth)])
-
-
-def _looking_at(centre_m: np.ndarray, target_m: np.ndarray) -> Pose:
-    """The OpenCV pose of a camera at ``centre_m`` looking at ``target_m``, world up its −Y."""
-    forward = (target_m - centre_m) / np.linalg.norm(target_m - centre_m)
-    right = np.cross(forward, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    rotation = np.stack([right, np.cross(forward, right), forward])
-    return Pose.checked(rotation, -rotation @ centre_m, "a fake rig camera")
-
-
-def _miscalibrated(rig: Rig, error_deg: float, error_mm: float, rng: np.random.Generator) -> Rig:
-    """``rig`` with each camera turned by ``error_deg`` about a random axis and its centre moved
-    by ``error_mm`` in a random direction (the virtual camera is exact: it is no device)."""
-    if error_deg == 0 and error_mm == 0:
-        return rig
-    cameras = []
-    for camera in rig.cameras:
-        axis, shift = rng.standard_normal(3), rng.standard_normal(3)
-        turn, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * np.radians(error_deg))
-        rotation = turn @ camera.pose.rotation
-        centre = camera.pose.centre_m + shift / np.linalg.norm(shift) * error_mm / 1000.0
-        pose = Pose.checked(rotation, -rotation @ centre, camera.name)
-        cameras.append(dataclasses.replace(camera, pose=pose))
-    return dataclasses.replace(rig, cameras=tuple(cameras))
-
-
-def _lens_rays(camera: RigCamera) -> np.ndarray:
-    """The camera-frame ray (x, y, 1) of each pixel centre (H, W, 3): the pixel undistorted by
-    ``cv2.undistortPoints``, refused where ``cv2.projectPoints`` does not bring it back."""
-    k = camera.intrinsics
-    xs, ys = k.pixel_centres()
-    pixels = np.stack([xs, ys], -1).reshape(-1, 1, 2)
-    coefficients = np.asarray(camera.distortion) if camera.distortion else None
-    ideal = cv2.undistortPoints(pixels, camera.matrix, coefficients, criteria=_UNDISTORT_CRITERIA)[:, 0]
-    local = np.concatenate([ideal, np.ones((ideal.shape[0], 1))], axis=1)
-    back, _ = cv2.projectPoints(local, np.zeros(3), np.zeros(3), camera.matrix, coefficients)
-    miss_px = float(np.abs(back[:, 0] - pixels[:, 0]).max())
-    if not miss_px <= UNDISTORT_TOLERANCE_PX:
-        raise StationError(
-            f"distortion={camera.distortion} cannot be undone across the {k.width}×{k.height} image "
-            f"(a pixel comes back {miss_px:.2g} px away); use milder coefficients"
-        )
-    return local.reshape(k.height, k.width, 3)
-
-
-def _world_rays(camera: RigCamera, lens_rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The camera's centre and its unit world rays (H, W, 3), from its :func:`_lens_rays`."""
-    world = lens_rays @ camera.pose.rotation  # Rᵀ · d for each ray
-    return camera.pose.centre_m, world / np.linalg.norm(world, axis=-1, keepdims=True)
 
 
 def _shaded(hits: BodyHits, on: np.ndarray) -> np.ndarray:
