@@ -121,6 +121,10 @@ class DepthSource(ABC):
     def close(self) -> None:  # noqa: B027 - most sources hold nothing to release
         """Release the device."""
 
+    def reopen(self) -> None:  # noqa: B027 - sources without a device have nothing to reconnect
+        """Connect again after :class:`~station.core.errors.CameraDisconnected` (an RGB-D camera
+        unplugged); raises it again while the device is still gone (the loop retries with backoff)."""
+
     @abstractmethod
     def read(self) -> SubjectFrame:
         """The next subject frame; raises :class:`~station.core.errors.EndOfStream` when a finite

@@ -19,6 +19,7 @@ from station.core.products import Lighting
 from station.drivers.camera import Camera
 from station.hdr.bracket_check import bracket_problem
 from station.loop.pipeline import LightingStages
+from station.loop.reconnect import reopen_with_backoff
 from station.loop.results import RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
@@ -129,24 +130,12 @@ class LightingWorker:
         self.stop.wait(min(self.settings.lighting_interval_s, 0.5))
 
     def _reconnect(self, error: CameraDisconnected) -> None:
-        """Reopen the camera with exponential backoff until it answers or the loop stops."""
-        name = self.camera.source_id
+        """Reopen the camera with backoff until it answers or the loop stops."""
         self.camera_state = "disconnected"
-        self.telemetry.warn(
-            f"{name} disconnected ({error}); relighting goes on with the last good lighting",
-            key=f"camera {name}",
-        )
-        lost = time.perf_counter()
-        delay = self.settings.reconnect_first_s
-        while not self.stop.wait(delay):
-            try:
-                self.camera.reopen()
-            except CameraDisconnected:
-                delay = min(2 * delay, self.settings.reconnect_max_s)
-                continue
+        consequence = "relighting goes on with the last good lighting"
+        name = self.camera.source_id
+        if reopen_with_backoff(
+            name, self.camera.reopen, error, self.settings, self.telemetry, self.stop, consequence
+        ):
             self.result.camera_reconnects += 1
             self.camera_state = "ok"
-            self.telemetry.resolve(
-                f"camera {name}", f"{name} reconnected after {time.perf_counter() - lost:.1f} s"
-            )
-            return

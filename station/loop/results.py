@@ -61,6 +61,8 @@ class RunResult:
     """Of the updates, those whose probe had not changed enough to resample the lights."""
     brackets_discarded: int = 0
     camera_reconnects: int = 0
+    subject_reconnects: int = 0
+    """Times a lost depth camera (the subject's source) was opened again."""
     dropped: dict[str, int] = field(default_factory=dict)
     shown: dict[str, int] = field(default_factory=dict)
     warnings: int = 0
@@ -112,6 +114,7 @@ class RunResult:
             "lighting_reused": self.lighting_reused,
             "brackets_discarded": self.brackets_discarded,
             "camera_reconnects": self.camera_reconnects,
+            "subject_reconnects": self.subject_reconnects,
             "frames_skipped": self.frames_skipped,
             "dropped": self.dropped,
             "shown": self.shown,

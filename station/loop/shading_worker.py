@@ -19,12 +19,13 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from station.core.errors import EndOfStream, StationError
+from station.core.errors import CameraDisconnected, EndOfStream, StationError
 from station.core.frames import SubjectFrame
 from station.core.products import Lighting
 from station.drivers.camera import DepthSource
 from station.loop.pipeline import Pipeline
 from station.loop.queues import Closed, DropOldestQueue
+from station.loop.reconnect import reopen_with_backoff
 from station.loop.results import LastFrame, RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
@@ -99,8 +100,20 @@ class ShadingWorker:
         return seconds is not None and warm_at is not None and time.perf_counter() - warm_at >= seconds
 
     def _read(self) -> tuple[SubjectFrame, float]:
-        frame = self.pipeline.times.run("subject", self.subject.read)
-        return frame, time.perf_counter()
+        """The subject's next frame; a depth camera that is lost is reopened with backoff while
+        the wall keeps its last frame (:class:`EndOfStream` if the loop stops meanwhile)."""
+        while True:
+            try:
+                frame = self.pipeline.times.run("subject", self.subject.read)
+                return frame, time.perf_counter()
+            except CameraDisconnected as error:
+                name, consequence = self.subject.source_id, "the wall keeps its last frame"
+                back = reopen_with_backoff(
+                    name, self.subject.reopen, error, self.settings, self.telemetry, self.stop, consequence
+                )
+                if not back:
+                    raise EndOfStream from None
+                self.result.subject_reconnects += 1
 
     def _next(self) -> tuple[SubjectFrame, float] | None:
         """The next frame to shade: the newest waiting one of a paced source (None when none

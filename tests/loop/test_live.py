@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from station.core.errors import StationError
+from station.core.errors import CameraDisconnected, StationError
 from station.core.frames import Bracket
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.sources import open_camera, open_subject
@@ -289,3 +289,42 @@ def test_the_loop_says_so_when_the_camera_never_gives_a_usable_bracket():
         loop = _loop(Dead(inner), subject, [RecordingWall()], first_lighting_timeout_s=0.5)
         with pytest.raises(StationError, match="no usable bracket"):
             loop.run()
+
+
+class UnpluggedSubject(DepthSource):
+    """A depth camera that is unplugged after its second frame and answers again after two tries
+    to reopen it, as an RGB-D camera on a loose cable does."""
+
+    paced = True
+
+    def __init__(self) -> None:
+        self.inner = open_subject(SMALL_SUBJECT)
+        self.reads = 0
+        self.tries = 0
+        self.plugged = True
+        self.source_id = "unplugged"
+
+    def read(self):
+        self.reads += 1
+        if self.reads == 3:
+            self.plugged = False
+        if not self.plugged:
+            raise CameraDisconnected("the USB cable is out")
+        return self.inner.read()
+
+    def reopen(self) -> None:
+        self.tries += 1
+        if self.tries < 3:
+            raise CameraDisconnected("still out")
+        self.plugged = True
+
+
+def test_a_depth_camera_that_is_unplugged_is_reopened_and_the_run_goes_on(station_log):
+    subject = UnpluggedSubject()
+    with open_camera(SMALL_CAMERA) as camera:
+        loop = _loop(camera, subject, [RecordingWall()], frames=6, reconnect_first_s=0.02)
+        result = loop.run()
+    assert result.frames == 6 and result.subject_reconnects == 1 and subject.tries == 3
+    warnings = [r.getMessage() for r in station_log.records if r.levelno == logging.WARNING]
+    assert sum("unplugged disconnected" in line for line in warnings) == 1
+    assert any("unplugged reconnected after" in r.getMessage() for r in station_log.records)
