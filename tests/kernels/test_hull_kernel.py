@@ -18,15 +18,13 @@ ellipsoids), 0–10 of ~100k pixels off and 0–2 mask pixels.
 import numpy as np
 import pytest
 
-from station.kernels.hull import PROBE, HullKernel
-from station.kernels.runtime import runtime
+from station.kernels.hull import PROBE
 from station.subject.hull.depth import (
-    NEAR_M,
     HullDepthSettings,
     HullDepthStage,
+    depth_kernel,
     hull_depth_reference,
     outside_distance_px,
-    ray_geometry,
 )
 from tests.subject.hull.conftest import sphere_scene
 
@@ -34,20 +32,7 @@ RELATIVE = 3e-5
 
 
 def _kernel_depth(scene, lanes: int | None = None) -> np.ndarray:
-    rig = scene.rig
-    centre, pixel_to_ray, view_centres, view_rays = ray_geometry(rig)
-    k = rig.virtual.intrinsics
-    kernel = HullKernel(
-        runtime(),
-        centre=centre,
-        pixel_to_ray=pixel_to_ray,
-        box_m=(rig.volume_min_m, rig.volume_max_m),
-        view_centres=view_centres,
-        view_rays=view_rays,
-        size=(k.width, k.height),
-        near_m=NEAR_M,
-        lanes=lanes,
-    )
+    kernel = depth_kernel(scene.rig, lanes=lanes)
     fields = [outside_distance_px(mask) for mask in scene.silhouettes]
     return kernel([field for field, _ in fields], [origin for _, origin in fields])
 

@@ -67,20 +67,18 @@ from station.core.registry import BACKENDS, check_choice
 from station.core.rig import Rig
 from station.kernels.hull import HullKernel
 from station.kernels.runtime import runtime
+from station.subject.hull.cones import NEAR_M, box_interval, in_cone
 
 __all__ = [
-    "NEAR_M",
     "REFERENCE_PROBE",
     "HullDepthSettings",
     "HullDepthStage",
+    "depth_kernel",
     "hull_depth_reference",
     "outside_distance_px",
     "ray_geometry",
 ]
 
-NEAR_M = 0.05
-"""Nothing nearer than 5 cm in front of a camera (the virtual one included) is part of the hull:
-it keeps each ray's image in every view finite."""
 REFERENCE_PROBE = 1e-9
 """Where the reference tests a ray past a pixel boundary, as a fraction of its depth (nm at
 metres), so that the test sees the pixel that the ray enters, not the boundary."""
@@ -115,18 +113,7 @@ class HullDepthStage:
         self.kernel: HullKernel | None = None
         """The OpenCL kernel (None on the numpy backend); its ``kernel_ms`` times the last call."""
         if settings.backend == "opencl":
-            centre, pixel_to_ray, view_centres, view_rays = ray_geometry(rig)
-            k = rig.virtual.intrinsics
-            self.kernel = HullKernel(
-                runtime(device),
-                centre=centre,
-                pixel_to_ray=pixel_to_ray,
-                box_m=(rig.volume_min_m, rig.volume_max_m),
-                view_centres=view_centres,
-                view_rays=view_rays,
-                size=(k.width, k.height),
-                near_m=NEAR_M,
-            )
+            self.kernel = depth_kernel(rig, device=device)
 
     def __call__(self, silhouettes: Sequence[np.ndarray]) -> np.ndarray:
         """z-depth (virtual H, W) float32 metres, NaN where the ray meets no hull, from one bool
@@ -188,6 +175,25 @@ def ray_geometry(rig: Rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     return centre, pixel_to_ray, view_centres, view_rays
 
 
+def depth_kernel(rig: Rig, *, device: str | None = None, lanes: int | None = None) -> HullKernel:
+    """``kernels/hull.cl`` built for the rig, its geometry (:func:`ray_geometry`) uploaded;
+    ``device`` picks the OpenCL device (:func:`~station.kernels.runtime.runtime`) and ``lanes``
+    the kernel's pixels per work-item (None: the device's)."""
+    centre, pixel_to_ray, view_centres, view_rays = ray_geometry(rig)
+    k = rig.virtual.intrinsics
+    return HullKernel(
+        runtime(device),
+        centre=centre,
+        pixel_to_ray=pixel_to_ray,
+        box_m=(rig.volume_min_m, rig.volume_max_m),
+        view_centres=view_centres,
+        view_rays=view_rays,
+        size=(k.width, k.height),
+        near_m=NEAR_M,
+        lanes=lanes,
+    )
+
+
 def outside_distance_px(silhouette: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
     """The kernel's distance field of one view: on the silhouette's bounding box, each pixel's
     chessboard distance to the nearest silhouette pixel (0 on the silhouette, saturated at 255),
@@ -211,7 +217,7 @@ def hull_depth_reference(
     centre, pixel_to_ray, view_centres, view_rays = ray_geometry(rig)
     xs, ys = k.pixel_centres()
     pixels = np.stack([xs.ravel(), ys.ravel(), np.ones(xs.size)], axis=-1)
-    near, far = _box_interval(centre, pixels @ pixel_to_ray.T, rig.volume_min_m, rig.volume_max_m)
+    near, far = box_interval(centre, pixels @ pixel_to_ray.T, rig.volume_min_m, rig.volume_max_m)
     near = np.maximum(near, NEAR_M)
     lines = [(a, pixels @ h.T) for a, h in zip(view_centres, view_rays, strict=True)]
     for (a, b), camera in zip(lines, rig.cameras, strict=True):
@@ -228,20 +234,6 @@ def hull_depth_reference(
         rays, t, far = rays[going], ahead[going], far[going]
         lines = [(a, b[going]) for a, b in lines]
     return depth.reshape(k.height, k.width)
-
-
-def _box_interval(
-    centre: np.ndarray, directions: np.ndarray, low: np.ndarray, high: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The t interval (near, far) of each ray C + t · d inside the box (a slab test); near > far
-    for a ray that misses it. A zero component of d makes a slab ±∞ (fmin/fmax skip the NaN of
-    a ray lying in a slab's plane)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = 1.0 / directions
-        to_low, to_high = (low - centre) * inverse, (high - centre) * inverse
-    near = np.fmax.reduce(np.fmin(to_low, to_high), axis=-1)
-    far = np.fmin.reduce(np.fmax(to_low, to_high), axis=-1)
-    return near, far
 
 
 def _view_interval(
@@ -281,14 +273,8 @@ def _walk(
     inside = np.ones(t.shape, bool)
     ahead = past.copy()
     for (a, b), mask in zip(lines, silhouettes, strict=True):
-        z = a[2] + past * b[:, 2]
-        position = [(a[e] + past * b[:, e]) / z for e in (0, 1)]
-        column, row = (np.floor(p + 0.5) for p in position)
-        height, width = mask.shape
-        seen = (z >= NEAR_M) & (column >= 0) & (column < width) & (row >= 0) & (row < height)
-        hit = (
-            seen
-            & mask[np.clip(row, 0, height - 1).astype(np.intp), np.clip(column, 0, width - 1).astype(np.intp)]
+        hit, column, row = in_cone(
+            (a[0] + past * b[:, 0], a[1] + past * b[:, 1], a[2] + past * b[:, 2]), mask
         )
         inside &= hit
         crossing = np.full(t.shape, np.inf)
