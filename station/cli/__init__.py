@@ -18,14 +18,14 @@ import traceback
 from collections.abc import Sequence
 
 import station
-from station.cli import config, devices, hdr, lighting, live, probe, recordings, sites, subject, tools
+from station.cli import config, devices, hdr, hull, lighting, live, probe, recordings, sites, subject, tools
 from station.cli.arguments import HelpFormatter, Parser, RawHelpFormatter, resolve_inputs
 from station.core.console import configure
 from station.core.errors import EXIT_INTERRUPTED, StationError
 
 __all__ = ["build_parser", "main", "version"]
 
-GROUPS = (devices, recordings, live, sites, hdr, probe, lighting, subject, tools, config)
+GROUPS = (devices, recordings, live, sites, hdr, probe, lighting, subject, hull, tools, config)
 """The command groups, in the order ``--help`` lists them."""
 
 INPUT_ERRORS = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError)

@@ -18,8 +18,8 @@ from station.core.material import Material
 from station.core.registry import BACKENDS
 from station.core.timing import StageTiming, time_stage
 from station.drivers.depth_image import read_depth_frame
-from station.drivers.sources import open_subject
 from station.lighting.specular import PhongPrefilter
+from station.loop.subjects import open_subject
 from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage
 from station.subject.phong import SPECULAR_PATHS, VIEW_MODELS
 from station.subject.relight import RelightSettings, RelightStage

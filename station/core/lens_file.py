@@ -13,10 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from station.core.atomic import atomic_path
 from station.core.errors import StationError
-from station.core.frames import check_lens
+from station.core.frames import Intrinsics, check_lens
 
-__all__ = ["LENS_NODES", "read_lens_file"]
+__all__ = ["LENS_NODES", "read_lens_file", "write_lens_file"]
 
 LENS_NODES = ("intrinsic", "camera_matrix", "cameraMatrix", "K")
 """Names under which OpenCV tools store the camera matrix."""
@@ -50,3 +51,14 @@ def read_lens_file(path: str | Path) -> tuple[float, float, float, float]:
     except StationError as error:
         raise StationError(f"the camera matrix in {path}: {error}") from None
     return lens
+
+
+def write_lens_file(path: str | Path, lens: Intrinsics) -> None:
+    """Store ``lens`` as OpenCV's tools do (``intrinsic``, with the image size), whole or not at all."""
+    with atomic_path(path) as tmp:
+        storage = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_XML)
+        matrix = np.array([[lens.fx, 0.0, lens.cx], [0.0, lens.fy, lens.cy], [0.0, 0.0, 1.0]])
+        storage.write(LENS_NODES[0], matrix)
+        storage.write("image_width", lens.width)
+        storage.write("image_height", lens.height)
+        storage.release()

@@ -20,7 +20,7 @@ from contextlib import ExitStack, closing
 from station.core.calibration import Calibration
 from station.core.errors import StationError
 from station.drivers.camera import Camera
-from station.drivers.sources import open_camera, open_subject
+from station.drivers.sources import open_camera
 from station.loop.live import LiveLoop
 from station.loop.pipeline import Pipeline
 from station.loop.results import RunResult
@@ -28,6 +28,7 @@ from station.loop.settings import Settings
 from station.loop.signals import stop_on_signals
 from station.loop.sites.lighting_sources import open_lighting
 from station.loop.sites.remote_worker import MessageSource
+from station.loop.subjects import open_subject
 from station.loop.telemetry import Telemetry
 from station.walls import open_wall
 

@@ -55,6 +55,8 @@ def test_bad_camera_uris_say_what_is_wrong(uri, message):
 
 def test_subject_uris_are_checked_too():
     with pytest.raises(StationError, match="is not a subject source"):
+        open_subject("v4l2:///dev/video0")
+    with pytest.raises(StationError, match="folder somewhere does not exist"):
         open_subject("files://somewhere")
     with pytest.raises(StationError, match="fake://subject, not fake://mirrorball"):
         open_subject("fake://mirrorball")
