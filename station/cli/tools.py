@@ -25,6 +25,7 @@ BENCHMARKS = {
     "loop": "live_loop",
     "web": "web_wall",
     "sites": "sites",
+    "hull": "hull",
 }
 """``station bench NAME`` → the module ``station.bench.<module>``."""
 
