@@ -137,37 +137,18 @@ class FakeRig:
             calibration_error_deg,
             calibration_error_mm,
         )
-        coefficients = () if distortion is None else tuple(float(c) for c in distortion)
-        if not (len(coefficients) in (0, 5) and np.all(np.isfinite(coefficients))):
-            raise StationError(f"distortion={distortion!r} must be 5 finite numbers (k1, k2, p1, p2, k3)")
-        low, high = _body_box()
-        volume_min_m, volume_max_m = low - VOLUME_MARGIN_M, high + VOLUME_MARGIN_M
-        _check_reach(volume_min_m, volume_max_m, ring_radius_m, virtual_distance_m)
-        self.motion = motion
-        self.fps = fps
-        self.noise_codes = noise_codes if noise else 0.0
+        self.motion, self.fps, self.noise_codes = motion, fps, noise_codes if noise else 0.0
         self._noise = np.random.default_rng([seed, 3])
         focal = focal_px if focal_px is not None else FOCAL_PER_HEIGHT * height
         lens = Intrinsics(focal, focal, (width - 1) / 2, (height - 1) / 2, width, height)
-        target = (low + high) / 2
-        cameras = tuple(
-            RigCamera(
-                f"cam{k:02d}",
-                lens,
-                looking_at(on_ring((k + 0.5) * 360.0 / views, ring_radius_m, ring_height_m), target),
-                coefficients,
-            )
-            for k in range(views)
+        self._true_rig = _ring_rig(
+            views,
+            lens,
+            distortion,
+            (ring_radius_m, ring_height_m),
+            (virtual_size, virtual_azimuth_deg, virtual_distance_m),
         )
-        size = virtual_size
-        virtual = RigCamera(
-            "virtual",
-            Intrinsics(
-                FOCAL_PER_PIXEL * size, FOCAL_PER_PIXEL * size, (size - 1) / 2, (size - 1) / 2, size, size
-            ),
-            looking_at(on_ring(virtual_azimuth_deg, virtual_distance_m, 0.0), np.zeros(3)),
-        )
-        self._true_rig = Rig(cameras, virtual, volume_min_m, volume_max_m)
+        cameras, virtual = self._true_rig.cameras, self._true_rig.virtual
         self._rig = miscalibrated(
             self._true_rig, calibration_error_deg, calibration_error_mm, np.random.default_rng([seed, 1])
         )
@@ -246,6 +227,41 @@ class FakeRig:
             return image
         codes = image + self._noise.normal(0.0, self.noise_codes, image.shape)
         return np.clip(np.rint(codes), 0, 255).astype(np.uint8)
+
+
+def _ring_rig(
+    views: int,
+    lens: Intrinsics,
+    distortion: tuple[float, float, float, float, float] | None,
+    ring: tuple[float, float],
+    virtual_view: tuple[int, float, float],
+) -> Rig:
+    """The true rig: ``views`` cameras of ``lens`` on a ring (radius, height) looking at the body's
+    box, and the virtual camera (size, azimuth, distance) looking level at the body origin."""
+    coefficients = () if distortion is None else tuple(float(c) for c in distortion)
+    if not (len(coefficients) in (0, 5) and np.all(np.isfinite(coefficients))):
+        raise StationError(f"distortion={distortion!r} must be 5 finite numbers (k1, k2, p1, p2, k3)")
+    low, high = _body_box()
+    volume_min_m, volume_max_m = low - VOLUME_MARGIN_M, high + VOLUME_MARGIN_M
+    (radius_m, height_m), (size, azimuth_deg, distance_m) = ring, virtual_view
+    _check_reach(volume_min_m, volume_max_m, radius_m, distance_m)
+    target = (low + high) / 2
+    cameras = tuple(
+        RigCamera(
+            f"cam{k:02d}",
+            lens,
+            looking_at(on_ring((k + 0.5) * 360.0 / views, radius_m, height_m), target),
+            coefficients,
+        )
+        for k in range(views)
+    )
+    focal = FOCAL_PER_PIXEL * size
+    virtual = RigCamera(
+        "virtual",
+        Intrinsics(focal, focal, (size - 1) / 2, (size - 1) / 2, size, size),
+        looking_at(on_ring(azimuth_deg, distance_m, 0.0), np.zeros(3)),
+    )
+    return Rig(cameras, virtual, volume_min_m, volume_max_m)
 
 
 def _check_options(
