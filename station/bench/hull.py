@@ -23,15 +23,16 @@ pixels the hull misses and the hull's pixels outside the body (% of the body's a
 normals of the paper's stencils on the hull's depth against the body's (mean angle over the
 interior), and, as the paper's method sees the excess, the diffuse shading under 128 median-cut
 lights of the sky with its sun: nRMSE of the irradiance at the hull's normals against the
-body's. Times are warm medians of ``--repeats`` calls at the full size, with 8 views: the
+body's. Times are warm medians of ``--repeats`` calls at the full size, for 4, 8 and 16 views: the
 silhouettes, the depth stage (OpenCL, and the float64 numpy reference once), the texture, and
-the whole capture → SubjectFrame.
+the whole capture → SubjectFrame; beside them, how far the float32 kernel's depth is from the
+float64 reference's (relative, p99.9 of the pixels both give) and on how many pixels one of
+them has depth and the other none.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -96,7 +97,17 @@ def main() -> None:
         )
         print_table(
             f"time per capture, virtual view {size}², warm median ms of {args.repeats}",
-            ("views", "silhouettes", "depth", "texture", "capture→frame", "fps", "depth numpy ×1"),
+            (
+                "views",
+                "silhouettes",
+                "depth",
+                "texture",
+                "capture→frame",
+                "fps",
+                "depth numpy ×1",
+                "kernel Δz/z p99.9",
+                "mask px differ",
+            ),
             [_times(views, size, args.repeats, bar) for views in VIEWS],
         )
 
@@ -160,8 +171,13 @@ def _times(views: int, size: int, repeats: int, bar: ProgressBar) -> tuple[objec
         totals.append((time.perf_counter() - start) * 1e3)
         for name in parts:
             parts[name].append(stage.times_ms[name])
-    views_ = stage.silhouettes(capture.images)
-    reference_ms = _once(lambda: hull_depth_reference(fake.rig, views_.silhouettes))
+    silhouettes = stage.silhouettes(capture.images).silhouettes
+    start = time.perf_counter()
+    reference = hull_depth_reference(fake.rig, silhouettes)
+    reference_ms = (time.perf_counter() - start) * 1e3
+    kernel = stage.depth(silhouettes)
+    both = np.isfinite(kernel) & np.isfinite(reference)
+    relative = np.abs(kernel[both] - reference[both]) / reference[both]
     total = float(np.median(totals))
     bar.step()
     return (
@@ -170,13 +186,9 @@ def _times(views: int, size: int, repeats: int, bar: ProgressBar) -> tuple[objec
         f"{total:.1f}",
         f"{1e3 / total:.0f}",
         f"{reference_ms:.0f}",
+        f"{np.percentile(relative, 99.9):.1e}",
+        int((np.isfinite(kernel) != np.isfinite(reference)).sum()),
     )
-
-
-def _once(run: Callable[[], object]) -> float:
-    start = time.perf_counter()
-    run()
-    return (time.perf_counter() - start) * 1e3
 
 
 def _sky_lights() -> LightSet:

@@ -18,4 +18,5 @@ def test_the_accuracy_and_time_rows_are_measured_against_the_truth():
     assert float(missed.rstrip("%")) < 1 and float(excess.rstrip("%")) > 0
     assert all(0 < float(angle) < 45 for angle in angles) and float(shading.rstrip("%")) < 50
     assert float(plate[2]) > 0.95
-    assert times[0] == 4 and all(float(cell) > 0 for cell in times[1:])
+    assert times[0] == 4 and all(float(cell) > 0 for cell in times[1:7])
+    assert float(times[7]) < 1e-4 and times[8] <= 10  # the kernel keeps to the float64 walk

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.core.frames import Intrinsics
-from station.core.rig import Pose, Rig, RigCamera
+from station.core.rig import Rig, RigCamera
+from station.drivers.fake_rig_geometry import looking_at as look_at
 
 RADIUS_M = 0.3
 RING_M = 2.5
@@ -24,16 +25,6 @@ class SphereScene:
     depth_m: np.ndarray
     """The sphere's true z-depth in the virtual camera, NaN off it."""
     centre_m: np.ndarray
-
-
-def look_at(position: np.ndarray, target: np.ndarray) -> Pose:
-    """The OpenCV pose (+Z forward, +Y down) of a camera at ``position`` looking at ``target``,
-    the world's +Y up."""
-    forward = (target - position) / np.linalg.norm(target - position)
-    right = np.cross(forward, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    rotation = np.stack([right, np.cross(forward, right), forward])
-    return Pose.checked(rotation, -rotation @ position, "test camera")
 
 
 def sphere_hits(camera: RigCamera, centre_m: np.ndarray, radius_m: float) -> np.ndarray:
