@@ -17,16 +17,17 @@ depth on the selected OpenCL device:
   trade-off the silhouettes' docstring measures).
 
 Errors: the worst view's silhouette IoU against the truth; over the true silhouette of the
-virtual view, the depth error |hull − body| in mm
-(mean and p95, where both have depth; the signed mean says the hull lies in front), the true
-pixels the hull misses and the hull's pixels outside the body (% of the body's area), the
-normals of the paper's stencils on the hull's depth against the body's (mean angle over the
-interior), and, as the paper's method sees the excess, the diffuse shading under 128 median-cut
-lights of the sky with its sun: nRMSE of the irradiance at the hull's normals against the
-body's. Times are warm medians of ``--repeats`` calls at the full size, for 4, 8 and 16 views: the
-silhouettes, the depth stage (OpenCL, and the float64 numpy reference once), the texture, and
-the whole capture → SubjectFrame; beside them, how far the float32 kernel's depth is from the
-float64 reference's (relative, p99.9 of the pixels both give) and on how many pixels one of
+virtual view, the depth error |hull − body| in mm (mean and p95, where both have depth; the
+signed mean says the hull lies in front), the true pixels the hull misses and the hull's pixels
+outside the body (% of the body's area), the normals of the paper's stencils on the hull's
+depth against the body's (mean angle over the interior), and, as the paper's method sees the
+excess, the diffuse shading under 128 median-cut lights of the sky with its sun: nRMSE of the
+irradiance at the hull's normals (the station's default, smoothed) against the body's.
+
+Times are warm medians of ``--repeats`` calls at the full size, for 4, 8 and 16 views: the
+silhouettes, the depth stage (OpenCL; the float64 numpy reference once), the texture and the
+whole capture → SubjectFrame. Beside them, how far the float32 kernel's depth is from the
+float64 reference's (relative, p99.9 of the pixels both give), and on how many pixels one of
 them has depth and the other none.
 """
 
@@ -91,7 +92,7 @@ def main() -> None:
                 "missed %",
                 "excess %",
                 *(f"{s} °" for s in STENCILS),
-                "shading nRMSE",
+                "shading nRMSE (smoothed)",
             ),
             rows,
         )
@@ -139,7 +140,7 @@ def _accuracy(views: int, case: str, size: int, lights: LightSet, bar: ProgressB
         normals = NormalsStage(NormalsSettings(stencil))(hull_frame)
         inner = interior & normals.valid
         angles.append(f"{angle_deg(normals.normals[inner], truth.normals[inner]).mean():.2f}")
-        if stencil == "eight":
+        if stencil == NormalsSettings().method:  # the station's default normals shade the wall
             ours = irradiance(lights, normals.normals[inner].astype(np.float64))
             theirs = irradiance(lights, truth.normals[inner])
             shading = f"{nrmse(ours, theirs):.2%}"
