@@ -7,6 +7,7 @@
 ``files://DIR``            :class:`~.files.FilesCamera`, or as a subject :class:`~.depth_folder.DepthFolder`
 ``v4l2:///dev/videoN?…``   :class:`~.v4l2.V4L2Camera` (width, height, fps, format, latency)
 ``usb://VID:PID?…``        :class:`~.ptp.PtpCamera`, or a UVC webcam (:mod:`~.uvc`; ``index``)
+``realsense://SERIAL?…``   :class:`~.realsense.RealSenseSubject` (subjects only; or a recording, ``realsense:///FILE.bag``)
 =========================  ==========================================================
 """
 
@@ -24,6 +25,7 @@ from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.fake_subject import FakeSubject
 from station.drivers.files import FilesCamera
 from station.drivers.fixture import MAX_BRACKETS, Fixture
+from station.drivers.realsense import open_realsense
 from station.drivers.replay import ReplayCamera, ReplaySubject
 from station.drivers.v4l2 import V4L2Camera, open_capture
 
@@ -94,6 +96,7 @@ SUBJECT_SCHEMES: dict[str, Callable[[Uri], DepthSource]] = {
     "fake": _fake("subject", FakeSubject),
     "replay": _with_folder(ReplaySubject),
     "files": _with_folder(DepthFolder),
+    "realsense": open_realsense,
 }
 
 
@@ -102,7 +105,7 @@ def open_source(text: str) -> Camera | DepthSource:
     uri = parse_uri(text)
     if uri.scheme == "fake":
         return open_subject(text) if uri.target == "subject" else open_camera(text)
-    if uri.scheme == "files" and is_depth_folder(uri.target):
+    if uri.scheme == "realsense" or (uri.scheme == "files" and is_depth_folder(uri.target)):
         return open_subject(text)
     if uri.scheme == "replay" and uri.target:
         limit = keyword_arguments(uri, ReplayCamera).get("max_brackets", MAX_BRACKETS)

@@ -1,4 +1,4 @@
-"""``station devices``: the OpenCL devices (the one used starred), cameras and fake sources."""
+"""``station devices``: the OpenCL devices (the one used starred), cameras, fake sources and file sources."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import argparse
 import os
 
 from station.core.errors import StationError
+from station.drivers.realsense import list_realsense_cameras
 from station.drivers.usb_devices import list_usb_cameras
 from station.drivers.v4l2 import list_v4l2_devices
 from station.kernels.device import ENV_VAR, choose_device, list_devices
@@ -39,10 +40,25 @@ def devices(args: argparse.Namespace) -> int:
         print("\n".join(f"  {uri:28s} {kind}" for uri, kind in cameras) if cameras else "  none found")
     except StationError as error:
         print(f"  none listed: {error}")
-    print("Simulated sources:")
-    print("  fake://mirrorball?env=sky|panels|rainbow|file:PATH   probe camera with ground truth")
-    print(
-        "  fake://subject?noise=0|1                             512×512 depth + texture of a synthetic user"
-    )
-    print("  replay://DIR   files://DIR                           recorded fixtures and image folders")
+    print("RealSense cameras (depth and colour, through librealsense):")
+    try:
+        realsense = list_realsense_cameras()
+        print("\n".join(f"  {uri:28s} {name}" for uri, name in realsense) if realsense else "  none found")
+    except StationError as error:
+        print(f"  none listed: {error}")
+    rows = {
+        "Simulated sources:": (
+            ("fake://mirrorball?env=sky|panels|rainbow|file:PATH", "probe camera with ground truth"),
+            ("fake://subject?noise=0|1", "512×512 depth + texture of a synthetic user"),
+            ("hull://fake?views=8", "the visual hull of a simulated camera rig"),
+        ),
+        "Files:": (
+            ("replay://DIR", "recorded fixtures (cameras, subjects, lighting)"),
+            ("files://DIR", "bracket images, or depth frames as a subject"),
+            ("hull://RIG.json", "the visual hull of a calibrated rig's captures"),
+        ),
+    }
+    for heading, sources in rows.items():
+        print(heading)
+        print("\n".join(f"  {uri:52s} {what}" for uri, what in sources))
     return 0

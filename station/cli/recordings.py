@@ -24,7 +24,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         repeated=True,
         last="out",
     )
-    add_input(rec, "--out", "DIR", "fixture folder to write")
+    add_input(rec, "--out", "DIR", "fixture folder to write, or FILE.bag for one realsense:// camera")
     add_input(
         rec,
         "--keys",

@@ -6,7 +6,9 @@ frames; Site A's lighting (``tcp://HOST:PORT`` or ``ipc://PATH``, ``station publ
 with its receive time, into a lighting stream that Site B replays
 (:class:`~station.drivers.replay.ReplayLighting`). Sources that know their ground truth (the
 fakes) also store it: the true radiance image and response of a camera, the analytic normals of
-a subject, and a ``calib.json`` built from the first camera's truth.
+a subject, and a ``calib.json`` built from the first camera's truth. An ``--out`` ending in
+``.bag`` records one ``realsense://`` camera with librealsense's own recorder instead
+(:func:`~station.drivers.realsense.record_realsense`), which refuses a ``.db3``.
 
 A recording stopped by Ctrl-C or SIGTERM (which :mod:`station.entry` turns into an
 exception from the first instruction), or failing, leaves nothing: the fixture writer
@@ -31,11 +33,13 @@ from station.core.lighting_decode import decode
 from station.core.lighting_message import Confirm, MessageError
 from station.drivers.camera import Camera, DepthSource
 from station.drivers.fixture import MAX_BRACKETS, Fixture, FixtureWriter
+from station.drivers.realsense import record_realsense
+from station.drivers.realsense_feeds import RECORDING_SUFFIXES
 from station.drivers.replay import MAX_GAP_S, ReplayCamera, ReplayLighting, ReplaySubject
-from station.drivers.sources import open_source
 from station.loop.settings import RunSettings, SitesSettings
 from station.loop.sites.lighting_sources import open_lighting
 from station.loop.sites.remote_worker import POLL_S, MessageSource
+from station.loop.subjects import open_source
 
 __all__ = ["record", "verify_fixture"]
 
@@ -58,6 +62,8 @@ def record(
     brackets = frames if brackets is None else brackets
     if frames < 1 or brackets < 1:
         raise StationError(f"--frames {frames} and --brackets {brackets} must be at least 1")
+    if Path(out).suffix in RECORDING_SUFFIXES:
+        return _record_realsense(sources, frames, out, overwrite)
     with ExitStack() as stack:
         opened = [stack.enter_context(_open(text, keys)) for text in sources]
         writer = stack.enter_context(FixtureWriter(out, overwrite=overwrite))
@@ -78,6 +84,16 @@ def record(
             else:
                 _record_lighting(writer, name, text, source, frames, lighting_timeout_s)
     return Path(out)
+
+
+def _record_realsense(sources: Sequence[str], frames: int, out: str | Path, overwrite: bool) -> Path:
+    """One ``realsense://`` camera into librealsense's own recording, which holds nothing else."""
+    if len(sources) != 1 or not sources[0].startswith("realsense://"):
+        raise StationError(
+            f"{out} is a RealSense recording, which holds one realsense:// camera and nothing else; "
+            "record the other sources into a fixture folder or a file of their own"
+        )
+    return record_realsense(sources[0], frames, out, overwrite=overwrite)
 
 
 def _open(text: str, keys: str | None) -> AbstractContextManager[Any]:
