@@ -72,12 +72,12 @@ def test_millimetres_are_taken_only_when_nothing_else_fits_and_said(tmp_path, ca
 
 def test_unscaled_depth_that_could_be_metres_is_refused(tmp_path):
     folder, _, _ = _folder(tmp_path, frames=1, unit_m=0.1)  # readings of about 12: metres or not?
-    with pytest.raises(StationError, match="integer depth .* with no unit: give its metres per unit"):
+    with pytest.raises(StationError, match=r"integer depth .* with no unit: give its metres per unit"):
         DepthFolder(str(folder))
 
 
 def test_loop_starts_again_and_numbers_frames_on(tmp_path):
-    folder, truths, _ = _folder(tmp_path, frames=2)
+    folder, _, _ = _folder(tmp_path, frames=2)
     source = open_subject(f"files://{folder}?loop=1&depth_scale=0.001")
     sequences = [source.read().sequence for _ in range(5)]
     assert sequences == [0, 1, 2, 3, 4]
