@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Callable
 
 from station.core.errors import StationError
 from station.drivers.realsense import list_realsense_cameras
@@ -34,18 +35,8 @@ def devices(args: argparse.Namespace) -> int:
     print(
         "\n".join(f"  {uri:28s} {name}" for uri, name in video) if video else "  none found under /dev/video*"
     )
-    print("USB cameras (UVC and PTP, through pyusb):")
-    try:
-        cameras = list_usb_cameras()
-        print("\n".join(f"  {uri:28s} {kind}" for uri, kind in cameras) if cameras else "  none found")
-    except StationError as error:
-        print(f"  none listed: {error}")
-    print("RealSense cameras (depth and colour, through librealsense):")
-    try:
-        realsense = list_realsense_cameras()
-        print("\n".join(f"  {uri:28s} {name}" for uri, name in realsense) if realsense else "  none found")
-    except StationError as error:
-        print(f"  none listed: {error}")
+    _cameras("USB cameras (UVC and PTP, through pyusb):", list_usb_cameras)
+    _cameras("RealSense cameras (depth and colour, through librealsense):", list_realsense_cameras)
     rows = {
         "Simulated sources:": (
             ("fake://mirrorball?env=sky|panels|rainbow|file:PATH", "probe camera with ground truth"),
@@ -62,3 +53,14 @@ def devices(args: argparse.Namespace) -> int:
         print(heading)
         print("\n".join(f"  {uri:52s} {what}" for uri, what in sources))
     return 0
+
+
+def _cameras(heading: str, lister: Callable[[], list[tuple[str, str]]]) -> None:
+    """One section of cameras: each URI and what it is, or why none could be listed."""
+    print(heading)
+    try:
+        found = lister()
+    except StationError as error:
+        print(f"  none listed: {error}")
+        return
+    print("\n".join(f"  {uri:28s} {what}" for uri, what in found) if found else "  none found")
