@@ -190,7 +190,7 @@ class RealSenseSubject(DepthSource):
         self.close()
         try:
             self._start()
-        except StationError as error:
+        except (StationError, RuntimeError) as error:  # librealsense's own, while it re-enumerates
             raise CameraDisconnected(str(error)) from None
 
     def read(self) -> SubjectFrame:
@@ -210,10 +210,13 @@ class RealSenseSubject(DepthSource):
             except RuntimeError as error:
                 if self.feed.ended():
                     raise EndOfStream(f"{self.source_id} has played out") from None
-                raise self._silent(f"librealsense: {error}") from None
+                if self.feed.live:
+                    raise self._silent(f"librealsense: {error}") from None
+                deadline = time.monotonic() + self.timeout_s  # a recording paused: wait on
+                continue
             if _together(frameset.get_depth_frame(), frameset.get_color_frame()):
                 return frameset
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline and self.feed.live:
                 raise self._silent("none of its depth and colour frames were of one moment")
 
     def _silent(self, detail: str) -> CameraDisconnected:

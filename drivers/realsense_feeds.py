@@ -61,10 +61,12 @@ def version_at_least(version: str, release: tuple[int, int]) -> bool:
 
 class FrameFeed(Protocol):
     """Where framesets come from: a stream that starts, delivers and stops, any number of times;
-    ``name`` names it in messages, ``paced`` is True when frames come on its own clock."""
+    ``name`` names it in messages, ``paced`` is True when frames come on its own clock, ``live``
+    when it is a device (whose silence is a disconnect; a recording's is a pause in it)."""
 
     name: str
     paced: bool
+    live: bool
 
     def start(self) -> Any:
         """Start depth and colour; the ``rs.device`` that streams, or a StationError saying why not."""
@@ -87,15 +89,18 @@ def connected_cameras() -> list[tuple[str, str]]:
     except RuntimeError as error:
         raise StationError(f"librealsense cannot list its cameras ({error})") from None
     found = []
-    for device in devices:
-        described = [device.get_info(rs.camera_info.name)]
-        for info, label in (
-            (rs.camera_info.firmware_version, "firmware"),
-            (rs.camera_info.usb_type_descriptor, "USB"),
-        ):
-            if device.supports(info):
-                described.append(f"{label} {device.get_info(info)}")
-        found.append((device.get_info(rs.camera_info.serial_number), ", ".join(described)))
+    try:  # a camera still enumerating (just plugged in) can fail any query
+        for device in devices:
+            described = [device.get_info(rs.camera_info.name)]
+            for info, label in (
+                (rs.camera_info.firmware_version, "firmware"),
+                (rs.camera_info.usb_type_descriptor, "USB"),
+            ):
+                if device.supports(info):
+                    described.append(f"{label} {device.get_info(info)}")
+            found.append((device.get_info(rs.camera_info.serial_number), ", ".join(described)))
+    except RuntimeError as error:
+        raise StationError(f"librealsense cannot describe its cameras ({error})") from None
     return found
 
 
@@ -103,6 +108,7 @@ class _PipelineFeed:
     """What both feeds share: librealsense's pipeline, read and stopped."""
 
     paced = True
+    live = True
     _pipeline: Any = None
 
     def wait_for_frames(self, timeout_ms: int) -> Any:
@@ -184,6 +190,8 @@ class RecordingFeed(_PipelineFeed):
     stalling (2.59 at ``pace=0`` stalled 10 s, its flush timeout, in one in about twenty). A loop
     is a restart: ``repeat_playback`` stalled, and crashed on stop, in 2.59, and in 2.56 drops
     the first frame and repeats the last."""
+
+    live = False
 
     def __init__(self, path: str, *, loop: bool = False, pace: bool = True) -> None:
         self.path, self.loop, self.paced = Path(path), loop, pace

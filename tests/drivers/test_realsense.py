@@ -126,6 +126,7 @@ class SoftwareCamera:
     ``record_to`` is given."""
 
     paced = True
+    live = True
 
     def __init__(
         self,
@@ -552,3 +553,21 @@ def test_a_real_camera_streams_depth_in_metres():
         frame = subject.read()
     assert frame.depth_m.shape == (480, 640) and frame.mask.any()
     assert 0.1 < np.nanmedian(frame.depth_m) < 10.0
+
+
+def test_a_pause_in_a_recording_is_waited_out_not_taken_for_a_disconnect(tmp_path, monkeypatch):
+    class Pausing(software_camera_feed(_scenes(5))):  # type: ignore[misc]
+        def wait_for_frames(self, timeout_ms: int):
+            if len(self.pushed) == 3:
+                self.created_s += 1.5  # the camera stalls 1.5 s before its third scene
+            return super().wait_for_frames(timeout_ms)
+
+    monkeypatch.setattr(realsense, "CameraFeed", Pausing)
+    out = tmp_path / "pause.bag"
+    record_realsense(f"realsense://{SERIAL}", 5, out)
+    with open_source(f"realsense://{out}?timeout_s=0.5") as replay:
+        sequences = []
+        with pytest.raises(EndOfStream):
+            while True:
+                sequences.append(replay.read().sequence)
+    assert sequences[-1] == 5 and sequences == sorted(sequences)  # played on past the pause, once
