@@ -10,10 +10,13 @@ Frames pair by name, as a Kinect capture stores them (``../shared/data/person``)
 The depth scale (metres per stored unit) comes from the folder's ``subject.toml``
 (``depth_scale = 0.001``) or the URI's ``depth_scale=``, in that order of strength: the URI
 wins. An EXR holds metres and needs none. A folder of 16-bit depth that gives no scale is read
-as millimetres only where nothing else fits: when its first frame's largest reading, taken as
-metres, lies beyond :data:`~.depth_image.MAX_DEPTH_M` and, taken as millimetres, within it. That
+as millimetres only where nothing else fits: over the readings of its first frames that have
+any, the largest, taken as metres, lies beyond :data:`~.depth_image.MAX_DEPTH_M` and, taken as
+millimetres, within it, and the median is where a user stands (:data:`TYPICAL_MM`, 0.3–4.5 m), so
+units 10× finer (TUM's 1/5000 m, a D405's 0.1 mm) are refused, not read as millimetres. That
 choice is announced once in the log, naming the readings and how to state the scale, so it is
-never silent; any other unscaled integer depth is refused. ``pace=30`` plays 30 frames a second
+never silent; any other unscaled integer depth is refused. A per-frame ``NNN_camera.xml`` wins
+over the folder's ``camera.xml``. ``pace=30`` plays 30 frames a second
 (default: as fast as read), ``loop=1`` starts again after the last frame.
 """
 
@@ -43,6 +46,12 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr")
 SETTINGS_FILE = "subject.toml"
 LENS_FILE = "camera.xml"
 MILLIMETRE = 0.001
+SCALE_OPTION = f"?depth_scale= (or depth_scale in {SETTINGS_FILE})"
+"""How a depth folder's scale is given, for the sentences of the shared depth reader."""
+TYPICAL_MM = (300.0, 4500.0)
+"""Where a user in front of a depth camera stands, in millimetres: the median reading that lets
+unscaled 16-bit depth be taken as millimetres (10× smaller or larger units fall outside)."""
+INFERENCE_FRAMES = 3
 
 
 class DepthFolder(DepthSource):
@@ -81,6 +90,7 @@ class DepthFolder(DepthSource):
             read_lens_file(self._lens_path(stem)),
             _companion(self.folder, stem, ""),
             _companion(self.folder, stem, "_mask"),
+            scale_option=SCALE_OPTION,
         )
         return SubjectFrame(
             depth_m=frame.depth_m.astype(np.float32),
@@ -92,7 +102,7 @@ class DepthFolder(DepthSource):
         )
 
     def _lens_path(self, stem: str) -> Path:
-        for path in (self.folder / LENS_FILE, self.folder / f"{stem}_camera.xml"):
+        for path in (self.folder / f"{stem}_camera.xml", self.folder / LENS_FILE):  # the frame's own first
             if path.is_file():
                 return path
         raise StationError(
@@ -110,17 +120,22 @@ class DepthFolder(DepthSource):
                     f"files://{self.folder}: depth_scale={given} must be positive metres per unit"
                 )
             return given
-        first = read_image(self.depth_paths[0])
-        if not np.issubdtype(first.dtype, np.integer):
+        readings = _sample_readings(self.depth_paths[:INFERENCE_FRAMES])
+        if readings is None:
             return None
-        largest = float(first[..., 0].max())
-        if largest > MAX_DEPTH_M and largest * MILLIMETRE <= MAX_DEPTH_M:
+        largest, median = float(readings.max()), float(np.median(readings))
+        if (
+            largest > MAX_DEPTH_M
+            and largest * MILLIMETRE <= MAX_DEPTH_M
+            and TYPICAL_MM[0] <= median <= TYPICAL_MM[1]
+        ):
             log.warning(
-                "files://%s gives no depth scale; its 16-bit depth reads up to %d, which only millimetres "
-                "fit (%.2f m), so it is read as millimetres: state it with %s (depth_scale = 0.001) or "
-                "?depth_scale=",
+                "files://%s gives no depth scale; its 16-bit depth reads up to %d (median %d), which only "
+                "millimetres fit (%.2f m), so it is read as millimetres: state it with %s "
+                "(depth_scale = 0.001) or ?depth_scale=",
                 self.folder,
                 largest,
+                median,
                 largest * MILLIMETRE,
                 SETTINGS_FILE,
             )
@@ -130,6 +145,21 @@ class DepthFolder(DepthSource):
             f"per unit in {self.folder / SETTINGS_FILE} (depth_scale = 0.001 for millimetres) or as "
             "?depth_scale="
         )
+
+
+def _sample_readings(paths: list[Path]) -> np.ndarray | None:
+    """The non-zero readings of the first frames that have any (None: float depth, in metres);
+    8-bit frames are refused here, before any unit is guessed for them."""
+    readings = []
+    for path in paths:
+        stored = read_image(path)
+        if not np.issubdtype(stored.dtype, np.integer):
+            return None
+        if stored.dtype == np.uint8:
+            raise StationError(f"{path} is an 8-bit image, not depth: give 16-bit depth or an EXR in metres")
+        readings.append(stored[..., 0][stored[..., 0] > 0])
+    found = np.concatenate(readings)
+    return found if found.size else np.zeros(1)
 
 
 def is_depth_folder(folder: str) -> bool:

@@ -28,13 +28,14 @@ def read_depth_frame(
     lens: tuple[float, float, float, float],
     texture: str | None = None,
     mask: str | None = None,
+    scale_option: str = "--depth-scale",
 ) -> SubjectFrame:
     """A SubjectFrame from a depth image (× ``scale`` metres, or metres for float data where
     ``scale`` is None; 0, negative, NaN, inf: none) seen through ``lens`` (fx, fy, cx, cy), an
     optional texture (float: linear; 8/16-bit: sRGB, linearised; white without one) and an
     optional mask image (above half its range = subject; depth elsewhere is dropped)."""
     stored = read_image(path)
-    depth = _depth_metres(path, stored, scale)
+    depth = _depth_metres(path, stored, scale, scale_option)
     height, width = depth.shape
     if mask is not None:
         depth = np.where(_subject_mask(mask, (height, width)), depth, np.nan)
@@ -49,7 +50,7 @@ def read_depth_frame(
     return SubjectFrame(depth, albedo, Intrinsics(*lens, width, height), 0.0, 0, "file")
 
 
-def _depth_metres(path: str, stored: np.ndarray, scale: float | None) -> np.ndarray:
+def _depth_metres(path: str, stored: np.ndarray, scale: float | None, option: str) -> np.ndarray:
     """The stored depth in metres (NaN = none), refusing what cannot be a depth map."""
     if scale is not None and not (np.isfinite(scale) and scale > 0):
         raise StationError(f"a depth scale of {scale} m per unit must be positive")
@@ -57,11 +58,11 @@ def _depth_metres(path: str, stored: np.ndarray, scale: float | None) -> np.ndar
     if channels > 2 and not all(np.array_equal(stored[..., 0], stored[..., c]) for c in (1, 2)):
         raise StationError(
             f"{path} is a colour image ({channels} channels that differ), not depth: give a one-channel "
-            "depth image (an EXR in metres, or a 16-bit PNG with --depth-scale)"
+            f"depth image (an EXR in metres, or a 16-bit PNG with {option})"
         )
     if stored.dtype == np.uint8:
         raise StationError(
-            f"{path} is an 8-bit image, not depth: give an EXR in metres or a 16-bit PNG with --depth-scale"
+            f"{path} is an 8-bit image, not depth: give an EXR in metres or a 16-bit PNG with {option}"
         )
     values = stored[..., 0].astype(np.float64)
     finite = values[np.isfinite(values) & (values > 0)]
@@ -69,14 +70,14 @@ def _depth_metres(path: str, stored: np.ndarray, scale: float | None) -> np.ndar
     if scale is None and np.issubdtype(stored.dtype, np.integer):
         hint = " (millimetres by the look of them: 0.001)" if largest > MAX_DEPTH_M else ""
         raise StationError(
-            f"{path} stores integer depth (up to {largest:g}) with no unit: give --depth-scale, the "
+            f"{path} stores integer depth (up to {largest:g}) with no unit: give {option}, the "
             f"metres per stored unit{hint}"
         )
     depth = values * (1.0 if scale is None else scale)
     if scale is None and largest > MAX_DEPTH_M:
         raise StationError(
             f"{path} holds depth up to {largest:g}, too far for metres (over {MAX_DEPTH_M:g} m): give "
-            "--depth-scale, the metres per stored unit (0.001 for millimetres)"
+            f"{option}, the metres per stored unit (0.001 for millimetres)"
         )
     return np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
 

@@ -3,6 +3,7 @@ camera.xml, the depth scale from subject.toml or the URI (never a silent guess),
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import cv2
@@ -155,3 +156,30 @@ def test_real_kinect_frames_relight_live_with_the_normals_of_station_normals(sha
     live = Pipeline(None, Settings()).normals(open_subject(f"files://{person}").read())
     np.testing.assert_array_equal(written[..., 3] > 0.5, live.valid)
     np.testing.assert_allclose(written[..., :3][live.valid], live.normals[live.valid], atol=1e-6)
+
+
+def test_a_unit_ten_times_finer_than_millimetres_is_refused_not_guessed(tmp_path):
+    folder, _, _ = _folder(tmp_path, frames=1, unit_m=0.0002)  # TUM RGB-D's 1/5000 m
+    with pytest.raises(StationError, match=r"with no unit: give its metres per unit"):
+        DepthFolder(str(folder))
+
+
+def test_a_blank_first_frame_does_not_decide_the_unit(tmp_path):
+    folder, truths, _ = _folder(tmp_path, frames=2)
+    write_image(folder / "0000_depth.png", np.zeros(truths[0].shape, np.uint16))
+    source = DepthFolder(str(folder))
+    assert source.depth_scale == 0.001 and not source.read().mask.any()
+
+
+def test_a_frames_own_lens_wins_over_the_folders(tmp_path):
+    folder, _, lens = _folder(tmp_path, frames=1, lens_per_frame=True)
+    _write_lens(folder / "camera.xml", dataclasses.replace(lens, fx=2 * lens.fx, fy=2 * lens.fy))
+    assert open_subject(f"files://{folder}?depth_scale=0.001").read().intrinsics == lens
+
+
+def test_errors_name_the_folders_own_way_of_giving_the_scale(tmp_path):
+    folder, _, _ = _folder(tmp_path, frames=1)
+    write_image(folder / "0000_depth.exr", np.full((48, 64), 2743.0, np.float32))
+    (folder / "0000_depth.png").unlink()
+    with pytest.raises(StationError, match=r"too far for metres .* give \?depth_scale="):
+        open_subject(f"files://{folder}").read()
