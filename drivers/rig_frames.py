@@ -40,8 +40,28 @@ class RigFrames:
     """One :class:`RigCapture` per :meth:`read` from the rig's cameras; use as a context manager."""
 
     def __init__(self, rig: Rig, *, pace: float = 0.0, loop: bool = False) -> None:
+        if not (pace >= 0 and np.isfinite(pace)):
+            raise StationError(f"the rig's pace={pace} must be captures per second (0: as fast as read)")
         self.rig = rig
         self._stack = ExitStack()
+        try:
+            self._open(rig)
+        except BaseException:
+            self._stack.close()  # the cameras opened before the one that failed
+            raise
+        self.paced = pace > 0 or self.captures is None
+        stamps = [k / pace if pace > 0 else 0.0 for k in range(self.captures or 1)]
+        self._cursor = PlaybackCursor(
+            "rig",
+            stamps,
+            pace=pace > 0,
+            loop=loop or self.captures is None,
+            loop_gap_s=1 / pace if pace > 0 else None,
+        )
+        self._sequence = 0
+
+    def _open(self, rig: Rig) -> None:
+        """Open each camera's frames, and check that the folders hold as many captures."""
         self._folders: list[list[Path]] = []
         self._cameras: list[Camera | None] = []
         for camera in rig.cameras:
@@ -67,16 +87,6 @@ class RigFrames:
             raise StationError(f"the rig's frame folders hold different numbers of captures ({named})")
         self.captures = counts.pop() if counts else None
         """Captures in the folders (None: every camera is live)."""
-        self.paced = pace > 0 or self.captures is None
-        stamps = [k / pace if pace > 0 else 0.0 for k in range(self.captures or 1)]
-        self._cursor = PlaybackCursor(
-            "rig",
-            stamps,
-            pace=pace > 0,
-            loop=loop or self.captures is None,
-            loop_gap_s=1 / pace if pace > 0 else None,
-        )
-        self._sequence = 0
 
     def __enter__(self) -> RigFrames:
         return self
@@ -93,7 +103,8 @@ class RigFrames:
         images = []
         for camera, paths, device in zip(self.rig.cameras, self._folders, self._cameras, strict=True):
             if device is not None:
-                images.append(_fit(camera, device.grab().pixels, f"a frame from {camera.frames}"))
+                frame = device.grab()
+                images.append(_fit(camera, frame.pixels, f"a frame from {camera.frames}", frame.bit_depth))
             else:
                 images.append(_rgb8(camera, paths[index], "capture"))
         self._sequence += 1
@@ -102,6 +113,10 @@ class RigFrames:
 
 def _captures(camera: RigCamera) -> list[Path]:
     folder = Path(str(camera.frames))
+    if camera.background is not None and not camera.background.is_file():
+        raise StationError(
+            f"rig camera {camera.name!r}: its background plate {camera.background} does not exist"
+        )
     if not folder.is_dir():
         raise StationError(f"rig camera {camera.name!r}: its frames folder {folder} does not exist")
     background = camera.background.resolve() if camera.background is not None else None
@@ -117,7 +132,7 @@ def _rgb8(camera: RigCamera, path: Path, what: str) -> np.ndarray:
     return _fit(camera, read_image(path), f"{what} {path}")
 
 
-def _fit(camera: RigCamera, pixels: np.ndarray, what: str) -> np.ndarray:
+def _fit(camera: RigCamera, pixels: np.ndarray, what: str, bit_depth: int = 16) -> np.ndarray:
     """8-bit RGB of the camera's calibrated size, or one sentence naming both sizes."""
     k = camera.intrinsics
     if pixels.shape[:2] != (k.height, k.width):
@@ -127,8 +142,8 @@ def _fit(camera: RigCamera, pixels: np.ndarray, what: str) -> np.ndarray:
         )
     if pixels.ndim != 3 or pixels.shape[2] < 3:
         raise StationError(f"rig camera {camera.name!r}: {what} is not an RGB image")
-    if pixels.dtype == np.uint16:
-        pixels = (pixels >> 8).astype(np.uint8)
+    if pixels.dtype == np.uint16:  # a 16-bit file, or a camera's codes of ``bit_depth`` bits
+        pixels = (pixels >> max(bit_depth - 8, 0)).astype(np.uint8)
     if pixels.dtype != np.uint8:
         raise StationError(f"rig camera {camera.name!r}: {what} holds {pixels.dtype} pixels, not 8-bit codes")
     return np.ascontiguousarray(pixels[..., :3])

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from urllib.parse import quote, urlencode
 
 import numpy as np
 
@@ -22,7 +21,7 @@ from station.core.errors import EndOfStream, StationError
 from station.core.imageio import write_image
 from station.core.lens_file import write_lens_file
 from station.core.registry import BACKENDS
-from station.core.uri import parse_uri
+from station.core.uri import Uri
 from station.drivers.fake_rig import FakeRig, write_rig_folder
 from station.loop.hull_source import open_hull
 from station.subject.hull.silhouettes import SILHOUETTE_METHODS
@@ -57,12 +56,13 @@ def hull_command(args: argparse.Namespace) -> int:
     if args.capture < 0:
         raise StationError(f"--capture {args.capture} must be 0 or more")
     options = {key: getattr(args, key) for key in ("method", "backend") if getattr(args, key)}
-    uri = f"hull://{quote(str(args.rig))}" + (f"?{urlencode(options)}" if options else "")
-    with open_hull(parse_uri(uri)) as subject:
-        for _ in range(args.capture):
-            subject.captures.read()
+    label = f"hull://{args.rig}"
+    with open_hull(
+        Uri(text=label, scheme="hull", target=str(args.rig), params=options, label=label)
+    ) as subject:
         try:
-            frame = subject.read()
+            for _ in range(args.capture + 1):  # the stage sees every capture: a learned model learns
+                frame = subject.read()
         except EndOfStream:
             raise StationError(
                 f"{args.rig}'s frame folders hold fewer than {args.capture + 1} captures"

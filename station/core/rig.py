@@ -181,8 +181,20 @@ class Rig:
                 f"the rig's volume_m is empty: min {low.tolist()} is not below max {high.tolist()}"
             )
         corners = np.array([[(low, high)[(i >> a) & 1][a] for a in range(3)] for i in range(8)])
-        if np.all(self.virtual.pose.to_camera(corners)[:, 2] <= 0):
+        in_view = self.virtual.pose.to_camera(corners)
+        if np.all(in_view[:, 2] <= 0):
             raise StationError("the rig's volume_m lies behind the virtual camera; check its R and t")
+        if np.all(in_view[:, 2] > 0):  # the whole box in front: its image must meet the picture
+            pixels = self.virtual.project(corners)
+            k = self.virtual.intrinsics
+            low_px, high_px = pixels.min(axis=0), pixels.max(axis=0)
+            if (
+                high_px[0] < -0.5
+                or high_px[1] < -0.5
+                or low_px[0] > k.width - 0.5
+                or low_px[1] > k.height - 0.5
+            ):
+                raise StationError("the virtual camera does not see the rig's volume_m; check its R and t")
         object.__setattr__(self, "volume_min_m", low)
         object.__setattr__(self, "volume_max_m", high)
 

@@ -9,9 +9,10 @@ own options: ``method`` (the silhouettes: plate or mog2), ``backend`` (the depth
 kernels: opencl, or numpy for the float64 depth reference) and ``blend`` (how many views the
 texture blends).
 
-A capture in which no view shows anyone is refused in one sentence when it is the first (a plate
-of another scene, a camera looking away); later, the user stepping out of the rig gives an
-empty frame, said once in the log, and the loop goes on.
+A capture in which a view shows no one (so there is no hull) is refused in one sentence when it
+is the first (a plate of another scene, a camera looking away), unless the silhouettes learn the
+empty scene from the first captures (MOG2 with no plates); later, the user stepping out of the
+rig gives an empty frame, said once in the log, and the loop goes on.
 """
 
 from __future__ import annotations
@@ -44,11 +45,22 @@ class Captures(Protocol):
 class HullSubject(DepthSource):
     """The visual hull of each capture of a rig."""
 
-    def __init__(self, captures: Captures, stage: HullStage, source_id: str, *, paced: bool = False) -> None:
+    def __init__(
+        self,
+        captures: Captures,
+        stage: HullStage,
+        source_id: str,
+        *,
+        paced: bool = False,
+        learns: bool = False,
+    ) -> None:
+        """``learns``: the silhouettes learn the empty scene from the first captures (MOG2 with no
+        plates), so a first capture that shows no one is expected rather than refused."""
         self.captures = captures
         self.stage = stage
         self.source_id = source_id
         self.paced = paced
+        self.learns = learns
         self._read = 0
         self._empty = False
 
@@ -63,7 +75,7 @@ class HullSubject(DepthSource):
         try:
             frame = self.stage(capture, self.source_id)
         except EmptyCaptureError as error:
-            if self._read == 1:
+            if self._read == 1 and not self.learns:
                 raise
             if not self._empty:
                 log.warning("%s; relighting an empty frame until someone is back", error)
@@ -88,11 +100,13 @@ def open_hull(uri: Uri) -> HullSubject:
     rig = load_rig(uri.target)
     frames = RigFrames(rig, **keyword_arguments(rest, RigFrames))
     try:
-        stage = HullStage(rig, _plates(rig, settings), settings)
+        plates = _plates(rig, settings)
+        stage = HullStage(rig, plates, settings)
     except BaseException:
         frames.close()
         raise
-    return HullSubject(frames, stage, f"hull:{rig.path.name if rig.path else 'rig'}", paced=frames.paced)
+    name = f"hull:{rig.path.name if rig.path else 'rig'}"
+    return HullSubject(frames, stage, name, paced=frames.paced, learns=plates is None)
 
 
 def _settings(uri: Uri) -> HullSettings:

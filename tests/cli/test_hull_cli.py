@@ -61,3 +61,13 @@ def test_a_bad_rig_is_one_sentence_and_exit_code_2(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "R is singular" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "out").exists()
+
+
+def test_a_capture_past_the_end_and_a_path_with_a_space(tmp_path):
+    rig = tmp_path / "a rig"
+    assert main(["fake-rig", "--views", "4", "--captures", "1", "--out", str(rig)]) == 0
+    result = run_station(
+        ["hull", "--rig", str(rig / "rig.json"), "--out", str(tmp_path / "o"), "--capture", "5"]
+    )
+    assert result.returncode == 2 and "fewer than 6 captures" in result.stderr
+    assert main(["hull", "--rig", str(rig / "rig.json"), "--out", str(tmp_path / "o")]) == 0

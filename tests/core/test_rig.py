@@ -118,6 +118,7 @@ def _set(path: list, value):
         (lambda d: d.pop("volume_m"), "no volume_m"),
         (lambda d: d.pop("virtual"), "no virtual camera"),
         (_set(["virtual", "t"], [0, 0, -10]), "lies behind the virtual camera"),
+        (_set(["virtual", "t"], [5, 0, 2]), "virtual camera does not see the rig's volume_m"),
         (_set(["version"], 2), "has version 2"),
     ],
 )

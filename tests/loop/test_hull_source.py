@@ -134,3 +134,21 @@ def test_bad_hull_uris_get_one_sentence(uri, message):
 def test_unknown_subject_schemes_list_the_hull_too():
     with pytest.raises(StationError, match=r"subject URIs start with .*files://.*hull://"):
         open_subject("v4l2:///dev/video0")
+
+
+def test_one_view_that_shows_nobody_is_named(tmp_path):
+    path, _ = _rig_folder(tmp_path)
+    camera = load_rig(path).camera("cam01")
+    write_image(tmp_path / "rig" / "cam01" / "000000.png", read_image(camera.background))
+    with pytest.raises(
+        StationError, match=r"the silhouette is empty in cam01 of the 4 views, so there is no hull"
+    ):
+        open_subject(f"hull://{path}").read()
+
+
+def test_a_named_plate_that_is_missing_is_said_so(tmp_path):
+    path, data = _rig_folder(tmp_path)
+    data["cameras"][0]["background"] = "cam00/nope.png"
+    _rewrite(path, data)
+    with pytest.raises(StationError, match=r"'cam00': its background plate .*nope.png does not exist"):
+        open_subject(f"hull://{path}")

@@ -89,7 +89,7 @@ the one it is on; a root further back is on the projection's other branch: never
 
 @dataclass(frozen=True)
 class HullDepthSettings:
-    """``[hull.depth]``: where the hull's depth runs. The walk along each ray is exact (see the
+    """Where the hull's depth runs. The walk along each ray is exact (see the
     module docstring), so there is no sampling step or refinement count to set."""
 
     backend: str = "opencl"

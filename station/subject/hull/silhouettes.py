@@ -90,7 +90,7 @@ SILHOUETTE_METHODS: Registry[Callable[..., Foreground]] = Registry(
 
 @dataclass(frozen=True)
 class SilhouetteSettings:
-    """``[silhouettes]``: the background model and how its raw foreground is cleaned."""
+    """The background model and how its raw foreground is cleaned."""
 
     method: str = "plate"
     """One of :data:`SILHOUETTE_METHODS`."""

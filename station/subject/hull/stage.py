@@ -26,7 +26,7 @@ __all__ = ["EmptyCaptureError", "HullSettings", "HullStage"]
 
 
 class EmptyCaptureError(StationError):
-    """No view of a capture shows anyone: there is no hull to compute."""
+    """A view of a capture shows no one: there is no hull to compute."""
 
 
 @dataclass(frozen=True)
@@ -55,12 +55,18 @@ class HullStage:
 
     def __call__(self, capture: RigCapture, source_id: str = "hull") -> SubjectFrame:
         """The user seen from the virtual camera in ``capture``; a one-sentence
-        :class:`~station.core.errors.StationError` when no view shows anyone."""
+        :class:`EmptyCaptureError` when a view shows no one (the hull would be empty)."""
         views = self._timed("silhouettes", lambda: self.silhouettes(capture.images))
-        if not any(silhouette.any() for silhouette in views.silhouettes):
+        empty = [c.name for c, s in zip(self.rig.cameras, views.silhouettes, strict=True) if not s.any()]
+        if len(empty) == len(self.rig.cameras):
             raise EmptyCaptureError(
                 f"capture {capture.sequence}: the silhouette is empty in every one of the "
-                f"{len(views.silhouettes)} views (are the background plates of this scene? is anyone there?)"
+                f"{len(empty)} views (are the background plates of this scene? is anyone there?)"
+            )
+        if empty:  # the hull is the cones' intersection: one empty view leaves none
+            raise EmptyCaptureError(
+                f"capture {capture.sequence}: the silhouette is empty in {', '.join(empty)} of the "
+                f"{len(views.silhouettes)} views, so there is no hull (does that camera see the volume?)"
             )
         depth = self._timed("depth", lambda: self.depth(views.silhouettes))
         texture = self._timed("texture", lambda: self.texture(views, depth))

@@ -56,7 +56,7 @@ __all__ = ["HullTextureStage", "TextureSettings", "hull_texture_reference"]
 
 @dataclass(frozen=True)
 class TextureSettings:
-    """``[hull.texture]``: how many views are blended and how their visibility is decided."""
+    """How many views are blended and how their visibility is decided."""
 
     views: int = 3
     """How many of the views that see a point are blended: the nearest in angle."""
