@@ -72,8 +72,11 @@ def _params(what: str, query: str) -> dict[str, str]:
     return params
 
 
-def keyword_arguments(uri: Uri, factory: Callable, *, hidden: tuple[str, ...] = ()) -> dict:
-    """Convert ``uri.params`` to the types of ``factory``'s keyword-only parameters."""
+def keyword_arguments(
+    uri: Uri, factory: Callable, *, hidden: tuple[str, ...] = (), also: tuple[str, ...] = ()
+) -> dict:
+    """Convert ``uri.params`` to the types of ``factory``'s keyword-only parameters; ``also`` names
+    the options the URI takes elsewhere (taken out of ``uri`` by the caller), for the error."""
     hints = typing.get_type_hints(factory.__init__ if inspect.isclass(factory) else factory)
     accepted = {
         name: hints.get(name, str)
@@ -83,7 +86,7 @@ def keyword_arguments(uri: Uri, factory: Callable, *, hidden: tuple[str, ...] = 
     out = {}
     for key, raw in uri.params.items():
         if key not in accepted:
-            known = ", ".join(sorted(accepted)) or "none"
+            known = ", ".join(sorted({*accepted, *also})) or "none"
             raise StationError(f"{uri.label} has no option {key!r}; it takes {known}")
         out[key] = _convert(uri, key, raw, accepted[key])
     return out

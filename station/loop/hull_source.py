@@ -37,6 +37,9 @@ __all__ = ["HullSubject", "open_hull"]
 
 log = logging.getLogger(__name__)
 
+HULL_OPTIONS = ("method", "backend", "blend")
+"""The hull's own URI options (:func:`_hull_options`); the rest go to the rig's source."""
+
 
 class Captures(Protocol):
     def read(self) -> RigCapture: ...
@@ -93,12 +96,12 @@ def open_hull(uri: Uri) -> HullSubject:
     rest = replace(uri, params={k: v for k, v in uri.params.items() if k not in own})
     settings = _settings(replace(uri, params=own))
     if uri.target == "fake":
-        fake = FakeRig(**keyword_arguments(rest, FakeRig))
+        fake = FakeRig(**keyword_arguments(rest, FakeRig, also=HULL_OPTIONS))
         return HullSubject(fake, HullStage(fake.rig, fake.backgrounds, settings), "hull:fake")
     if not uri.target:
         raise StationError(f"{uri.text!r} names no rig file; use hull://RIG.json or hull://fake")
     rig = load_rig(uri.target)
-    frames = RigFrames(rig, **keyword_arguments(rest, RigFrames))
+    frames = RigFrames(rig, **keyword_arguments(rest, RigFrames, also=HULL_OPTIONS))
     try:
         plates = _plates(rig, settings)
         stage = HullStage(rig, plates, settings)

@@ -121,7 +121,7 @@ def test_a_first_capture_that_shows_nobody_is_refused_and_a_later_one_is_empty(t
         ("hull://fake?views=1", "use at least 2"),
         ("hull://fake?method=paint", "method"),
         ("hull://fake?blend=x", "is not a whole number"),
-        ("hull://fake?colour=1", "has no option 'colour'"),
+        ("hull://fake?colour=1", "has no option 'colour'; it takes backend, blend, .*method"),
         ("hull://missing.json", "rig file missing.json does not exist"),
     ],
 )
