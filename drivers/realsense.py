@@ -35,7 +35,7 @@ The image work is librealsense's; this module chooses it and makes a SubjectFram
   A ``.bag`` (or, from 2.58 on, a ``.db3``) plays through ``rs.config.enable_device_from_file``
   and the same processing, then ends (EndOfStream); ``pace=1`` (default) at the recorded pace,
   ``pace=0`` every frame as fast as read; ``loop=1`` plays a played-out file again (numbers and
-  timestamps start again); see :class:`~.realsense_feeds.RecordingFeed`.
+  timestamps run on, one frame period after the last); see :class:`~.realsense_feeds.RecordingFeed`.
 
 Frames come from a :class:`~.realsense_feeds.FrameFeed`, the seam below this processing
 (:mod:`~.realsense_feeds`: a live camera or a recording through librealsense's pipeline, and the
@@ -165,6 +165,7 @@ class RealSenseSubject(DepthSource):
             filter_chain, decimation=decimation, spatial=spatial, temporal=temporal, hole_filling=hole_filling
         )
         self.warnings: list[str] = []
+        self._clock = _RunningClock()
         self._start()
 
     def _start(self) -> None:
@@ -232,8 +233,7 @@ class RealSenseSubject(DepthSource):
             depth_m=np.where(raw > 0, raw * self.depth_scale_m, np.nan).astype(np.float32),
             texture_rgb=colour_texture(colour),
             intrinsics=self._intrinsics,
-            timestamp_s=depth.get_timestamp() / 1000.0,
-            sequence=int(depth.get_frame_number()),
+            **self._clock.stamp(int(depth.get_frame_number()), depth.get_timestamp() / 1000.0, depth),
             source_id=self.source_id,
         )
 
@@ -312,3 +312,21 @@ def record_realsense(text: str, frames: int, out: str | Path, *, overwrite: bool
         for _ in range(frames):
             camera.read()
     return out
+
+
+class _RunningClock:
+    """Sequence numbers and timestamps that run on when the stream starts again (a looped
+    recording played from its start, a camera reopened with its counter reset): a frame numbered
+    at or below the last one continues one frame period after it."""
+
+    def __init__(self) -> None:
+        self._last: tuple[int, float] | None = None
+        self._offset = (0, 0.0)
+
+    def stamp(self, number: int, timestamp_s: float, frame: Any) -> dict[str, Any]:
+        if self._last is not None and number + self._offset[0] <= self._last[0]:
+            period_s = 1.0 / max(frame.profile.fps(), 1)
+            self._offset = (self._last[0] + 1 - number, self._last[1] + period_s - timestamp_s)
+        sequence, stamp_s = number + self._offset[0], timestamp_s + self._offset[1]
+        self._last = (sequence, stamp_s)
+        return {"sequence": sequence, "timestamp_s": stamp_s}

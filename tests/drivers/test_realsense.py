@@ -440,9 +440,18 @@ def test_a_looped_recording_plays_again_from_its_start(tmp_path, monkeypatch):
     monkeypatch.setattr(realsense, "CameraFeed", software_camera_feed(_scenes()))
     out = record_realsense(f"realsense://{SERIAL}", 3, tmp_path / "take.bag")
     with open_subject(f"realsense://{out}?loop=1&timeout_s=0.5") as replay:
-        sequences = [replay.read().sequence for _ in range(10)]  # 2.5 times round its 4 frames
-    assert set(sequences) <= {0, 1, 2, 3}  # 0: the camera's first, blank frame
-    assert any(later <= earlier for earlier, later in itertools.pairwise(sequences))  # came round
+        frames = [replay.read() for _ in range(10)]  # 2.5 times round its 4 frames
+    depths = [frame.depth_m for frame in frames]
+    came_round = [
+        later
+        for later in range(4, 10)
+        if any(np.array_equal(depths[later], d, equal_nan=True) for d in depths[:4])
+    ]
+    assert len(came_round) >= 5  # the recording played again from its start ...
+    sequences = [frame.sequence for frame in frames]
+    stamps = [frame.timestamp_s for frame in frames]
+    assert all(b > a for a, b in itertools.pairwise(sequences))  # ... numbered and timed on, so a
+    assert all(b > a for a, b in itertools.pairwise(stamps))  # fixture recorded from it replays paced
 
 
 @pytest.mark.parametrize(
