@@ -79,7 +79,8 @@ def hull_command(args: argparse.Namespace) -> int:
         f"hull of capture {args.capture} from {views} views: {int(frame.mask.sum())} of {k.width}×{k.height} "
         f"pixels; wrote {out}/{name}_depth.exr, {name}.png, {name}_mask.png, camera.xml"
     )
-    print(f"ms (first run, OpenCL builds included): {times}")
+    run = "the first, OpenCL builds included" if args.capture == 0 else "warm"
+    print(f"ms of capture {args.capture} ({run}): {times}")
     return 0
 
 
