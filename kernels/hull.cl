@@ -17,14 +17,7 @@
 // chessboard distance (whole pixels) to the nearest silhouette pixel, 0 on the silhouette; the
 // buffer has 3 bytes more, for the 4-byte reads of the hardware gather.
 
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-typedef CAT(float, LANES) vf;
-typedef CAT(int, LANES) vi;
-#define CONVERT_VI CAT(convert_int, LANES)
-#define CONVERT_VF CAT(convert_float, LANES)
-#define VSTORE CAT(vstore, LANES)
-#define VLOAD CAT(vload, LANES)
+// vf, vi, CONVERT_VI, CONVERT_VF, VSTORE, VLOAD: LANES-wide vectors (lanes.cl, prepended).
 
 #define GEOMETRY 18
 #define VIEW_FLOATS 12
@@ -32,6 +25,15 @@ typedef CAT(int, LANES) vi;
 // A boundary crossed this fraction of the depth before t is the one the ray is on (rounding);
 // a solution further back is on the projection's other branch: the image never reaches it.
 #define BEHIND 1e-4f
+
+// The direction H_k (px, py, 1) of the ray's image in view k (a = the view's 12 floats):
+// recomputed where it is needed rather than kept per view, which would hold 3 · VIEWS vectors.
+inline void view_line(__constant const float *a, vf px, vf py, vf *bx, vf *by, vf *bz)
+{
+    *bx = a[3] * px + (a[4] * py + a[5]);
+    *by = a[6] * px + (a[7] * py + a[8]);
+    *bz = a[9] * px + (a[10] * py + a[11]);
+}
 
 // Keep the t where alpha + t · beta >= 0.
 inline void clip(vf alpha, vf beta, vf *near, vf *far)
@@ -106,9 +108,8 @@ __kernel void hull_depth(__constant const float *geometry, __constant const int 
     for (int k = 0; k < VIEWS; ++k) {
         __constant const float *a = geometry + GEOMETRY + k * VIEW_FLOATS;
         __constant const int *w = windows + k * VIEW_INTS;
-        const vf bx = a[3] * px + (a[4] * py + a[5]);
-        const vf by = a[6] * px + (a[7] * py + a[8]);
-        const vf bz = a[9] * px + (a[10] * py + a[11]);
+        vf bx, by, bz;
+        view_line(a, px, py, &bx, &by, &bz);
         const float x_low = (float)w[0] - 0.5f, x_high = (float)w[1] + 0.5f;
         const float y_low = (float)w[2] - 0.5f, y_high = (float)w[3] + 0.5f;
         clip((vf)(a[2] - NEAR_M), bz, &near, &far);
@@ -133,9 +134,8 @@ __kernel void hull_depth(__constant const float *geometry, __constant const int 
         for (int k = 0; k < VIEWS; ++k) {
             __constant const float *a = geometry + GEOMETRY + k * VIEW_FLOATS;
             __constant const int *w = windows + k * VIEW_INTS;
-            const vf bx = a[3] * px + (a[4] * py + a[5]);
-            const vf by = a[6] * px + (a[7] * py + a[8]);
-            const vf bz = a[9] * px + (a[10] * py + a[11]);
+            vf bx, by, bz;
+            view_line(a, px, py, &bx, &by, &bz);
             const vf z = a[2] + probe * bz;
             const vf r = 1.0f / z;
             const vf i = clamp(floor((a[0] + probe * bx) * r + 0.5f), (float)w[0], (float)w[1]);

@@ -69,7 +69,7 @@ class HullKernel:
             "-cl-denorms-are-zero",
             "-cl-mad-enable",
         )
-        self.kernel = cl.Kernel(rt.program("hull.cl", options), "hull_depth")
+        self.kernel = cl.Kernel(rt.program("hull.cl", options, prelude=("lanes.cl",)), "hull_depth")
         per_view = np.concatenate([view_centres, view_rays.reshape(-1, 9)], axis=1)
         geometry = np.concatenate([centre, pixel_to_ray.ravel(), *box_m, per_view.ravel()]).astype(np.float32)
         mf = cl.mem_flags

@@ -30,14 +30,7 @@
 // HEIGHT (virtual), CELL (z-buffer cell px), NEAR_M, FOOTPRINT, OFFSET_M (surface offset),
 // MAX_SLOPE, MIN_PENALTY, NORMAL_EDGE.
 
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-typedef CAT(float, LANES) vf;
-typedef CAT(int, LANES) vi;
-#define CONVERT_VI CAT(convert_int, LANES)
-#define CONVERT_VF CAT(convert_float, LANES)
-#define VSTORE CAT(vstore, LANES)
-#define VLOAD CAT(vload, LANES)
+// vf, vi, CONVERT_VI, CONVERT_VF, VSTORE, VLOAD: LANES-wide vectors (lanes.cl, prepended).
 
 #define MAX_VIEWS 16
 #define GEOMETRY_VIEW 16

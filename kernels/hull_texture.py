@@ -95,7 +95,7 @@ class TextureKernel:
             raise ValueError(f"the texture kernel takes at most {MAX_VIEWS} views, not {build.views}")
         self.rt, self.build = rt, build
         self.lanes = lanes or rt.device.float_lanes
-        program = rt.program("hull_texture.cl", build.options(self.lanes))
+        program = rt.program("hull_texture.cl", build.options(self.lanes), prelude=("lanes.cl",))
         reach_px = build.slope_reach_cells * build.cell_px
         self._splat, self._erode, self._texture = (
             cl.Kernel(program, name) for name in ("splat", "erode", "texture")

@@ -42,12 +42,17 @@ class Runtime:
             self._local.queue = queue
         return queue
 
-    def program(self, source: str, options: tuple[str, ...] = ()) -> cl.Program:
-        """The built program for ``kernels/<source>`` with ``options``, built on first use."""
+    def program(
+        self, source: str, options: tuple[str, ...] = (), prelude: tuple[str, ...] = ()
+    ) -> cl.Program:
+        """The built program for ``kernels/<source>`` with ``options``, built on first use, with the
+        ``prelude`` files (definitions several kernels share) put before it as text, so that
+        OpenCL's own program caches see every line they compile."""
         key = (source, tuple(options))
         with self._lock:
             if key not in self._programs:
-                text = resources.files("station.kernels").joinpath(source).read_text()
+                folder = resources.files("station.kernels")
+                text = "".join(folder.joinpath(name).read_text() for name in (*prelude, source))
                 start = time.perf_counter()
                 self._programs[key] = cl.Program(self.context, text).build(options=list(options))
                 self.build_ms[key] = (time.perf_counter() - start) * 1e3
