@@ -6,7 +6,8 @@ SIGTERM raises :class:`Terminated` in the main thread until the live loop takes 
 (:mod:`station.loop.session` stops the loop cleanly instead); it unwinds like any exception, so
 a file being written is removed (:class:`~station.core.atomic.atomic_path`) and walls close,
 and the command exits 0: a stop the operator asked for, with nothing half-written. Ctrl-C
-raises KeyboardInterrupt (Python's own handler) and exits 130, even during the imports. Once
+raises KeyboardInterrupt (Python's own handler) and exits 130. During the imports both signals
+are held and acted on once they are done (:func:`_import_command_line`). Once
 the command has returned, a SIGTERM is ignored: the work is done, and Python's shutdown would
 otherwise put back the default action and end the process with −15 after all.
 """
@@ -17,7 +18,7 @@ import contextlib
 import os
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import NoReturn
 
@@ -39,15 +40,13 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Install the signal handling, then import and run the command line."""
-    signal.signal(signal.SIGTERM, _terminate)
+    cli_main = _import_command_line()
     try:
-        from station.cli import main as cli_main
-
         code = cli_main(argv)
     except Terminated:
         print("station: terminated", file=sys.stderr)
         return EXIT_TERMINATED
-    except KeyboardInterrupt:  # during the imports; the command line catches it after them
+    except KeyboardInterrupt:  # before the command line's own handling; it catches it after that
         print("station: interrupted", file=sys.stderr)
         code = EXIT_INTERRUPTED
     finally:  # done: Python's shutdown would restore the default (-15) while PoCL and threads end
@@ -55,6 +54,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     if code == EXIT_INTERRUPTED:
         _leave_interrupted()
     return code
+
+
+def _import_command_line() -> Callable[[Sequence[str] | None], int]:
+    """The command line's ``main``, imported with SIGINT and SIGTERM held until the imports are
+    done: an exception raised inside a native module's initialisation (OpenImageIO's nanobind
+    enums, seen in CI) aborts the process (−6) instead of unwinding. A signal that came meanwhile
+    is acted on as soon as they are."""
+    held: list[int] = []
+    interrupt = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    signal.signal(signal.SIGTERM, lambda signum, frame: held.append(signum))
+    try:
+        from station.cli import main as cli_main
+    finally:
+        signal.signal(signal.SIGINT, interrupt)
+        signal.signal(signal.SIGTERM, _terminate)
+    if signal.SIGTERM in held:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        print("station: terminated", file=sys.stderr)
+        sys.exit(EXIT_TERMINATED)
+    if held:
+        print("station: interrupted", file=sys.stderr)
+        _leave_interrupted()
+    return cli_main
 
 
 def _leave_interrupted() -> NoReturn:
