@@ -6,7 +6,7 @@ Every map is a float32 lat-long array (H, 2H, 3) in the convention of
 - ``sky``: a blue-to-white sky over brown ground (darkening to the nadir) with a small sun
   (angular radius 0.27°) ``sun`` times brighter than the zenith sky (default 1e4), the
   stiff case of DESIGN.md, and a neutral grey card ahead of the camera
-  (:data:`GREY_CARD_DEG`).
+  (:data:`GREY_CARD_DEG`). The sun stands at :data:`SUN_DIRECTION` unless told otherwise.
 - ``panels``: a dim grey room with four coloured emissive panels at known directions.
 - ``rainbow``: the paper's demo, hues sweeping once around the azimuth, brighter above.
 - ``band:FROM,TO``: a rim-confusing room (:func:`rim_band`): a dim grey room with a dark ring
@@ -14,6 +14,13 @@ Every map is a float32 lat-long array (H, 2H, 3) in the convention of
   reflects such a ring as a strong circle a few pixels inside its rim, while the rim itself
   only steps by the ball's reflectance against the same grey (none at reflectance 1).
 - ``file:PATH``: any lat-long EXR or HDR image, read through OpenImageIO.
+
+Two lights can be added to any map as layers of their own (the fake's moving scene,
+:mod:`~.fake_dynamics`, weights them over time): :func:`sun_disk`, the ``sky``'s sun alone at
+any direction, and :func:`lamp`, a warm studio lamp (:data:`LAMP_DIRECTION`, 6° radius) whose
+power at the default radiance of 130 is about the whole sky's (4.0 against 4.5 in green),
+some six times the sun's. Both spread a disk over the texels it covers
+(:func:`disk_radiance`), so the map integrates to the disk's true power at any size.
 """
 
 from __future__ import annotations
@@ -31,19 +38,37 @@ __all__ = [
     "ENVIRONMENTS",
     "GREY_CARD_DEG",
     "GREY_CARD_RADIANCE",
+    "LAMP_DIRECTION",
+    "LAMP_RADIUS_RAD",
+    "LAMP_RGB",
     "PANELS",
     "SUN_DIRECTION",
+    "SUN_RADIUS_RAD",
+    "SUN_RGB",
+    "disk_radiance",
+    "lamp",
     "load_environment",
     "panels",
     "rainbow",
     "rim_band",
     "sky",
+    "sun_disk",
 ]
 
 SUN_DIRECTION = np.array([0.35, 0.6, 0.72]) / np.linalg.norm([0.35, 0.6, 0.72])
 """Where the ``sky`` sun stands: up, to the right and behind the probe camera, so the ball shows it."""
 
 SUN_RADIUS_RAD = np.radians(0.27)
+SUN_RGB = np.array([1.0, 0.95, 0.85])
+"""The sun's colour: its radiance is ``sun`` × this."""
+
+LAMP_DIRECTION = np.array([-0.6, 0.3, 0.74]) / np.linalg.norm([-0.6, 0.3, 0.74])
+"""Where the lamp stands: left of and behind the probe camera, 17.5° up (azimuth −141°), well
+away from the sun, so the ball shows it and it lights a subject facing the camera from the front."""
+
+LAMP_RADIUS_RAD = np.radians(6.0)
+LAMP_RGB = np.array([1.0, 0.9, 0.75])
+"""The lamp's warm colour: its radiance is ``lamp_radiance`` × this."""
 
 GREY_CARD_RADIANCE = 0.18
 GREY_CARD_DEG = (-12.0, 12.0, -9.0, -1.0)
@@ -58,8 +83,9 @@ def _in_grey_card(dirs: np.ndarray) -> np.ndarray:
     return (azimuth >= a0) & (azimuth <= a1) & (elevation >= e0) & (elevation <= e1)
 
 
-def sky(height: int, sun: float = 1e4) -> np.ndarray:
-    """Sky gradient over ground, plus a sun disk of radiance ``sun`` × the zenith sky.
+def sky(height: int, sun: float = 1e4, sun_direction: np.ndarray = SUN_DIRECTION) -> np.ndarray:
+    """Sky gradient over ground, plus a sun disk of radiance ``sun`` × the zenith sky at the
+    unit vector ``sun_direction``.
 
     The disk is smaller than a texel at most sizes, so its power (radiance × its solid
     angle) is spread over the texels it covers in proportion to their coverage: the map
@@ -77,27 +103,62 @@ def sky(height: int, sun: float = 1e4) -> np.ndarray:
     shade = np.exp(4.0 * np.clip(up, -1.0, 0.0)) * (1.0 + 0.3 * np.sin(5.0 * azimuth))
     env = np.where(up >= 0, haze + (zenith - haze) * np.sqrt(np.clip(up, 0.0, 1.0)), ground * shade)
     env = np.where(_in_grey_card(dirs)[..., None], GREY_CARD_RADIANCE, env)
-    cover = _disk_coverage(dirs, SUN_DIRECTION, SUN_RADIUS_RAD, width, height)
-    disk_sr = 2.0 * np.pi * (1.0 - np.cos(SUN_RADIUS_RAD))
-    covered_sr = float((cover * latlong_solid_angles(width, height)).sum())
-    sun_rgb = sun * np.array([1.0, 0.95, 0.85])
-    env = env + cover[..., None] * sun_rgb * (disk_sr / covered_sr)
+    env = env + disk_radiance(dirs, sun_direction, SUN_RADIUS_RAD, sun * SUN_RGB)
     return env.astype(np.float32)
 
 
+def sun_disk(height: int, sun: float, direction: np.ndarray, dirs: np.ndarray | None = None) -> np.ndarray:
+    """The ``sky``'s sun alone (radiance ``sun`` × :data:`SUN_RGB`) at the unit vector
+    ``direction``, as a float32 map (H, 2H, 3); ``dirs`` may pass ``latlong_directions`` of
+    that size, to save computing them."""
+    if dirs is None:
+        dirs = latlong_directions(2 * height, height)
+    return disk_radiance(dirs, direction, SUN_RADIUS_RAD, sun * SUN_RGB).astype(np.float32)
+
+
+def lamp(height: int, radiance: float) -> np.ndarray:
+    """The lamp alone: a disk of :data:`LAMP_RADIUS_RAD` at :data:`LAMP_DIRECTION` with
+    radiance ``radiance`` × :data:`LAMP_RGB`, as a float32 map (H, 2H, 3)."""
+    dirs = latlong_directions(2 * height, height)
+    return disk_radiance(dirs, LAMP_DIRECTION, LAMP_RADIUS_RAD, radiance * LAMP_RGB).astype(np.float32)
+
+
+def disk_radiance(
+    dirs: np.ndarray,
+    centre: np.ndarray,
+    radius: float,
+    radiance_rgb: np.ndarray,
+    rows: slice | None = None,
+) -> np.ndarray:
+    """A disk of ``radiance_rgb`` and angular radius ``radius`` about the unit vector ``centre``
+    on the lat-long map whose texel directions are ``dirs`` (H, W, 3): float64 (H, W, 3), its
+    power (radiance × the disk's solid angle) spread over the texels in proportion to their
+    coverage, so that the map integrates to the true power at any resolution. With ``rows``
+    (a slice with a start, holding every texel within ``radius`` + 4π/H of the centre) only
+    those rows are computed and returned: what a moving disk needs each frame."""
+    height, width = dirs.shape[:2]
+    band = slice(0, height) if rows is None else rows
+    cover = _disk_coverage(dirs[band], centre, radius, width, height, band.start)
+    disk_sr = 2.0 * np.pi * (1.0 - np.cos(radius))
+    covered_sr = float((cover * latlong_solid_angles(width, height)[band]).sum())
+    return cover[..., None] * radiance_rgb * (disk_sr / covered_sr)
+
+
 def _disk_coverage(
-    dirs: np.ndarray, centre: np.ndarray, radius: float, width: int, height: int
+    dirs: np.ndarray, centre: np.ndarray, radius: float, width: int, height: int, first_row: int = 0
 ) -> np.ndarray:
     """Fraction of each texel inside a small disk on the sphere, by 8×8 supersampling; a disk
-    that every sample misses (far smaller than a texel) covers the texel it lies in."""
+    that every sample misses (far smaller than a texel) covers the texel it lies in. ``dirs``
+    may be the rows from ``first_row`` on of a ``width`` × ``height`` map."""
     cosines = dirs @ centre
     near = cosines > np.cos(radius + 4.0 * np.pi / height)
     cover = np.zeros(dirs.shape[:2])
     offsets = (np.arange(8) + 0.5) / 8.0 - 0.5
-    for j, i in zip(*np.nonzero(near), strict=True):
-        uu, vv = np.meshgrid((i + 0.5 + offsets) / width, (j + 0.5 + offsets) / height)
-        sub = uv_directions(uu, vv)
-        cover[j, i] = np.mean(sub @ centre >= np.cos(radius))
+    rows, columns = np.nonzero(near)
+    uu = (columns[:, None, None] + 0.5 + offsets[None, None, :]) / width
+    vv = (rows[:, None, None] + first_row + 0.5 + offsets[None, :, None]) / height
+    sub = uv_directions(uu, vv)  # (texels, 8, 8, 3): each texel's samples, as np.meshgrid lays them
+    cover[rows, columns] = np.mean(sub @ centre >= np.cos(radius), axis=(1, 2))
     if not cover.any():
         cover[np.unravel_index(np.argmax(cosines), cover.shape)] = 1.0
     return cover

@@ -21,6 +21,18 @@ sensor model, which is what lets the fake drive the live loop.
 ``dropout_at_s`` simulates an unplugged camera: that many seconds after the first
 grab, grabs raise :class:`~station.core.errors.CameraDisconnected` for ``dropout_s`` seconds,
 and :meth:`reopen` succeeds only once they have passed.
+
+The scene may move (:mod:`~.fake_dynamics`: a lamp that steps and flickers, a turning sun,
+dimming, an occluder crossing the image; all off by default). Frame k then covers scene time
+[k / fps, k / fps + exposure_s], its ``timestamp_s`` is the first grab's monotonic time + k / fps,
+and its codes are the sensor model applied to :meth:`~FakeMirrorBallCamera.truth_radiance` over
+that window. The camera's truth API over time (``truth_environment``, ``truth_layers``,
+``truth_radiance``, ``occluder_coverage``, ``step_times``, ``lamp_on``, ``frame_time``) is its
+:class:`~.fake_dynamics.MovingScene`'s, ``camera.scene``. A still scene behaves as it always
+has: unpaced, stamped with the grab's monotonic time, the same codes for the same seed;
+``pace`` given either way puts it on the scene's clock too. A paced camera cycles
+exposures (:attr:`~station.drivers.camera.Camera.cycles_exposures`): its exposure pipeline
+queues one setting per frame, as :meth:`set_exposure` models.
 """
 
 from __future__ import annotations
@@ -33,12 +45,11 @@ from functools import cached_property
 import numpy as np
 
 from station.core.calibration import Calibration, InverseResponse, NoiseModel, reference_exposure
-from station.core.envmap import sample_latlong
 from station.core.errors import CameraDisconnected, StationError
 from station.core.frames import Frame, Intrinsics
-from station.core.mirrorball import BallGeometry, reflect_view_rays
+from station.core.mirrorball import BallGeometry
 from station.drivers.camera import Camera
-from station.drivers.environments import load_environment
+from station.drivers.fake_dynamics import MovingScene, SceneTime, build_scene
 
 __all__ = ["FakeMirrorBallCamera", "FilmicResponse", "MirrorBallTruth"]
 
@@ -92,9 +103,11 @@ class MirrorBallTruth:
     """What the fake knows and a real camera never tells: for tests and the recorded fixture."""
 
     radiance: np.ndarray
-    """Per-pixel radiance seen by the camera (H, W, 3), float32, before any sensor effect."""
+    """Per-pixel radiance seen by the camera (H, W, 3), float32, before any sensor effect (of a
+    moving scene: at t = 0, without the occluder)."""
     ball_mask: np.ndarray
     environment: np.ndarray
+    """The lat-long environment (of a moving scene: at t = 0)."""
     response: FilmicResponse
     ball: BallGeometry
     intrinsics: Intrinsics
@@ -109,9 +122,12 @@ class MirrorBallTruth:
         """sensitivity · balance · radiance, once: a frame then costs one multiply by its exposure."""
         return (self.sensitivity * self.balance.astype(np.float32)) * self.radiance
 
-    def exposure_fraction(self, exposure_s: float) -> np.ndarray:
-        """Noise-free sensor exposure per pixel (H, W, 3) for ``exposure_s``: 1.0 is the full well."""
-        return np.float32(exposure_s) * self._balanced
+    def exposure_fraction(self, exposure_s: float, radiance: np.ndarray | None = None) -> np.ndarray:
+        """Noise-free sensor exposure per pixel (H, W, 3) for ``exposure_s`` of ``radiance``
+        (default: :attr:`radiance`): 1.0 is the full well."""
+        if radiance is None:
+            return np.float32(exposure_s) * self._balanced
+        return (np.float32(exposure_s) * (self.sensitivity * self.balance.astype(np.float32))) * radiance
 
 
 def _check_camera(
@@ -206,6 +222,30 @@ class FakeMirrorBallCamera(Camera):
     dropout_at_s: float | None = None
     """Seconds after the first grab at which the camera goes away (None: never)."""
     dropout_s: float = 2.0
+    fps: float = 30.0
+    """Frames per second of scene time: frame k's exposure starts at k / fps."""
+    pace: bool | None = None
+    """Deliver each frame when its exposure ends in real time, dropping frames a late consumer
+    missed (None: exactly when the scene moves)."""
+    lamp: bool = False
+    """A warm lamp in the environment, on from t = 0 (:func:`~.environments.lamp`)."""
+    lamp_radiance: float = 130.0
+    """Its radiance (power ≈ the sky's whole: 4.0 in green against 4.5)."""
+    step_at_s: float | None = None
+    """When the lamp toggles (switches on if ``lamp`` is off, off if on); None: never."""
+    step_period_s: float | None = None
+    """After the first toggle, toggle again every this many seconds (None: once)."""
+    sun_speed_deg_s: float = 0.0
+    """The sky's sun turns about +Y at this rate (right-handed: its azimuth falls)."""
+    dim_per_s: float = 0.0
+    """The environment is scaled by (1 − dim_per_s)^t."""
+    occluder_speed_px_s: float = 0.0
+    """A dark bar crosses the image (in front of the ball) at this speed, wrapping (0: none)."""
+    occluder_width_px: float = 40.0
+    occluder_radiance: float = 0.02
+    flicker_hz: float = 0.0
+    """The lamp's light is modulated by 1 + flicker_depth · sin(2π flicker_hz t) (100 Hz on 50 Hz mains)."""
+    flicker_depth: float = 0.3
     source_id: str = "fake-mirrorball"
 
     def __post_init__(self) -> None:
@@ -226,13 +266,25 @@ class FakeMirrorBallCamera(Camera):
             self.distance_m,
             self.offset_px,
         )
-        environment = load_environment(self.env, self.env_height, self.sun)
-        radiance, ball_mask = _render(environment, intrinsics, ball, self.supersample, self.reflectance)
+        options = {name: getattr(self, name) for name in SceneTime.OPTIONS}
+        self.scene: MovingScene
+        self.scene, ball_mask = build_scene(
+            SceneTime(**options, image_width_px=self.width),
+            env=self.env,
+            env_height=self.env_height,
+            sun=self.sun,
+            lamp_radiance=self.lamp_radiance,
+            occluder_radiance=self.occluder_radiance,
+            intrinsics=intrinsics,
+            ball=ball,
+            supersample=self.supersample,
+            reflectance=self.reflectance,
+        )
         response = self.response or FilmicResponse()
         self.truth = MirrorBallTruth(
-            radiance=radiance,
+            radiance=self.scene.radiance_at(0.0),
             ball_mask=ball_mask,
-            environment=environment,
+            environment=self.scene.truth_environment(0.0),
             response=response,
             ball=ball,
             intrinsics=intrinsics,
@@ -248,9 +300,37 @@ class FakeMirrorBallCamera(Camera):
         self._rng = np.random.default_rng(self.seed)
         self._current_s = 1.0 / 60.0
         self._in_flight: deque[float] = deque()
-        self._sequence = 0
+        self._next_frame = 0
         self._first_grab_s: float | None = None
         self._connected = True
+        self._paced = self.scene.moving if self.pace is None else self.pace
+        self._scene_clock = self.pace is not None or self.scene.moving
+        self.cycles_exposures = self._paced
+
+    # The truth over time (see the module docstring and :class:`~.fake_dynamics.MovingScene`).
+    def truth_environment(self, t_s: float, height: int | None = None) -> np.ndarray:
+        return self.scene.truth_environment(t_s, height)
+
+    def truth_layers(self, t_s: float, height: int | None = None) -> list[tuple[float, np.ndarray]]:
+        return self.scene.truth_layers(t_s, height)
+
+    def truth_radiance(self, start_s: float, exposure_s: float) -> np.ndarray:
+        return self.scene.truth_radiance(start_s, exposure_s)
+
+    def occluder_coverage(self, start_s: float, exposure_s: float) -> np.ndarray:
+        return self.scene.occluder_coverage(start_s, exposure_s)
+
+    def step_times(self, until_s: float) -> list[float]:
+        return self.scene.step_times(until_s)
+
+    def lamp_masks(self, env_height: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        return self.scene.lamp_masks(env_height)
+
+    def lamp_on(self, t_s: float) -> bool:
+        return self.scene.lamp_on(t_s)
+
+    def frame_time(self, k: int) -> float:
+        return self.scene.frame_time(k)
 
     def factory_calibration(self) -> Calibration:
         """The true response and geometry: what a perfect ``station calibrate`` would find."""
@@ -305,23 +385,36 @@ class FakeMirrorBallCamera(Camera):
             self._connected = False
         if not self._connected:
             raise CameraDisconnected(f"{self.source_id} stopped delivering frames (simulated dropout)")
+        epoch_s, k = self._first_grab_s, self._next_frame
+        if self._paced:  # the frames that started while the consumer was away are gone
+            k = max(k, int((now - epoch_s) * self.fps))
+        for _ in range(k - self._next_frame):  # a dropped frame still carries its exposure
+            if self._in_flight:
+                self._in_flight.popleft()
         exposure_s = self._in_flight.popleft() if self._in_flight else self._current_s
-        pixels = self.expose(exposure_s)
-        self._sequence += 1
+        start_s = self.frame_time(k)
+        pixels = self.expose(exposure_s, start_s)
+        if self._paced:
+            time.sleep(max(0.0, epoch_s + start_s + exposure_s - time.monotonic()))
+        self._next_frame = k + 1
         return Frame(
             pixels=pixels,
             bit_depth=self.bits,
             exposure_s=exposure_s,
             gain=self.gain,
-            timestamp_s=time.monotonic(),
-            sequence=self._sequence,
+            timestamp_s=epoch_s + start_s if self._scene_clock else time.monotonic(),
+            sequence=k + 1,
             source_id=self.source_id,
         )
 
-    def expose(self, exposure_s: float) -> np.ndarray:
-        """Integer codes for one exposure of the scene through the sensor model."""
+    def expose(self, exposure_s: float, start_s: float = 0.0) -> np.ndarray:
+        """Integer codes for one exposure of the scene through the sensor model; a moving scene
+        is seen over scene time [start_s, start_s + exposure_s]."""
         t = self.truth
-        x = t.exposure_fraction(exposure_s)
+        if self.scene.moving:
+            x = t.exposure_fraction(exposure_s, self.truth_radiance(start_s, exposure_s))
+        else:
+            x = t.exposure_fraction(exposure_s)
         if self.noise:
             electrons = x * t.full_well
             shot = np.sqrt(np.maximum(electrons, 0.0))
@@ -332,31 +425,3 @@ class FakeMirrorBallCamera(Camera):
         max_code = (1 << self.bits) - 1
         codes = np.rint(t.response.forward(x) * max_code)
         return codes.astype(np.uint8 if self.bits == 8 else np.uint16)
-
-
-def _render(
-    environment: np.ndarray, intrinsics: Intrinsics, ball: BallGeometry, supersample: int, reflectance: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Radiance per pixel, averaged over supersample² rays, and the mask of pixels on the ball.
-
-    The ball returns ``reflectance`` of the light (a real chrome ball about 0.6); with 1 its
-    outline is only a kink in the image, since its rim reflects what lies just behind it.
-    """
-    n = supersample
-    offsets = (np.arange(n) + 0.5) / n - 0.5
-    total = np.zeros((intrinsics.height, intrinsics.width, 3))
-    hits = np.zeros((intrinsics.height, intrinsics.width))
-    for dy in offsets:
-        for dx in offsets:
-            shifted = Intrinsics(
-                intrinsics.fx,
-                intrinsics.fy,
-                intrinsics.cx - dx,
-                intrinsics.cy - dy,
-                intrinsics.width,
-                intrinsics.height,
-            )
-            directions, hit = reflect_view_rays(shifted.view_rays(), ball)
-            total += sample_latlong(environment, directions) * np.where(hit, reflectance, 1.0)[..., None]
-            hits += hit
-    return (total / n**2).astype(np.float32), hits == n**2
