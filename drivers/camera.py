@@ -30,6 +30,10 @@ class Camera(ABC):
     live: bool = False
     """True for a device that captures now (a step test and repeated brackets make sense)."""
     exposure_latency: int = 0
+    cycles_exposures: bool = False
+    """True for a camera whose exposure pipeline queues one setting per frame, so each frame can
+    take the next exposure of a bracket (:class:`~station.drivers.exposure_cycle.ExposureCycle`)
+    instead of waiting out the latency after every change."""
     max_stale_frames: int = 8
     """Frames past the advertised latency that may still be stale before giving up."""
 
