@@ -17,6 +17,7 @@ import pytest
 
 from station.core.frames import Bracket
 from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.exposure_cycle import ExposureCycle
 from station.hdr.bracket_check import MAX_REPORT_AGE_S, bracket_problem
 from station.hdr.flicker import FlickerDetector, detect_flicker
 from tests.hdr.test_flicker import SCENE, Stream, _fake_flickers, fake_frames, lamp_profile, sliding_bracket
@@ -180,3 +181,17 @@ def figures() -> None:
 
 if __name__ == "__main__":
     figures()
+
+
+def test_a_lamp_switched_on_inside_a_sliding_window_is_not_taken_for_a_wrong_exposure():
+    camera = FakeMirrorBallCamera(
+        width=128, height=128, supersample=1, env_height=64, pace=False, step_at_s=0.3
+    )
+    response = camera.factory_calibration().response
+    cycle = ExposureCycle(camera, (1 / 30, 1 / 480, 1 / 7680, 1 / 122880))
+    problems = []
+    for _ in range(24):  # 0.8 s: every window across the step, some frames lit and some not
+        cycle.step()
+        if (bracket := cycle.bracket()) is not None:
+            problems.append(bracket_problem(bracket, None, response))
+    assert problems and all(problem is None for problem in problems)
