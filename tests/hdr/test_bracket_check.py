@@ -16,8 +16,8 @@ import dataclasses
 import pytest
 
 from station.core.frames import Bracket
-from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.exposure_cycle import ExposureCycle
+from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.hdr.bracket_check import MAX_REPORT_AGE_S, bracket_problem
 from station.hdr.flicker import FlickerDetector, detect_flicker
 from tests.hdr.test_flicker import SCENE, Stream, _fake_flickers, fake_frames, lamp_profile, sliding_bracket
