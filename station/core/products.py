@@ -27,6 +27,8 @@ class HdrImage:
 
     ``saturated``: the radiance is a lower bound. ``dark``: the radiance is the longest frame's
     own reading, under the noise floor, and √variance an upper bound (:mod:`station.hdr.merge`).
+    ``ghosted`` (H, W) bool: pixels where the merge's deghosting left out some usable frame that
+    disagreed with the bracket's newest one (None: deghosting was off).
     """
 
     radiance: np.ndarray
@@ -34,6 +36,7 @@ class HdrImage:
     dark: np.ndarray
     sequence: int
     variance: np.ndarray | None = None
+    ghosted: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

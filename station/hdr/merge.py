@@ -30,6 +30,33 @@ where the bound itself was 10–50× too bright and tinted it violet), and bound
 speckle). Either way the variance is the bound squared, so nothing leaves as a silent 0,
 inf or NaN.
 
+Deghosting (``MergeSettings.deghost``, on by default): the frames of a bracket are not taken
+at one instant (a person walks past the ball; the live loop's sliding window holds frames up
+to ~133 ms apart, stale after a lighting change), and averaging a moving edge leaves a double
+one. The reference frame r is the bracket's newest (largest ``timestamp_s``, ties by
+``sequence``; :func:`reference_order`). Per pixel, with k = ``ghost_sigmas`` and
+ρ = ``ghost_relative``:
+
+1. Where r is censored in a channel, it still says something: saturated, the radiance is at
+   least its lower bound B = x(z_sat)/(t_r g_r); dark (zero weight and its reading at most its
+   upper bound B = x(z_floor)(1 + 3/MIN_SNR)/(t_r g_r)), at most B. An estimate L_f (variance
+   σ_f²) contradicts it when it lies beyond B by more than k·sqrt(σ_f² + σ_B² + (ρB)²), σ_B²
+   being r's variance at the bound's code. A pixel of r with one channel saturated and
+   another dark says nothing (a defect, not an exposure: Memorial's scan pixels (0, 0, 255)).
+2. The reference estimate L_q comes from the first frame q in :func:`reference_order` (r,
+   then the others nearest to it in time) that is usable there (all three channels carry
+   weight) and does not contradict r's bounds.
+3. Every other usable frame f is kept only where, on every channel,
+   |L_f − L_q| ≤ k·sqrt(σ_f² + σ_q² + (ρ·L_q)²), and it does not contradict r's bounds. The
+   kept frames (q always among them) merge as above, with their variance.
+4. Where usable frames exist but every one contradicts r's bounds, r alone is kept: its
+   measured channels keep its estimate and its censored ones its own bound, flagged.
+
+Where no frame is usable the pixel merges as before, all frames kept. A pixel where some
+usable frame was left out is ``HdrImage.ghosted``. ρ covers the disagreement between frames
+that no noise model holds: response fit and exposure-time error (Memorial's film: times off by
+up to 25%; see ``MergeSettings.ghost_relative`` for the measurement that set it).
+
 Every estimate is tabulated per code for each (exposure, gain), so the per-frame work is
 a table lookup and a sum: an OpenCL kernel (``kernels/merge.cl``) by default, or the
 float64 numpy reference :func:`merge_reference`.
@@ -37,6 +64,8 @@ float64 numpy reference :func:`merge_reference`.
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -56,9 +85,11 @@ __all__ = [
     "WEIGHTINGS",
     "MergeSettings",
     "MergeStage",
+    "frame_bounds",
     "merge_bounds",
     "merge_reference",
     "merge_tables",
+    "reference_order",
     "usable_codes",
 ]
 
@@ -94,6 +125,10 @@ AUTO = "auto"
 """``noise`` weights where the camera's noise was measured, ``hat`` where it was not."""
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class MergeSettings:
     """``[merge]``: how a bracket becomes radiance."""
@@ -103,11 +138,36 @@ class MergeSettings:
     camera's noise, else hat) or one of :data:`WEIGHTINGS`."""
     backend: str = "opencl"
     """One of :data:`~station.core.registry.BACKENDS`."""
+    deghost: bool = True
+    """Leave out, per pixel, the frames that disagree with the bracket's newest one (a moving
+    edge, or light that changed during the bracket); see the module docstring."""
+    ghost_sigmas: float = 4.0
+    """k: a frame disagrees when its estimate is more than k combined σ from the reference's
+    (4σ: a still, noisy fake flags well under 0.1% of its pixels)."""
+    ghost_relative: float = 0.15
+    """ρ: the relative error between two frames' estimates that no noise model holds (response
+    fit, exposure times), added to their variance as (ρ·L_ref)². Memorial (film, times off by
+    up to 25%) drifts ~9% per stop between frames, and its near-floor codes (the reference
+    estimate where its newest, shortest frame is dark) read up to 2× high: ρ = 0.1 moved the
+    B/G of its frame 8 by 15%, 0.15 by 6% (3.4% of pixels flagged). k·ρ stays under 1, so an
+    older frame ≤ 0.4× (a dark edge, a light switched on) or ≥ 1.6× the reference is caught."""
 
     def __post_init__(self) -> None:
         if self.weighting != AUTO:
             WEIGHTINGS.check(self.weighting)
         check_choice("merge backend", self.backend, BACKENDS)
+        if not isinstance(self.deghost, bool):
+            raise StationError(f"merge deghost = {self.deghost!r} must be true or false")
+        if not (_is_number(self.ghost_sigmas) and math.isfinite(self.ghost_sigmas)):
+            raise StationError(f"merge ghost_sigmas = {self.ghost_sigmas!r} must be a number of σ")
+        if not 1.0 <= self.ghost_sigmas <= 100.0:
+            raise StationError(
+                f"merge ghost_sigmas = {self.ghost_sigmas} must be from 1 to 100 σ "
+                "(under 1, still frames disagree with themselves)"
+            )
+        rho = self.ghost_relative
+        if not (_is_number(rho) and math.isfinite(rho) and 0.0 <= rho <= 1.0):
+            raise StationError(f"merge ghost_relative = {rho!r} must be a relative error from 0 to 1")
 
     def weighting_for(self, noise: Noise | None) -> str:
         """The weighting this setting means for a calibration whose noise is ``noise`` (None: unmeasured)."""
@@ -127,9 +187,10 @@ def usable_codes(response: InverseResponse, noise: Noise) -> np.ndarray:
 
 def merge_tables(
     response: InverseResponse, noise: Noise, weighting: str, exposure_s: float, gain: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(w·L, w, w²·σ², L) for every code and channel of one exposure, float64 (2**bits, 3); L,
-    unweighted, is what a dark pixel keeps from the longest frame."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(w·L, w, w²·σ², L, σ²) for every code and channel of one exposure, float64 (2**bits, 3);
+    L, unweighted, is what a dark pixel keeps from the longest frame; σ² (0 where w is) is
+    what the deghosting compares frames with."""
     max_code = (1 << response.bit_depth) - 1
     codes = np.arange(max_code + 1, dtype=np.float64)
     scale = exposure_s * gain
@@ -138,38 +199,141 @@ def merge_tables(
     weights = np.where(
         usable_codes(response, noise), WEIGHTINGS.call(weighting, codes, variance, max_code), 0.0
     )
-    spread = np.where(weights > 0, weights**2 * np.where(np.isfinite(variance), variance, 0.0), 0.0)
-    return weights * estimate, weights, spread, estimate
+    measured = np.where(weights > 0, np.where(np.isfinite(variance), variance, 0.0), 0.0)
+    return weights * estimate, weights, weights**2 * measured, estimate, measured
 
 
-def merge_bounds(response: InverseResponse, noise: Noise, bracket: Bracket) -> np.ndarray:
-    """Per channel: the saturated lower bound, then the dark upper bound (the first usable code's
-    exposure plus 3σ, in the longest frame: noise can put a pixel just above the floor under it)."""
-    shortest, longest = bracket.frames[0], bracket.frames[-1]
+def frame_bounds(response: InverseResponse, noise: Noise, exposure_s: float, gain: float) -> np.ndarray:
+    """(4, 3) float64 for one exposure, per channel: the saturated lower bound x(z_sat)/(t·g), the
+    dark upper bound (the first usable code's exposure plus 3σ: noise can put a pixel just above
+    the floor under it), and the variances of the last and the first usable code, which the
+    deghosting takes for the bounds' own."""
     table = response.table
-    high = table[saturation_code(response.bit_depth)] / (shortest.exposure_s * shortest.gain)
+    scale = exposure_s * gain
     usable = usable_codes(response, noise)
     if not usable.any(axis=0).all():
         raise StationError("no code of this calibration is above its noise floor; check its noise model")
-    floor = table[usable.argmax(axis=0), np.arange(3)] * (1.0 + 3.0 / MIN_SNR)  # + 3σ at the floor
-    low = floor / (longest.exposure_s * longest.gain)
+    channel = np.arange(3)
+    first = usable.argmax(axis=0)
+    last = len(table) - 1 - usable[::-1].argmax(axis=0)
+    variance = noise.exposure_variance(response)
+    high = table[saturation_code(response.bit_depth)] / scale
+    low = table[first, channel] * (1.0 + 3.0 / MIN_SNR) / scale  # + 3σ at the floor
+    return np.stack([high, low, variance[last, channel] / scale**2, variance[first, channel] / scale**2])
+
+
+def merge_bounds(response: InverseResponse, noise: Noise, bracket: Bracket) -> np.ndarray:
+    """Per channel: the saturated lower bound of the shortest frame, then the dark upper bound of
+    the longest (:func:`frame_bounds`), (6,)."""
+    shortest, longest = bracket.frames[0], bracket.frames[-1]
+    high = frame_bounds(response, noise, shortest.exposure_s, shortest.gain)[0]
+    low = frame_bounds(response, noise, longest.exposure_s, longest.gain)[1]
     return np.concatenate([high, low])
 
 
+def reference_order(bracket: Bracket) -> tuple[int, ...]:
+    """Indices into ``bracket.frames`` (shortest exposure first): the reference frame, the newest
+    (largest ``timestamp_s``, ties by ``sequence``), then the others nearest to it in time
+    first (ties: nearest in sequence, then the shorter exposure)."""
+    frames = bracket.frames
+    r = max(range(len(frames)), key=lambda i: (frames[i].timestamp_s, frames[i].sequence))
+    t, n = frames[r].timestamp_s, frames[r].sequence
+    return tuple(
+        sorted(
+            range(len(frames)),
+            key=lambda i: (i != r, abs(frames[i].timestamp_s - t), abs(frames[i].sequence - n), i),
+        )
+    )
+
+
+class _Censored:
+    """What the reference frame r says where it is censored: per channel, saturated (the radiance
+    is at least its lower bound) or dark (at most its upper bound), and whether an estimate
+    contradicts that by more than k combined σ (float64, the rule of the module docstring).
+    A pixel of r with one channel saturated and another dark says nothing: no exposure puts
+    one colour's channels the whole code range apart, a defect does (Memorial's shortest frame
+    holds (0, 0, 255) scan pixels in 4.4% of its area, which would have kept it alone there)."""
+
+    def __init__(
+        self, weight: np.ndarray, estimate: np.ndarray, codes: np.ndarray, bounds: np.ndarray, sat_code: int
+    ) -> None:
+        saturated = (weight <= 0) & (codes >= sat_code)
+        dark = (weight <= 0) & ~saturated & (estimate <= bounds[1])
+        plain = ~(saturated.any(axis=-1, keepdims=True) & dark.any(axis=-1, keepdims=True))
+        self.saturated, self.dark = saturated & plain, dark & plain
+        self.bounds = bounds
+
+    def contradicted(self, estimate: np.ndarray, variance: np.ndarray, k2: float, rho2: float) -> np.ndarray:
+        """(H, W) bool: some channel of ``estimate`` lies beyond one of r's bounds by more than kσ."""
+        high, low, var_high, var_low = self.bounds
+        below = high - estimate
+        above = estimate - low
+        too_low = self.saturated & (below > 0) & (below**2 > k2 * (variance + var_high + rho2 * high**2))
+        too_high = self.dark & (above > 0) & (above**2 > k2 * (variance + var_low + rho2 * low**2))
+        return np.any(too_low | too_high, axis=-1)
+
+
 def merge_reference(
-    bracket: Bracket, response: InverseResponse, noise: Noise | None = None, weighting: str = AUTO
+    bracket: Bracket,
+    response: InverseResponse,
+    noise: Noise | None = None,
+    weighting: str = AUTO,
+    *,
+    settings: MergeSettings | None = None,
 ) -> HdrImage:
     """The float64 numpy merge, the reference the kernel is tested against (``auto`` weighting
-    resolved as :class:`MergeSettings` does, before the assumed model stands in for no noise)."""
+    resolved as :class:`MergeSettings` does, before the assumed model stands in for no noise).
+    ``settings`` gives the deghosting (its ``deghost``, ``ghost_sigmas``, ``ghost_relative``;
+    default: :class:`MergeSettings`'s); the weighting is ``weighting``."""
+    settings = settings or MergeSettings()
     weighting = MergeSettings(weighting).weighting_for(noise)
     noise = noise or NoiseModel()
+    frames = bracket.frames
     channel = np.arange(3)
-    sums = np.zeros((2, 3, *bracket.frames[0].pixels.shape))  # (per channel, joint) × (num, den, spread)
-    for frame in bracket.frames:
-        tables = merge_tables(response, noise, weighting, frame.exposure_s, frame.gain)
-        value, weight, spread = (table[frame.pixels, channel] for table in tables[:3])
-        joint = np.all(weight > 0, axis=-1, keepdims=True)
-        sums[0] += (value, weight, spread)
+    sat_code = saturation_code(response.bit_depth)
+    tables = [merge_tables(response, noise, weighting, f.exposure_s, f.gain) for f in frames]
+    bounds = [frame_bounds(response, noise, f.exposure_s, f.gain) for f in frames]
+    order = reference_order(bracket)
+    r = order[0]
+    shape = frames[0].pixels.shape
+
+    def looked_up(i: int, *columns: int) -> list[np.ndarray]:
+        """Frame i's (w·L, w, w²σ², L, σ²)[columns] at its codes, (H, W, 3) each."""
+        return [tables[i][column][frames[i].pixels, channel] for column in columns]
+
+    deghost = settings.deghost and len(frames) > 1
+    k2, rho2 = settings.ghost_sigmas**2, settings.ghost_relative**2
+    found = np.zeros(shape[:2], bool)  # a reference estimate L_q exists
+    alone = np.zeros(shape[:2], bool)  # r alone is kept
+    if deghost:
+        weight_r, estimate_r = looked_up(r, 1, 3)
+        censored = _Censored(weight_r, estimate_r, frames[r].pixels, bounds[r], sat_code)
+        reference, reference_var = np.zeros(shape), np.zeros(shape)
+        usable_any = np.zeros(shape[:2], bool)
+        clash = {}  # per frame: (H, W) where it contradicts r's censored bounds
+        for i in order:
+            weight, estimate, variance = looked_up(i, 1, 3, 4)
+            usable = np.all(weight > 0, axis=-1)
+            clash[i] = censored.contradicted(estimate, variance, k2, rho2)
+            take = ~found & usable & ~clash[i]
+            reference[take], reference_var[take] = estimate[take], variance[take]
+            found |= take
+            usable_any |= usable
+        alone = usable_any & ~found
+    ghosted = np.zeros(shape[:2], bool)
+    sums = np.zeros((2, 3, *shape))  # (per channel, joint) × (num, den, spread)
+    for i in range(len(frames)):
+        value, weight, spread, *deghosting = looked_up(i, 0, 1, 2, *((3, 4) if deghost else ()))
+        usable = np.all(weight > 0, axis=-1)
+        kept = np.ones(shape[:2], bool)
+        if deghost:
+            estimate, variance = deghosting
+            tolerance = k2 * (variance + reference_var + rho2 * reference**2)
+            agrees = np.all((estimate - reference) ** 2 <= tolerance, axis=-1) & ~clash[i]
+            kept = np.where(found, ~usable | agrees, ~alone | (i == r))
+            ghosted |= usable & ~kept
+        joint = (usable & kept)[..., None]
+        sums[0] += (value, weight, spread) * kept[..., None]
         sums[1] += (value * joint, weight * joint, spread * joint)
     together = np.all(sums[1, 1] > 0, axis=-1, keepdims=True)
     num, den, spread = np.where(together, sums[1], sums[0])
@@ -177,15 +341,23 @@ def merge_reference(
     safe = np.where(unmeasured, 1.0, den)
     radiance = np.where(unmeasured, 0.0, num / safe)
     variance = np.where(unmeasured, 0.0, spread / safe**2)
-    saturated = unmeasured & (bracket.frames[0].pixels >= saturation_code(response.bit_depth))
+    # The bounds: the shortest kept frame's saturated one, the longest kept frame's dark one.
+    lone = alone[..., None]
+    first, last = frames[0], frames[-1]
+    short_codes = np.where(lone, frames[r].pixels, first.pixels)
+    high = np.where(lone, bounds[r][0], bounds[0][0])
+    low = np.where(lone, bounds[r][1], bounds[-1][1])
+    reading = tables[-1][3][last.pixels, channel]
+    if alone.any():
+        reading = np.where(lone, looked_up(r, 3)[0], reading)
+    saturated = unmeasured & (short_codes >= sat_code)
     dark = unmeasured & ~saturated
-    bounds = merge_bounds(response, noise, bracket)
-    longest = bracket.frames[-1]
-    reading = response.table[longest.pixels, channel] / (longest.exposure_s * longest.gain)
-    kept = np.minimum(reading, bounds[3:])  # the longest frame's own reading, at most the bound
-    radiance = np.where(saturated, bounds[:3], np.where(dark, kept, radiance))
-    variance = np.where(saturated, bounds[:3] ** 2, np.where(dark, bounds[3:] ** 2, variance))
-    return HdrImage(radiance, saturated, dark, bracket.sequence, variance)
+    kept_reading = np.minimum(reading, low)  # the longest kept frame's own reading, at most the bound
+    radiance = np.where(saturated, high, np.where(dark, kept_reading, radiance))
+    variance = np.where(saturated, high**2, np.where(dark, low**2, variance))
+    return HdrImage(
+        radiance, saturated, dark, bracket.sequence, variance, ghosted if settings.deghost else None
+    )
 
 
 class MergeStage:
@@ -224,8 +396,9 @@ class MergeStage:
         return tuple(v for f in bracket.frames for v in (f.exposure_s, f.gain))
 
     def tables(self, bracket: Bracket) -> tuple[np.ndarray, np.ndarray]:
-        """(frames, codes, 3, 4) float32 (w·L, w, w²σ², L) per code and channel, and the bounds
-        (:func:`merge_bounds`), both cached per exposure set: they depend on nothing else."""
+        """(frames, codes, 3, 5) float32 (w·L, w, w²σ², L, σ²) per code and channel, and the
+        bounds (frames, 4, 3) float32 (:func:`frame_bounds`), both cached per exposure set: they
+        depend on nothing else."""
         key = self._key(bracket)
         if key not in self._tables:
             if len(self._tables) > 16:
@@ -237,16 +410,18 @@ class MergeStage:
                 )
                 for f in bracket.frames
             ]
+            bounds = [frame_bounds(self.response, self.noise, f.exposure_s, f.gain) for f in bracket.frames]
             self._tables[key] = (
                 np.ascontiguousarray(np.stack(per_frame), dtype=np.float32),
-                merge_bounds(self.response, self.noise, bracket),
+                np.ascontiguousarray(np.stack(bounds), dtype=np.float32),
             )
         return self._tables[key]
 
     def __call__(self, bracket: Bracket) -> HdrImage:
         self._check(bracket)
-        if self.settings.backend == "numpy":
-            hdr = merge_reference(bracket, self.response, self.noise, self.weighting)
+        settings = self.settings
+        if settings.backend == "numpy":
+            hdr = merge_reference(bracket, self.response, self.noise, self.weighting, settings=settings)
             assert hdr.variance is not None  # the reference always gives it
             return HdrImage(
                 hdr.radiance.astype(np.float32),
@@ -254,13 +429,24 @@ class MergeStage:
                 hdr.dark,
                 hdr.sequence,
                 hdr.variance.astype(np.float32),
+                hdr.ghosted,
             )
         if self._kernel is None:
             self._kernel = MergeKernel(
-                runtime(self.device), self.response.bit_depth, saturation_code(self.response.bit_depth)
+                runtime(self.device),
+                self.response.bit_depth,
+                saturation_code(self.response.bit_depth),
+                deghost=settings.deghost,
             )
         tables, bounds = self.tables(bracket)
         radiance, variance, flags = self._kernel(
-            [f.pixels for f in bracket.frames], tables, bounds, self._key(bracket)
+            [f.pixels for f in bracket.frames],
+            tables,
+            bounds,
+            self._key(bracket),
+            reference_order(bracket),
+            (settings.ghost_sigmas, settings.ghost_relative),
         )
-        return HdrImage(radiance, flags == 1, flags == 2, bracket.sequence, variance)
+        measured = flags & 3
+        ghosted = (flags[..., 0] & 4) != 0 if settings.deghost else None
+        return HdrImage(radiance, measured == 1, measured == 2, bracket.sequence, variance, ghosted)
