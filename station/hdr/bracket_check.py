@@ -3,10 +3,11 @@
 A bracket that fails is discarded with a warning and the last good lighting stays on the
 wall. Three faults are caught:
 
-- **stale**: the bracket brings no frame newer than the previous bracket's newest (by
-  sequence number, then timestamp): the camera handed over the previous bracket again. A
-  bracket built by a sliding window from the latest frame of each exposure shares frames
-  with the previous one and is fine as long as one of its frames is new;
+- **stale**: the bracket brings no frame that the previous bracket did not hold (by sequence
+  number and timestamp): the camera handed over the previous bracket again. A bracket built
+  by a sliding window from the latest frame of each exposure shares frames with the previous
+  one and is fine as long as one of its frames is new; a looped recording or a reopened
+  camera that numbers its frames afresh is fine too;
 - **wrong exposure**: a frame's brightness does not follow its recorded exposure. On the
   pixels well exposed in the longer of two neighbouring frames, the ratio of their summed
   linearised values must be within ``EXPOSURE_RATIO_TOLERANCE`` (a factor) of the exposure ratio; a
@@ -44,7 +45,7 @@ from station.core.calibration import InverseResponse, saturation_code
 from station.core.frames import Bracket, Frame
 from station.hdr.flicker import FlickerReport, block_ids
 
-__all__ = ["EXPOSURE_RATIO_TOLERANCE", "bracket_problem", "frame_order"]
+__all__ = ["EXPOSURE_RATIO_TOLERANCE", "bracket_problem"]
 
 EXPOSURE_RATIO_TOLERANCE = 1.5
 """A frame pair's brightness ratio may differ from its exposure ratio by this factor
@@ -72,11 +73,6 @@ MAX_REPORT_AGE_S = 1.0
 brightness: 0.1 period of drift where the mains is 0.05 Hz off (the flicker 0.1 Hz)."""
 
 
-def frame_order(frame: Frame) -> tuple[int, float]:
-    """How frames are ordered in time for the stale check: by sequence, then timestamp."""
-    return (frame.sequence, frame.timestamp_s)
-
-
 def bracket_problem(
     bracket: Bracket,
     previous: Bracket | None,
@@ -88,9 +84,9 @@ def bracket_problem(
     ``flicker``: the newest flicker report on the frames' camera (same clock and image size),
     which lets a pair's ratio miss by what the flicker explains; see the module's docs."""
     if previous is not None:
-        newest = max(frame_order(f) for f in previous.frames)
-        if max(frame_order(f) for f in bracket.frames) <= newest:
-            return "it repeats frames of the previous bracket (stale): none is newer than its newest"
+        held = {(f.sequence, f.timestamp_s) for f in previous.frames}
+        if all((f.sequence, f.timestamp_s) in held for f in bracket.frames):
+            return "it repeats frames of the previous bracket (stale): it brings no new frame"
     saturated = saturation_code(response.bit_depth)
     shortest, longest = bracket.frames[0].pixels, bracket.frames[-1].pixels
     if np.mean(shortest.max(axis=-1) >= saturated) >= UNUSABLE_FRACTION:

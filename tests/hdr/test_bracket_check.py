@@ -117,13 +117,9 @@ def test_a_sliding_bracket_is_stale_only_when_nothing_in_it_is_new(camera):
     first, next_ = sliding_bracket(frames, 5, 5), sliding_bracket(frames, 6, 5)
     assert bracket_problem(next_, first, stream.response) is None  # shares 4 frames, 1 new
     assert STALE in bracket_problem(first, first, stream.response)  # handed over again
-    assert STALE in bracket_problem(first, next_, stream.response)  # older than the previous
-    # A frame with the newest sequence number but a later timestamp is new (sequence, then time).
-    newest = frames[5]
-    later = dataclasses.replace(frames[1], sequence=newest.sequence, timestamp_s=newest.timestamp_s + 1.0)
-    assert bracket_problem(Bracket.of([*frames[2:6], later]), first, stream.response) is None
-    earlier = dataclasses.replace(later, timestamp_s=newest.timestamp_s - 1.0)
-    assert STALE in bracket_problem(Bracket.of([*frames[2:6], earlier]), first, stream.response)
+    # A looped recording (or a camera reopened) numbers its frames afresh: new, not stale.
+    restarted = [dataclasses.replace(f, sequence=f.sequence - 100) for f in frames[1:6]]
+    assert bracket_problem(Bracket.of(restarted), first, stream.response) is None
 
 
 def test_a_report_that_does_not_fit_is_not_used(camera):
