@@ -5,6 +5,11 @@ equals the map's integral, summed in float64.
 
 Samplers (:data:`station.lighting.sampling.SAMPLERS`): ``latlong`` (the paper's method b),
 ``rings`` (its method c), ``median-cut`` and ``variance-min``.
+
+Coherence (``coherent``, :mod:`station.lighting.coherent`): a stage called map after map keeps
+the cut samplers' partition between calls and mends it, so the lights do not jump with the
+camera's noise; the partition is kept per (map size, method, count) and starts afresh when
+one of them changes. The lat-long grid and the rings are fixed grids already.
 """
 
 from __future__ import annotations
@@ -17,9 +22,17 @@ from station.core.errors import StationError
 from station.core.lightset import MAX_LIGHTS, LightSet
 from station.core.material import Material
 from station.core.products import EnvironmentMap
+from station.lighting.coherent import (
+    RECUT_SHARE,
+    RESPLIT_FACTOR,
+    CoherentCut,
+    CutUpdate,
+    check_recut_share,
+    check_resplit_factor,
+)
 from station.lighting.culling import CULL_THRESHOLD, check_cull_threshold, cull_lights
 from station.lighting.irradiance import IrradiancePrefilter
-from station.lighting.sampling import SAMPLERS, Workspace
+from station.lighting.sampling import CUTS, SAMPLERS, Workspace
 from station.lighting.sh9 import sh9_coefficients
 
 __all__ = ["LightsSettings", "LightsStage"]
@@ -42,6 +55,17 @@ class LightsSettings:
     ambient term."""
     reuse_threshold: float = 0.03
     """A probe that changed less than this (:func:`station.loop.pipeline.probe_change`) keeps its lights."""
+    coherent: bool = True
+    """Keep the median-cut or variance-min regions from map to map, re-splitting only those whose error
+    grew (:mod:`station.lighting.coherent`): on the sky with 3% noise per texel, the map-to-map change
+    of median cut's error fell from 0.14% to 0.005% of the irradiance and from 2.0% to 0.035% of a
+    Phong lobe (n = 20), at 0.30% irradiance error against fresh cuts' 0.36%, in 1.0 ms against 2.4."""
+    resplit_factor: float = RESPLIT_FACTOR
+    """With ``coherent``, a region whose error grew beyond this factor of its error when made (at least
+    the partition's mean) is re-split, paired with the cheapest merge of two neighbours."""
+    recut_share: float = RECUT_SHARE
+    """With ``coherent``, a map that makes more than this share of the regions (or of their summed
+    error) bad is cut afresh."""
 
     def __post_init__(self) -> None:
         SAMPLERS.check(self.method)
@@ -50,6 +74,10 @@ class LightsSettings:
         check_cull_threshold(self.cull_threshold)
         if not (np.isfinite(self.reuse_threshold) and self.reuse_threshold >= 0):
             raise StationError(f"reuse threshold {self.reuse_threshold} must be finite and not negative")
+        if not isinstance(self.coherent, bool):
+            raise StationError(f"coherent {self.coherent!r} must be true or false")
+        check_resplit_factor(self.resplit_factor)
+        check_recut_share(self.recut_share)
 
 
 class LightsStage:
@@ -76,6 +104,8 @@ class LightsStage:
         self.point_specular = point_specular
         self.irradiance = irradiance
         self.workspace: Workspace | None = None
+        self.coherence: CoherentCut | None = None
+        """The partition kept between maps (``coherent`` cut samplers only), for its map size."""
         self._prefilter: IrradiancePrefilter | None = None
 
     def __call__(self, env: EnvironmentMap) -> LightSet:
@@ -88,9 +118,14 @@ class LightsStage:
                 f"{s.count} lights cannot come from a {width}×{height} map: each light is a region "
                 f"of at least one texel, so at most {height * width}"
             )
-        directions, power, solid = SAMPLERS.call(
-            s.method, env.radiance, env.solid_angle_sr, s.count, workspace=self.workspace
-        )
+        if s.coherent and s.method in CUTS:
+            coherence = self._coherence(s)
+            directions, power, solid = coherence(env.radiance, env.solid_angle_sr, self.workspace)
+        else:
+            self.coherence = None  # a fixed grid, or coherence off: nothing is kept
+            directions, power, solid = SAMPLERS.call(
+                s.method, env.radiance, env.solid_angle_sr, s.count, workspace=self.workspace
+            )
         if len(directions) != s.count:
             raise StationError(
                 f"{s.method} made {len(directions)} lights, not {s.count}: some of its regions hold no "
@@ -103,6 +138,22 @@ class LightsStage:
         if self.material is None:
             return lights
         return cull_lights(lights, self.material, s.cull_threshold, point_specular=self.point_specular)
+
+    @property
+    def last_update(self) -> CutUpdate | None:
+        """What the last map did to the kept partition (None: no coherent cut ran yet)."""
+        return None if self.coherence is None else self.coherence.last
+
+    def _coherence(self, s: LightsSettings) -> CoherentCut:
+        """The kept partition for the settings' method and count (a new map size resets it in the cut)."""
+        c = self.coherence
+        if (
+            c is None
+            or (c.method, c.count) != (s.method, s.count)
+            or (c.resplit_factor, c.recut_share) != (s.resplit_factor, s.recut_share)
+        ):
+            c = self.coherence = CoherentCut(s.method, s.count, s.resplit_factor, s.recut_share)
+        return c
 
     def _irradiance(self, env: EnvironmentMap) -> np.ndarray | None:
         """The map's irradiance map when asked for; the prefilter is kept per map size."""

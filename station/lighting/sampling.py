@@ -21,6 +21,12 @@ texel is left out, and :class:`~station.lighting.lights.LightsStage` then says s
 - :func:`variance_min`: K. Viriyothai and P. Debevec (2009), "Variance Minimization Light
   Probe Sampling": the region of largest power-weighted angular variance is cut where the
   two halves' variances sum to the least, on either axis, until there are N.
+
+The two cut samplers' partitions are exposed as boxes (:data:`CUTS`, :func:`partition`): rows
+r0:r1 and columns c0:c1 of the map, one per light in the order the sampler returns them, so
+that :meth:`Tables.regions` of ``partition(method, radiance, solid, N)`` is the sampler's
+output bit for bit. :mod:`station.lighting.coherent` keeps such a partition from
+map to map. The lat-long grid and the rings are fixed partitions already.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from __future__ import annotations
 import functools
 import heapq
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -39,11 +46,27 @@ from station.core.envmap import (
     latlong_elevations,
     row_edge_elevations,
 )
-from station.core.registry import Method, Registry
+from station.core.registry import Method, Registry, check_choice
 
-__all__ = ["SAMPLERS", "Workspace", "latlong_grid", "median_cut", "rings", "variance_min"]
+__all__ = [
+    "CUTS",
+    "SAMPLERS",
+    "Cut",
+    "Tables",
+    "Workspace",
+    "latlong_grid",
+    "median_cut",
+    "median_cut_boxes",
+    "median_split",
+    "partition",
+    "rings",
+    "variance_min",
+    "variance_min_boxes",
+    "variance_split",
+]
 
 Regions = tuple[np.ndarray, np.ndarray, np.ndarray]
+Box = tuple[int, int, int, int]
 
 
 @functools.cache
@@ -136,9 +159,19 @@ class Workspace:
         self.lum_sat = np.empty((height + 1, width + 1), np.float64)
         self.power_sat = np.empty((height + 1, width + 1, 3), np.float64)
         self.weighted_sat = np.empty((height + 1, width + 1, 3), np.float64)
+        self.moments: np.ndarray | None = None  # variance minimisation's, made when first asked for
+        self.moments_sat: np.ndarray | None = None
+
+    def moment_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The six moments per texel (H, W, 6) and their table (H + 1, W + 1, 6), float64."""
+        if self.moments is None or self.moments_sat is None:
+            height, width = self.shape
+            self.moments = np.empty((height, width, 6), np.float64)
+            self.moments_sat = np.empty((height + 1, width + 1, 6), np.float64)
+        return self.moments, self.moments_sat
 
 
-class _Tables:
+class Tables:
     """Summed-area tables (float64, OpenCV's integral) of what the cut samplers query:
     luminous power, RGB power and luminous power times direction; for variance
     minimisation also the first and second moments of luminous power in latitude v and in
@@ -167,17 +200,34 @@ class _Tables:
         self.cos_lat = np.cos(latlong_elevations(height))
         self.shape = (height, width)
         if moments:
-            lum = w.lum.astype(np.float64)
+            # lum, lum v, lum v², lc, lc u, lc u² with lc = lum cos² latitude, written in place.
+            m, sat = w.moment_buffers()
             u = (np.arange(width) + 0.5)[None, :] * (2 * np.pi / width)
             v = (np.arange(height) + 0.5)[:, None] * (np.pi / height)
-            lc = lum * (self.cos_lat**2)[:, None]
-            self.sat = cv2.integral(
-                np.dstack([lum, lum * v, lum * v * v, lc, lc * u, lc * u * u]), sdepth=cv2.CV_64F
-            )
+            lum = m[..., 0]
+            np.copyto(lum, w.lum)
+            np.multiply(lum, v, out=m[..., 1])
+            np.multiply(m[..., 1], v, out=m[..., 2])
+            np.multiply(lum, (self.cos_lat**2)[:, None], out=m[..., 3])
+            np.multiply(m[..., 3], u, out=m[..., 4])
+            np.multiply(m[..., 4], u, out=m[..., 5])
+            self.sat = cv2.integral(m, sat, sdepth=cv2.CV_64F)
 
     def box(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
         s = self.sat
         return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+    def luminous(self, boxes: np.ndarray) -> np.ndarray:
+        """Luminous power (M,) of boxes (M, 4)."""
+        r0, r1, c0, c1 = boxes.T
+        s = self.lum
+        return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+
+    def variances(self, boxes: np.ndarray) -> np.ndarray:
+        """Power-weighted angular variance (M,) of boxes (M, 4) (the tables need their moments)."""
+        r0, r1, c0, c1 = boxes.T
+        s = self.sat
+        return _variance(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0])
 
     def row_prefix(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
         """Sums of rows r0..r for every r in (r0, r1): shape (r1 − r0 − 1, layers)."""
@@ -225,7 +275,12 @@ def median_cut(
     the last round cuts only the most powerful boxes. A round is a handful of array
     operations over all its boxes.
     """
-    tables = _Tables(radiance, solid, moments=False, workspace=workspace)
+    tables = Tables(radiance, solid, moments=False, workspace=workspace)
+    return tables.regions(median_cut_boxes(tables, count))
+
+
+def median_cut_boxes(tables: Tables, count: int) -> np.ndarray:
+    """The boxes (M, 4) of :func:`median_cut`'s partition, in its order (M = N where the map allows)."""
     height, width = tables.shape
     boxes = np.array([[0, height, 0, width]])
     while len(boxes) < count:
@@ -237,12 +292,12 @@ def median_cut(
         lum = s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
         candidates = np.flatnonzero(splittable)
         chosen = candidates[np.argsort(-lum[candidates], kind="stable")[: count - len(boxes)]]
-        first, second = _median_split(tables, boxes[chosen])
+        first, second = median_split(tables, boxes[chosen])
         boxes = np.concatenate([np.delete(boxes, chosen, axis=0), first, second])
-    return tables.regions(boxes)
+    return boxes
 
 
-def _median_split(tables: _Tables, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def median_split(tables: Tables, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cut each box (M, 4) across its longer side (width scaled by cos latitude) into halves
     of equal luminous power; a box one texel across is cut the other way.
 
@@ -283,7 +338,12 @@ def variance_min(
     The box of largest variance is cut next, where the two halves' variances sum to the
     least, on either axis.
     """
-    tables = _Tables(radiance, solid, moments=True, workspace=workspace)
+    tables = Tables(radiance, solid, moments=True, workspace=workspace)
+    return tables.regions(variance_min_boxes(tables, count))
+
+
+def variance_min_boxes(tables: Tables, count: int) -> np.ndarray:
+    """The boxes (M, 4) of :func:`variance_min`'s partition, in its order (the tables with moments)."""
     height, width = tables.shape
     boxes: list[tuple[float, int, tuple[int, int, int, int]]] = []
     done: list[tuple[int, int, int, int]] = []
@@ -304,13 +364,16 @@ def variance_min(
         first, second = _variance_split(tables, box)
         push(first)
         push(second)
-    return tables.regions(np.array([b for _, _, b in boxes] + done))
+    return np.array([b for _, _, b in boxes] + done).reshape(-1, 4)
 
 
-Box = tuple[int, int, int, int]
+def variance_split(tables: Tables, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut each box (M, 4) of two or more texels where its halves' variances sum to the least."""
+    halves = [_variance_split(tables, (int(r0), int(r1), int(c0), int(c1))) for r0, r1, c0, c1 in boxes]
+    return np.array([a for a, _ in halves]).reshape(-1, 4), np.array([b for _, b in halves]).reshape(-1, 4)
 
 
-def _variance_split(tables: _Tables, box: Box) -> tuple[Box, Box]:
+def _variance_split(tables: Tables, box: Box) -> tuple[Box, Box]:
     r0, r1, c0, c1 = box
     whole = tables.box(*box)
     best: tuple[float, tuple[Box, Box] | None] = (np.inf, None)
@@ -346,3 +409,31 @@ SAMPLERS: Registry[Callable[..., Regions]] = Registry(
 )
 """Light samplers by name; the CLI, the settings, the report and the tests read these keys.
 Each takes (radiance, solid angles, count) and, the cut samplers, a :class:`Workspace`."""
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A cut sampler taken apart: its whole partition, and its cut of single boxes."""
+
+    moments: bool
+    """Whether its :class:`Tables` need the moments (variance minimisation does)."""
+    boxes: Callable[[Tables, int], np.ndarray]
+    """(tables, N) → the partition's boxes (M, 4), in the sampler's order."""
+    split: Callable[[Tables, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    """(tables, boxes (M, 4) of two or more texels) → their two halves, (M, 4) each, by the sampler's rule."""
+
+
+CUTS: dict[str, Cut] = {
+    "median-cut": Cut(False, median_cut_boxes, median_split),
+    "variance-min": Cut(True, variance_min_boxes, variance_split),
+}
+"""The samplers whose regions are boxes cut from the map, by the names of :data:`SAMPLERS`."""
+
+
+def partition(
+    method: str, radiance: np.ndarray, solid: np.ndarray, count: int, workspace: Workspace | None = None
+) -> np.ndarray:
+    """The boxes (M, 4) of rows r0:r1 and columns c0:c1 that sampler ``method`` (a key of
+    :data:`CUTS`) cuts the map into, one per light and in the order of its lights."""
+    cut = CUTS[check_choice("cut sampler", method, CUTS)]
+    return cut.boxes(Tables(radiance, solid, moments=cut.moments, workspace=workspace), count)
