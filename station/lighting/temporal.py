@@ -4,8 +4,8 @@ Each lighting update measures the map afresh, with the camera's noise in it, so 
 from every update would shimmer; a plain running mean would hide the noise but let a lamp
 switched on fade in over its window. The filter does both jobs per block of texels: it
 compares each block's luminous power with the filtered map's, in units of that block's own
-noise (the running RMS of its changes while nothing happened, never below the map's median
-block), and
+noise (the running RMS of its changes, a passed change counted at a quarter of the rate and
+capped; never below the map's median block), and
 
 - passes a block whose change is beyond ``pass_sigma`` noise σ at once (a step, a sun moving
   into the block), with its neighbours;
@@ -41,9 +41,15 @@ is blended towards passing."""
 NOISE_RATE = 0.1
 """The share of each still update's change that goes into a block's running noise."""
 PASSED_RATE = 0.25
-"""A passed block's change goes into its noise at this fraction of the rate: one step hardly
-moves it, while a change that recurs every update (a lamp flickering) is learnt as noise
-within a second or two, and then smoothed."""
+"""A passed block's change goes into its noise at this fraction of the rate, and only up to
+``pass_sigma`` times its noise: a step raises the block's σ by a sixth at most, while a
+change that recurs every update (flicker the compensation missed) is learnt as noise within
+a second or two, and then smoothed."""
+PRIOR_NOISE = 0.02
+"""A block's relative noise before any change is seen: two brackets of a still scene differ
+by 1.5% on blocks of 8² texels (:func:`station.loop.pipeline.probe_change`); the running RMS
+takes over within a few updates. Taking the first change itself would mistake a step that
+comes second for noise."""
 DARK_SHARE = 1e-3
 """Blocks darker than this share of the mean block compare on that floor, not on their own
 power, so a black block's relative change does not divide by zero."""
@@ -112,7 +118,7 @@ class TemporalFilter:
         change = (new - old) / np.maximum(old, DARK_SHARE * max(float(old.mean()), 1e-30))
         squared = change.astype(np.float64) ** 2
         if self._noise_var is None:
-            self._noise_var = squared.copy()
+            self._noise_var = np.full_like(squared, PRIOR_NOISE**2)
         noise = np.sqrt(self._noise_var)
         sigma = np.maximum(noise, np.median(noise))
         z = np.abs(change) / np.maximum(sigma, 1e-12)
@@ -123,7 +129,8 @@ class TemporalFilter:
         weight = floor + (1.0 - floor) * ramp
         passed = ramp >= 1.0
         rate = np.where(passed, NOISE_RATE * PASSED_RATE, NOISE_RATE)
-        self._noise_var += rate * (squared - self._noise_var)
+        bounded = np.minimum(squared, (self.settings.pass_sigma * sigma) ** 2)
+        self._noise_var += rate * (bounded - self._noise_var)
         self.passed = float(passed.mean())
         weight = cv2.dilate(weight.astype(np.float32), np.ones((3, 3), np.uint8))
         height, width = solid.shape

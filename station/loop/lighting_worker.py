@@ -1,5 +1,10 @@
 """Site A's half of the live loop, in a thread of its own: capture a bracket, check it, light
-it, and publish the lighting, at most every ``lighting_interval_s``.
+it, and publish the lighting.
+
+A camera that cycles exposures frame by frame (``[run] bracket``, :mod:`station.loop.frame_pump`)
+is lit from its newest window as soon as the probe changes and every
+``lighting_interval_s`` while it does not; any other camera gives a whole bracket per burst,
+at most every ``lighting_interval_s``.
 
 A bracket that fails its checks (:func:`station.hdr.bracket_check.bracket_problem`) or its
 lighting is discarded with a warning, and the last good lighting stays published. A camera
@@ -17,7 +22,11 @@ from station.core.errors import CameraDisconnected, EndOfStream, StationError
 from station.core.frames import Bracket
 from station.core.products import Lighting
 from station.drivers.camera import Camera
+from station.drivers.exposure_cycle import ExposureCycle
 from station.hdr.bracket_check import bracket_problem
+from station.hdr.frame_change import FrameChange
+from station.loop.flicker_watch import FlickerWatch
+from station.loop.frame_pump import FramePump
 from station.loop.pipeline import LightingStages
 from station.loop.reconnect import reopen_with_backoff
 from station.loop.results import RunResult
@@ -51,19 +60,35 @@ class LightingWorker:
         self.lighting_time: float | None = None
         """Epoch seconds when the published lighting was last made or confirmed (a reused,
         unchanged bracket confirms it); None before the first."""
+        self.flicker = FlickerWatch(stages.merge.response) if settings.flicker_watch else None
+        """Mains flicker on the probe's frames (``[run] flicker_watch``; cycle mode only: a
+        report costs 0.1–0.3 s, which only a camera that gives every frame makes worth it)."""
         self.ready = threading.Event()
         """Set once the first good lighting is published."""
         self.done = threading.Event()
         """Set when the camera has no more brackets (a finite recording ended)."""
 
     def run(self) -> None:
+        if self.cycles:
+            self._run_cycle()
+        else:
+            self._run_bursts()
+        self.done.set()
+
+    @property
+    def cycles(self) -> bool:
+        """Whether brackets come from an exposure cycle (``[run] bracket``), not bursts."""
+        mode = self.settings.bracket
+        return mode == "cycle" or (mode == "auto" and self.camera.cycles_exposures)
+
+    def _run_bursts(self) -> None:
+        """A whole bracket per capture, at most every ``lighting_interval_s``."""
         previous: Bracket | None = None
         while not self.stop.is_set():
             try:
                 bracket = self.stages.times.run(
                     "capture", lambda: self.camera.capture_bracket(self.settings.exposures_s)
                 )
-                captured_s = time.time()
             except EndOfStream:
                 break
             except CameraDisconnected as error:
@@ -72,14 +97,57 @@ class LightingWorker:
             except StationError as error:  # a stale frame after an exposure change, say
                 self._discard(f"a bracket from {self.camera.source_id} failed: {error}")
                 continue
-            problem = bracket_problem(bracket, previous, self.stages.merge.response)
-            if problem is not None:
-                self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
-                continue
-            previous = bracket  # a later copy of it is stale, even if its lighting fails
-            if self._light(bracket, captured_s):
-                self.stop.wait(self.settings.lighting_interval_s)
-        self.done.set()
+            if self._checked(bracket, previous):
+                previous = bracket  # a later copy of it is stale, even if its lighting fails
+                if self._light(bracket, time.time()):
+                    self.stop.wait(self.settings.lighting_interval_s)
+
+    def _run_cycle(self) -> None:
+        """One exposure per frame: the newest window is lit as soon as the probe changed beyond
+        ``change_threshold``, and every ``lighting_interval_s`` while it did not."""
+        cycle = ExposureCycle(self.camera, self.settings.exposures_s)
+        change = FrameChange(self.stages.merge.response)
+        watch = self.flicker
+        previous: Bracket | None = None
+        pump: FramePump | None = None
+        refresh_at = 0.0
+        try:
+            while not self.stop.is_set():
+                if pump is None:
+                    listen = None if watch is None else watch.add
+                    pump = FramePump(cycle, change, self.settings.change_threshold, listen).start()
+                try:
+                    bracket = pump.take(refresh_at, self.stop)
+                except EndOfStream:
+                    break
+                except StationError as error:
+                    pump.close()
+                    pump = None
+                    if isinstance(error, CameraDisconnected):
+                        self._reconnect(error)
+                    else:
+                        self._discard(f"a frame from {self.camera.source_id} failed: {error}")
+                    continue
+                if bracket is None:
+                    break
+                moved = None if watch is None else watch.check(cycle.requested)
+                if moved is not None:
+                    pump.retarget(moved)
+                if self._checked(bracket, previous):
+                    previous = bracket
+                    if self._light(bracket, time.time()):
+                        refresh_at = time.monotonic() + self.settings.lighting_interval_s
+        finally:
+            if pump is not None:
+                pump.close()
+
+    def _checked(self, bracket: Bracket, previous: Bracket | None) -> bool:
+        """Whether the bracket passes its checks; a failure is discarded with a warning."""
+        report = None if self.flicker is None else self.flicker.report
+        problem = bracket_problem(bracket, previous, self.stages.merge.response, report)
+        if problem is not None:
+            self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
+        return problem is None
 
     def wait_for_first(self, failed: Callable[[], bool]) -> None:
         """Return once there is a lighting to relight with (or ``failed()``, or a stop); else
@@ -111,7 +179,8 @@ class LightingWorker:
     def _light(self, bracket: Bracket, captured_s: float) -> bool:
         """Light one checked bracket and publish the result; False when it was discarded."""
         try:
-            lighting = self.stages.light(bracket, captured_s)
+            report = None if self.flicker is None else self.flicker.report
+            lighting = self.stages.light(bracket, captured_s, report)
         except StationError as error:
             self._discard(f"discarded a bracket from {self.camera.source_id}: {error}")
             return False

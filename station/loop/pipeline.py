@@ -1,7 +1,8 @@
 """The stages wired in one direction, with per-stage timing.
 
-Lighting: Bracket → merge → unwrap → lights (culled for the material, with the irradiance
-map or SH9 when the diffuse path wants it) → prefiltered specular map. Every lighting update
+Lighting: Bracket → (mains flicker divided out) → merge → unwrap → temporal filter → lights
+(culled for the material, with the irradiance map or SH9 when the diffuse path wants it) →
+prefiltered specular map. Every lighting update
 that is not a reuse makes a new irradiance map (1.5 ms at 360×180, ``station bench lights``).
 Subject: SubjectFrame → normals → relight.
 
@@ -29,9 +30,12 @@ from station.core.errors import StationError
 from station.core.frames import Bracket, SubjectFrame
 from station.core.products import EnvironmentMap, Lighting, NormalMap, RelitFrame
 from station.core.timing import StageTimes
+from station.hdr.flicker import FlickerReport
+from station.hdr.flicker_compensation import compensate_flicker
 from station.hdr.merge import MergeStage
 from station.lighting.lights import LightsStage
 from station.lighting.specular import PhongPrefilter
+from station.lighting.temporal import TemporalFilter
 from station.loop.settings import Settings
 from station.probe.unwrap import UnwrapStage
 from station.subject.normals import NormalsStage
@@ -103,6 +107,7 @@ class LightingStages:
         self.unwrap = UnwrapStage(calibration.ball, calibration.intrinsics, s.envmap)
         tables = time.perf_counter()
         self.merge = MergeStage(calibration.response, calibration.noise, s.merge, device=device)
+        self.temporal = TemporalFilter(s.temporal)
         self.sample_lights = LightsStage(
             s.lights,
             s.material,
@@ -118,10 +123,23 @@ class LightingStages:
         """Seconds spent making the unwrap tables (cached on disk) and the other stages."""
         self._current: Lighting | None = None
 
-    def light(self, bracket: Bracket, captured_s: float | None = None) -> Lighting:
-        """The lighting of one bracket (``captured_s``: when it was captured, epoch seconds)."""
+    def forget(self) -> None:
+        """Drop the current lighting and the temporal filter's past: the next bracket starts afresh."""
+        self._current = None
+        self.temporal.reset()
+
+    def light(
+        self, bracket: Bracket, captured_s: float | None = None, flicker: FlickerReport | None = None
+    ) -> Lighting:
+        """The lighting of one bracket (``captured_s``: when it was captured, epoch seconds;
+        ``flicker``: the probe's mains-flicker report, divided out of the frames first)."""
+        if flicker is not None and flicker.flickering:
+            response = self.merge.response
+            bracket = self.times.run("flicker", lambda: compensate_flicker(bracket, response, flicker))
         hdr = self.times.run("merge", lambda: self.merge(bracket))
-        env = self.times.run("unwrap", lambda: self.unwrap(hdr))
+        unwrapped = self.times.run("unwrap", lambda: self.unwrap(hdr))
+        taken_s = max(frame.timestamp_s for frame in bracket.frames)
+        env = self.times.run("temporal", lambda: self.temporal(unwrapped, taken_s))
         current = self._current
         if current is not None and probe_change(env, current.env) < self.settings.lights.reuse_threshold:
             return replace(current, hdr=hdr, reused=True, captured_s=captured_s)

@@ -19,11 +19,14 @@ from station.core.lighting_message import MAX_MESSAGE_BYTES, PAYLOADS
 from station.core.material import Material
 from station.hdr.merge import MergeSettings
 from station.lighting.lights import LightsSettings
+from station.lighting.temporal import TemporalSettings
 from station.probe.unwrap import EnvmapSettings
 from station.subject.normals import NormalsSettings
 from station.subject.relight import RelightSettings
 
-__all__ = ["KernelSettings", "RunSettings", "Settings", "SitesSettings"]
+__all__ = ["BRACKET_MODES", "KernelSettings", "RunSettings", "Settings", "SitesSettings"]
+
+BRACKET_MODES = ("auto", "cycle", "bursts")
 
 
 @dataclass(frozen=True)
@@ -49,8 +52,19 @@ class RunSettings:
     """The camera's calib.json (unset: the camera's own, if it has one)."""
     exposures_s: tuple[float, ...] | None = None
     """Bracket times in seconds (unset: the camera's own bracket)."""
+    bracket: str = "auto"
+    """How brackets are captured: cycle (one exposure per frame, each frame completing a
+    window of the newest frame per exposure), bursts (a whole bracket at a time, waiting out
+    the exposure latency), or auto (cycle where the camera can)."""
     lighting_interval_s: float = 1.0
-    """Shortest time between brackets: a bracket costs the other core ~40 ms here."""
+    """Bursts: the shortest time between brackets (one costs the other core ~40 ms here);
+    cycle: the refresh while the probe does not change."""
+    flicker_watch: bool = True
+    """Cycle: watch the probe for mains flicker (:mod:`station.loop.flicker_watch`): the bracket
+    check allows for it, and exposures of a flicker period or longer take whole periods."""
+    change_threshold: float = 0.01
+    """Cycle: a probe whose raw frames changed by more than this share since the last lighting
+    is lit at once (:mod:`station.hdr.frame_change`; 0: every frame)."""
     subject_queue: int = 1
     """Frames of a paced source that may wait for shading (the newest wins)."""
     stale_lighting_s: float | None = None
@@ -75,6 +89,10 @@ class RunSettings:
             raise StationError(f"record_frames = {self.record_frames} must be at least 1")
         if self.exposures_s is not None:
             object.__setattr__(self, "exposures_s", check_exposures(self.exposures_s))
+        if self.bracket not in BRACKET_MODES:
+            raise StationError(f"bracket = {self.bracket!r} must be one of {', '.join(BRACKET_MODES)}")
+        if not (math.isfinite(self.change_threshold) and self.change_threshold >= 0):
+            raise StationError(f"change_threshold = {self.change_threshold} must be finite and not negative")
         interval = self.lighting_interval_s
         if not (math.isfinite(interval) and interval >= 0):
             raise StationError(
@@ -157,6 +175,7 @@ class Settings:
     merge: MergeSettings = field(default_factory=MergeSettings)
     envmap: EnvmapSettings = field(default_factory=EnvmapSettings)
     lights: LightsSettings = field(default_factory=LightsSettings)
+    temporal: TemporalSettings = field(default_factory=TemporalSettings)
     normals: NormalsSettings = field(default_factory=NormalsSettings)
     relight: RelightSettings = field(default_factory=RelightSettings)
     material: Material = field(default_factory=Material)

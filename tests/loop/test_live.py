@@ -213,11 +213,11 @@ def test_a_bracket_whose_lighting_failed_is_still_stale_when_it_comes_again(stat
         assert stages is not None
         light, calls = stages.light, []
 
-        def light_failing_once(bracket, captured_s=None):
+        def light_failing_once(bracket, captured_s=None, flicker=None):
             calls.append(bracket)
             if len(calls) == 1:
                 raise StationError("the first lighting failed")
-            return light(bracket, captured_s)
+            return light(bracket, captured_s, flicker)
 
         stages.light = light_failing_once
         _stop_after(loop, 1.5)
