@@ -26,6 +26,7 @@ BENCHMARKS = {
     "web": "web_wall",
     "sites": "sites",
     "hull": "hull",
+    "dynamics": "dynamics",
 }
 """``station bench NAME`` → the module ``station.bench.<module>``."""
 

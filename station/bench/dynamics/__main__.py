@@ -1,0 +1,144 @@
+"""A Site A that moves: lighting latency, flicker, accuracy while moving, ghosting and mains flicker.
+
+    station bench dynamics [--quick] [--scene NAME ...] [--compute-ms MS]
+
+Each moving scene of :mod:`station.bench.dynamics.cases` is filmed by the fake camera (4
+exposures, 30 fps) and lit by the real stages on a simulated lighting thread
+(:mod:`station.bench.dynamics.simulate`); the wall (60 fps) is measured against the fake's
+truth (:mod:`station.bench.dynamics.measures`). The first table is every scene before and
+after (the defaults with the exposure cycle); the sweeps then vary, on the scenes each is
+about, what a site can choose: ``lighting_interval_s`` × ``reuse_threshold``, the temporal
+filter's ``smoothing_s``, coherent or fresh lights on the point-light paths, and deghosting.
+Each update costs what it cost in this process on the selected OpenCL device (the first
+update, with the OpenCL builds, is made before the scene starts), unless ``--compute-ms``
+fixes it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import replace
+from typing import Any
+
+from station.bench.common import arguments, parse, print_table
+from station.bench.dynamics.cases import BRACKET_S, PRESETS, SCENES, Case, measure
+from station.core.console import progress
+from station.kernels.runtime import runtime
+from station.loop.settings import Settings
+
+HEADER = (
+    "scene",
+    "settings",
+    "updates",
+    "update ms",
+    "latency p50 ms",
+    "p99 ms",
+    "excess flicker",
+    "moving nRMSE",
+    "ghost error",
+    "merged spread",
+    "map spread",
+    "wall max Δ",
+    "discarded",
+)
+KEYS = (
+    "scene",
+    "settings",
+    "updates",
+    "update_ms",
+    "latency_p50_ms",
+    "latency_p99_ms",
+    "excess_flicker",
+    "moving_nrmse",
+    "ghost_error",
+    "merged_spread",
+    "map_spread",
+    "wall_change_max",
+    "discarded",
+)
+PERCENT = {"excess_flicker", "moving_nrmse", "ghost_error", "merged_spread", "map_spread", "wall_change_max"}
+
+
+def _cell(key: str, value: Any) -> str:
+    if value is None:
+        return "-"
+    if key in PERCENT:
+        return f"{100 * value:.2f}%"
+    if isinstance(value, float):
+        return f"{value:.0f}" if key.endswith("_ms") and value >= 10 else f"{value:.1f}"
+    return str(value)
+
+
+def _base() -> Settings:
+    settings = Settings()
+    return replace(settings, run=replace(settings.run, exposures_s=BRACKET_S))
+
+
+def _tune(settings: Settings, section: str, **values: Any) -> Settings:
+    return replace(settings, **{section: replace(getattr(settings, section), **values)})
+
+
+def comparison(scenes: Iterable[str]) -> list[Case]:
+    base = _base()
+    return [Case(SCENES[name], label, make(base)) for name in scenes for label, make in PRESETS.items()]
+
+
+def sweeps(scenes: set[str], quick: bool) -> list[Case]:
+    after = PRESETS["after"](_base())
+    cases = []
+    intervals = (0.0, 1.0) if quick else (0.0, 0.25, 1.0)
+    reuses = (0.0, 0.03) if quick else (0.0, 0.03, 0.1)
+    for name in ("step", "sun", "still"):
+        for interval in intervals:
+            for reuse in reuses:
+                tuned = _tune(
+                    _tune(after, "run", lighting_interval_s=interval), "lights", reuse_threshold=reuse
+                )
+                cases.append(Case(SCENES[name], f"interval {interval:g} s, reuse {reuse:g}", tuned))
+    for name in ("step", "sun", "still"):
+        for smoothing in (0.0, 0.1, 0.5) if not quick else (0.0, 0.5):
+            label = f"smoothing {smoothing:g} s"
+            cases.append(Case(SCENES[name], label, _tune(after, "temporal", smoothing_s=smoothing)))
+    points = _tune(after, "relight", diffuse="lights", specular="lights")
+    for name in ("still", "sun"):
+        for coherent in (False, True):
+            label = f"point lights, {'coherent' if coherent else 'fresh'}"
+            cases.append(Case(SCENES[name], label, _tune(points, "lights", coherent=coherent)))
+    cases.append(Case(SCENES["occluder"], "after, no deghosting", _tune(after, "merge", deghost=False)))
+    return [case for case in cases if case.scene.name in scenes]
+
+
+def main() -> None:
+    parser = arguments(__doc__ or "", repeats=1)
+    parser.add_argument("--quick", action="store_true", help="shorter scenes and fewer sweep points")
+    parser.add_argument("--scene", action="append", choices=list(SCENES), help="only these scenes")
+    parser.add_argument(
+        "--compute-ms", type=float, help="fix each lighting update's cost instead of timing it"
+    )
+    parser.add_argument("--no-sweeps", action="store_true", help="only the before/after table")
+    args = parse(parser)
+    scenes = args.scene or list(SCENES)
+    compute_s = None if args.compute_ms is None else args.compute_ms / 1e3
+    shorten = 0.5 if args.quick else 1.0
+    first = comparison(scenes)
+    rest = [] if args.no_sweeps else sweeps(set(scenes), args.quick)
+    rows: list[dict[str, Any]] = []
+    print(f"OpenCL: {runtime().device.describe()}")
+    with progress(len(first) + len(rest), "dynamics") as bar:
+        for case in [*first, *rest]:
+            bar.advance(0, f"{case.scene.name}, {case.label}")
+            rows.append(measure(case, compute_s, case.scene.seconds * shorten))
+            bar.step()
+    cost = "measured" if compute_s is None else f"fixed at {args.compute_ms:g} ms"
+    title = f"a moving Site A, 4 exposures at 30 fps, wall at 60 fps (updates {cost})"
+    print_table(title, HEADER, ([_cell(k, row.get(k)) for k in KEYS] for row in rows[: len(first)]))
+    if rest:
+        print_table(
+            "what a site can choose",
+            HEADER,
+            ([_cell(k, row.get(k)) for k in KEYS] for row in rows[len(first) :]),
+        )
+
+
+if __name__ == "__main__":
+    main()
