@@ -110,20 +110,6 @@ def test_loop_relights_every_frame_with_telemetry_once_a_period(tmp_path):
     assert result.latency_ms["p50"] is not None and result.latency_ms["p99"] >= result.latency_ms["p50"]
 
 
-@pytest.fixture
-def station_log(caplog):
-    """The station's log records, caught on its own logger (which the CLI's ``configure``
-    keeps from propagating to the root, where caplog listens)."""
-    logger = logging.getLogger("station")
-    propagate = logger.propagate
-    logger.addHandler(caplog.handler)
-    logger.propagate = False
-    caplog.set_level(logging.DEBUG, logger="station")
-    yield caplog
-    logger.removeHandler(caplog.handler)
-    logger.propagate = propagate
-
-
 def _logged(caplog) -> list[str]:
     return [record.getMessage() for record in caplog.records]
 

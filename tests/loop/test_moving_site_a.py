@@ -19,7 +19,7 @@ from station.loop.pipeline import LightingStages, WarmStageTimes
 from station.loop.settings import RunSettings, Settings
 from station.loop.telemetry import Telemetry
 from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT
-from tests.loop.test_live import SETTINGS, RecordingWall, _loop, station_log  # noqa: F401 - a fixture
+from tests.loop.test_live import SETTINGS, RecordingWall, _loop
 
 COMPUTE_S = 0.040
 """A lighting update's cost in the simulated tests: this machine's order, fixed so that no
