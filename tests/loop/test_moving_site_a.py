@@ -9,10 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from station.bench.dynamics.cases import BRACKET_S
-from station.bench.dynamics.measures import latencies, wall_series
-from station.bench.dynamics.simulate import simulate
-from station.bench.dynamics.wall import Wall
+from station.report.dynamics.cases import BRACKET_S
+from station.report.dynamics.measures import latencies, wall_series
+from station.report.dynamics.simulate import simulate
+from station.report.dynamics.wall import Wall
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.sources import open_camera, open_subject
 from station.loop.pipeline import LightingStages, WarmStageTimes

@@ -9,6 +9,7 @@ measured at the loop's size (512², 360×180 maps for the loop's own stages).
 
 from station.report.sweeps.chain import DEFAULT_PRESET, PRESETS, fixture_sweep, presets_sweep
 from station.report.sweeps.common import Budget, RelightTiming, Sweep, Table
+from station.report.sweeps.dynamics import dynamics_sweep
 from station.report.sweeps.hdr import memorial_sweep, merge_sweep
 from station.report.sweeps.lighting import (
     culling_sweep,
@@ -35,6 +36,7 @@ SWEEPS: dict[str, Sweep] = {
         real_probes_sweep,
         presets_sweep,
         fixture_sweep,
+        dynamics_sweep,
     )
 }
 """Every sweep, in the order of the report."""

@@ -8,19 +8,20 @@ second, no temporal filter, lights cut afresh, no deghosting.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from station.bench.dynamics.measures import flicker_spread, ghosting, latencies, wall_series
-from station.bench.dynamics.simulate import simulate
-from station.bench.dynamics.wall import Wall
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.loop.pipeline import LightingStages, WarmStageTimes
 from station.loop.settings import Settings
+from station.report.dynamics.measures import flicker_spread, ghosting, latencies, wall_series
+from station.report.dynamics.simulate import simulate
+from station.report.dynamics.wall import Wall
 
-__all__ = ["BRACKET_S", "PRESETS", "SCENES", "Case", "Scene", "measure"]
+__all__ = ["BRACKET_S", "PRESETS", "SCENES", "Case", "Scene", "comparison", "measure", "sweeps"]
 
 BRACKET_S = (1 / 30, 1 / 480, 1 / 7680, 1 / 122880)
 """The 4-exposure bracket of the aims: 1/30 s down to 8 µs, four stops apart."""
@@ -82,7 +83,7 @@ class Case:
 
 
 def measure(case: Case, compute_s: float | None = None, seconds: float | None = None) -> dict[str, Any]:
-    """The case's figures (see :mod:`station.bench.dynamics.measures`)."""
+    """The case's figures (see :mod:`station.report.dynamics.measures`)."""
     scene, settings = case.scene, case.settings
     camera = FakeMirrorBallCamera(pace=False, **scene.options)
     stages = LightingStages(camera.factory_calibration(), settings, WarmStageTimes())
@@ -105,9 +106,10 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
         series = wall_series(timeline, lambda u: wall.shown(u.lighting), wall.truth, WALL_FPS, start)
         if "latency" in scene.measures:
             found = latencies(series, camera.step_times(timeline.duration_s))
-            row["latency_p50_ms"] = 1e3 * float(np.percentile(found, 50))
-            row["latency_p99_ms"] = 1e3 * float(np.percentile(found, 99))
-            row["steps"] = len(found)
+            # "higher": no interpolation towards a step never reached (inf), which is then shown
+            row["latency_p50_ms"] = 1e3 * float(np.percentile(found, 50, method="higher"))
+            row["latency_p99_ms"] = 1e3 * float(np.percentile(found, 99, method="higher"))
+            row["missed"] = f"{sum(not np.isfinite(value) for value in found)} of {len(found)}"
         if "flicker" in scene.measures:
             row["excess_flicker"] = series.excess_flicker()
         if "nrmse" in scene.measures:
@@ -118,3 +120,45 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
     if "ghosting" in scene.measures:
         row["ghost_error"], row["ghost_pixels"] = ghosting(timeline, camera)
     return row
+
+
+def _base() -> Settings:
+    """The defaults with the bench's bracket."""
+    settings = Settings()
+    return replace(settings, run=replace(settings.run, exposures_s=BRACKET_S))
+
+
+def _tune(settings: Settings, section: str, **values: Any) -> Settings:
+    return replace(settings, **{section: replace(getattr(settings, section), **values)})
+
+
+def comparison(scenes: Iterable[str]) -> list[Case]:
+    """Each of ``scenes`` before and after."""
+    base = _base()
+    return [Case(SCENES[name], label, make(base)) for name in scenes for label, make in PRESETS.items()]
+
+
+def sweeps(scenes: set[str], quick: bool) -> list[Case]:
+    """The settings a site can choose, each on the scenes it is about (of ``scenes``)."""
+    after = PRESETS["after"](_base())
+    cases = []
+    intervals = (0.0, 1.0) if quick else (0.0, 0.25, 1.0)
+    reuses = (0.0, 0.03) if quick else (0.0, 0.03, 0.1)
+    for name in ("step", "sun", "still"):
+        for interval in intervals:
+            for reuse in reuses:
+                tuned = _tune(
+                    _tune(after, "run", lighting_interval_s=interval), "lights", reuse_threshold=reuse
+                )
+                cases.append(Case(SCENES[name], f"interval {interval:g} s, reuse {reuse:g}", tuned))
+    for name in ("step", "sun", "still"):
+        for smoothing in (0.0, 0.1, 0.5) if not quick else (0.0, 0.5):
+            label = f"smoothing {smoothing:g} s"
+            cases.append(Case(SCENES[name], label, _tune(after, "temporal", smoothing_s=smoothing)))
+    points = _tune(after, "relight", diffuse="lights", specular="lights")
+    for name in ("still", "sun"):
+        for coherent in (False, True):
+            label = f"point lights, {'coherent' if coherent else 'fresh'}"
+            cases.append(Case(SCENES[name], label, _tune(points, "lights", coherent=coherent)))
+    cases.append(Case(SCENES["occluder"], "after, no deghosting", _tune(after, "merge", deghost=False)))
+    return [case for case in cases if case.scene.name in scenes]

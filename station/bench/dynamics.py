@@ -2,10 +2,10 @@
 
     station bench dynamics [--quick] [--scene NAME ...] [--compute-ms MS]
 
-Each moving scene of :mod:`station.bench.dynamics.cases` is filmed by the fake camera (4
+Each moving scene of :mod:`station.report.dynamics.cases` is filmed by the fake camera (4
 exposures, 30 fps) and lit by the real stages on a simulated lighting thread
-(:mod:`station.bench.dynamics.simulate`); the wall (60 fps) is measured against the fake's
-truth (:mod:`station.bench.dynamics.measures`). The first table is every scene before and
+(:mod:`station.report.dynamics.simulate`); the wall (60 fps) is measured against the fake's
+truth (:mod:`station.report.dynamics.measures`). The first table is every scene before and
 after (the defaults with the exposure cycle); the sweeps then vary, on the scenes each is
 about, what a site can choose: ``lighting_interval_s`` × ``reuse_threshold``, the temporal
 filter's ``smoothing_s``, coherent or fresh lights on the point-light paths, and deghosting.
@@ -16,15 +16,13 @@ fixes it.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from dataclasses import replace
+import math
 from typing import Any
 
 from station.bench.common import arguments, parse, print_table
-from station.bench.dynamics.cases import BRACKET_S, PRESETS, SCENES, Case, measure
 from station.core.console import progress
 from station.kernels.runtime import runtime
-from station.loop.settings import Settings
+from station.report.dynamics.cases import SCENES, comparison, measure, sweeps
 
 HEADER = (
     "scene",
@@ -33,6 +31,7 @@ HEADER = (
     "update ms",
     "latency p50 ms",
     "p99 ms",
+    "steps never reached",
     "excess flicker",
     "moving nRMSE",
     "ghost error",
@@ -48,6 +47,7 @@ KEYS = (
     "update_ms",
     "latency_p50_ms",
     "latency_p99_ms",
+    "missed",
     "excess_flicker",
     "moving_nrmse",
     "ghost_error",
@@ -62,50 +62,13 @@ PERCENT = {"excess_flicker", "moving_nrmse", "ghost_error", "merged_spread", "ma
 def _cell(key: str, value: Any) -> str:
     if value is None:
         return "-"
+    if isinstance(value, float) and math.isinf(value):
+        return "never"
     if key in PERCENT:
         return f"{100 * value:.2f}%"
     if isinstance(value, float):
         return f"{value:.0f}" if key.endswith("_ms") and value >= 10 else f"{value:.1f}"
     return str(value)
-
-
-def _base() -> Settings:
-    settings = Settings()
-    return replace(settings, run=replace(settings.run, exposures_s=BRACKET_S))
-
-
-def _tune(settings: Settings, section: str, **values: Any) -> Settings:
-    return replace(settings, **{section: replace(getattr(settings, section), **values)})
-
-
-def comparison(scenes: Iterable[str]) -> list[Case]:
-    base = _base()
-    return [Case(SCENES[name], label, make(base)) for name in scenes for label, make in PRESETS.items()]
-
-
-def sweeps(scenes: set[str], quick: bool) -> list[Case]:
-    after = PRESETS["after"](_base())
-    cases = []
-    intervals = (0.0, 1.0) if quick else (0.0, 0.25, 1.0)
-    reuses = (0.0, 0.03) if quick else (0.0, 0.03, 0.1)
-    for name in ("step", "sun", "still"):
-        for interval in intervals:
-            for reuse in reuses:
-                tuned = _tune(
-                    _tune(after, "run", lighting_interval_s=interval), "lights", reuse_threshold=reuse
-                )
-                cases.append(Case(SCENES[name], f"interval {interval:g} s, reuse {reuse:g}", tuned))
-    for name in ("step", "sun", "still"):
-        for smoothing in (0.0, 0.1, 0.5) if not quick else (0.0, 0.5):
-            label = f"smoothing {smoothing:g} s"
-            cases.append(Case(SCENES[name], label, _tune(after, "temporal", smoothing_s=smoothing)))
-    points = _tune(after, "relight", diffuse="lights", specular="lights")
-    for name in ("still", "sun"):
-        for coherent in (False, True):
-            label = f"point lights, {'coherent' if coherent else 'fresh'}"
-            cases.append(Case(SCENES[name], label, _tune(points, "lights", coherent=coherent)))
-    cases.append(Case(SCENES["occluder"], "after, no deghosting", _tune(after, "merge", deghost=False)))
-    return [case for case in cases if case.scene.name in scenes]
 
 
 def main() -> None:

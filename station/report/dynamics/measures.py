@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from station.bench.dynamics.simulate import Timeline, Update
 from station.core.colour import LUMINANCE
 from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.report.dynamics.simulate import Timeline, Update
 
 __all__ = ["WallSeries", "flicker_spread", "ghosting", "latencies", "wall_series"]
 
