@@ -9,15 +9,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from station.report.dynamics.cases import BRACKET_S
-from station.report.dynamics.measures import latencies, wall_series
-from station.report.dynamics.simulate import simulate
-from station.report.dynamics.wall import Wall
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.drivers.sources import open_camera, open_subject
 from station.loop.pipeline import LightingStages, WarmStageTimes
 from station.loop.settings import RunSettings, Settings
 from station.loop.telemetry import Telemetry
+from station.report.dynamics.cases import BRACKET_S
+from station.report.dynamics.measures import latencies, wall_series
+from station.report.dynamics.simulate import simulate
+from station.report.dynamics.wall import Wall
 from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT
 from tests.loop.test_live import SETTINGS, RecordingWall, _loop
 
