@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from station.core.errors import StationError
 from station.core.frames import Bracket, Frame, check_exposures
 from station.drivers.camera import EXPOSURE_MATCH_REL, Camera
 
@@ -58,6 +59,12 @@ class ExposureCycle:
         that shares the window keeps it under its lock, :meth:`keep`)."""
         index = self._next % len(self.requested)
         applied = self.camera.set_exposure(self.requested[index])
+        others = self.applied[:index] + self.applied[index + 1 :]
+        if any(math.isclose(applied, other, rel_tol=EXPOSURE_MATCH_REL) for other in others):
+            raise StationError(
+                f"{self.camera.source_id} applies {self.requested[index]:.6g} s as {applied:.6g} s, "
+                "which another exposure of the bracket already gives; choose exposures further apart"
+            )
         if len(self.applied) < len(self.requested):
             self.applied.append(applied)
         else:
@@ -79,12 +86,6 @@ class ExposureCycle:
             if math.isclose(frame.exposure_s, applied, rel_tol=EXPOSURE_MATCH_REL):
                 return index
         return None
-
-    @property
-    def newest(self) -> Frame | None:
-        """The newest frame held, None before the first."""
-        held = [frame for frame in self._slots if frame is not None]
-        return max(held, key=lambda f: (f.timestamp_s, f.sequence)) if held else None
 
     def bracket(self) -> Bracket | None:
         """The newest frame of every exposure, None until each has one."""

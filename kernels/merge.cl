@@ -15,7 +15,7 @@
 // With DEGHOST=1 the frames that disagree with the reference frame are left out per pixel
 // (the rule is station.hdr.merge's docstring): rank[f] is frame f's place in the reference
 // order (0: the reference, the newest; then by distance in time), k2 = k² and rho2 = ρ². The
-// shortest and longest kept frames give the bounds. Flag bit 4 marks a pixel where some
+// shortest and longest kept frames give the bounds. Flag value 4 (bit 2) marks a pixel where some
 // usable frame was left out. That pass reads w, L and σ² of every frame first and forms w·L
 // and w²σ² from them (as the host tabulates them, to float32 rounding), so the deghosting
 // kernel gathers 3 table entries per frame and channel, as the plain one does.

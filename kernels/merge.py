@@ -76,7 +76,7 @@ class MergeKernel:
         ghost: tuple[float, float] = (4.0, 0.0),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Radiance, variance and flags, each shaped like one frame: flags & 3 is 0 measured,
-        1 saturated, 2 dark; bit 4 marks a pixel where deghosting left out a usable frame.
+        1 saturated, 2 dark; the value 4 (bit 2) marks a pixel where deghosting left out a usable frame.
 
         ``table`` is (frames, codes, 3, 5) float32: (w·L, w, w²σ², L, σ²) per code and channel;
         ``bounds`` (frames, 4, 3) float32 (:func:`~station.hdr.merge.frame_bounds`); both are

@@ -35,6 +35,7 @@ HEADER = (
     "excess flicker",
     "moving nRMSE",
     "ghost error",
+    "ghost share",
     "merged spread",
     "map spread",
     "wall max Δ",
@@ -51,12 +52,21 @@ KEYS = (
     "excess_flicker",
     "moving_nrmse",
     "ghost_error",
+    "ghost_share",
     "merged_spread",
     "map_spread",
     "wall_change_max",
     "discarded",
 )
-PERCENT = {"excess_flicker", "moving_nrmse", "ghost_error", "merged_spread", "map_spread", "wall_change_max"}
+PERCENT = {
+    "excess_flicker",
+    "moving_nrmse",
+    "ghost_error",
+    "ghost_share",
+    "merged_spread",
+    "map_spread",
+    "wall_change_max",
+}
 
 
 def _cell(key: str, value: Any) -> str:

@@ -3,11 +3,10 @@
 A bracket that fails is discarded with a warning and the last good lighting stays on the
 wall. Three faults are caught:
 
-- **stale**: the bracket brings no frame that the previous bracket did not hold (by sequence
-  number and timestamp): the camera handed over the previous bracket again. A bracket built
-  by a sliding window from the latest frame of each exposure shares frames with the previous
-  one and is fine as long as one of its frames is new; a looped recording or a reopened
-  camera that numbers its frames afresh is fine too;
+- **stale**: a frame of the previous bracket (by sequence number and timestamp) came again:
+  the camera handed over an old buffer. A sliding window (``window``, the newest frame of
+  each exposure) shares frames with the previous one and is stale only when it brings no new
+  frame. A looped recording or a reopened camera that numbers its frames afresh is not stale;
 - **wrong exposure**: a frame's brightness does not follow its recorded exposure. On the
   pixels well exposed in the longer of two neighbouring frames, the ratio of their summed
   linearised values must be within ``EXPOSURE_RATIO_TOLERANCE`` (a factor) of the exposure ratio; a
@@ -78,15 +77,19 @@ def bracket_problem(
     previous: Bracket | None,
     response: InverseResponse,
     flicker: FlickerReport | None = None,
+    *,
+    window: bool = False,
 ) -> str | None:
     """Why ``bracket`` must be discarded, as the end of a sentence, or None when it may be used.
 
     ``flicker``: the newest flicker report on the frames' camera (same clock and image size),
-    which lets a pair's ratio miss by what the flicker explains; see the module's docs."""
+    which lets a pair's ratio miss by what the flicker explains; see the module's docs.
+    ``window``: the bracket is a sliding window, which may share frames with the previous one."""
     if previous is not None:
         held = {(f.sequence, f.timestamp_s) for f in previous.frames}
-        if all((f.sequence, f.timestamp_s) in held for f in bracket.frames):
-            return "it repeats frames of the previous bracket (stale): it brings no new frame"
+        repeated = [(f.sequence, f.timestamp_s) in held for f in bracket.frames]
+        if all(repeated) if window else any(repeated):
+            return "it repeats frames of the previous bracket (stale)"
     saturated = saturation_code(response.bit_depth)
     shortest, longest = bracket.frames[0].pixels, bracket.frames[-1].pixels
     if np.mean(shortest.max(axis=-1) >= saturated) >= UNUSABLE_FRACTION:

@@ -26,7 +26,12 @@ from station.core.calibration import InverseResponse, saturation_code
 from station.core.frames import Bracket, Frame
 from station.hdr.flicker import FlickerReport, block_ids
 
-__all__ = ["compensate_flicker"]
+__all__ = ["MAX_AGE_S", "compensate_flicker"]
+
+MAX_AGE_S = 2.0
+"""How far past a report's newest frame its phase is run on: the watch renews it every second
+(:mod:`station.loop.flicker_watch`); at 100 Hz, mains 0.05 Hz off drifts 72° in 2 s, and a
+report older than that would correct the wrong phase."""
 
 
 def _recoded(frame: Frame, factor: np.ndarray, where: np.ndarray, response: InverseResponse) -> Frame:
@@ -45,9 +50,12 @@ def _recoded(frame: Frame, factor: np.ndarray, where: np.ndarray, response: Inve
 
 def compensate_flicker(bracket: Bracket, response: InverseResponse, report: FlickerReport | None) -> Bracket:
     """The bracket with each frame's flicker divided out where ``report`` finds flicker; the
-    bracket itself when it finds none (or was made on frames of another size)."""
+    bracket itself when it finds none, was made on frames of another size, or is more than
+    :data:`MAX_AGE_S` older than the bracket."""
     if report is None or not report.flickering or report.shape != bracket.frames[0].pixels.shape[:2]:
         return bracket
+    if max(frame.timestamp_s for frame in bracket.frames) > report.newest_s + MAX_AGE_S:
+        return bracket  # its phase, run on that far, would miss by more than it corrects
     ids = block_ids(report.shape, report.grid)
     where = report.pixel_mask()
     best = report.best

@@ -1,20 +1,21 @@
 """Mains flicker watched on the probe's frames, and the bracket made to suit it.
 
 Every frame goes into a :class:`~station.hdr.flicker.FlickerDetector` (a few seconds'
-window). Once every :data:`CHECK_S` the lighting thread asks for its report (0.1–0.3 s of
-work, so never per frame): the bracket check gets it, so a flickering lamp no longer makes
-good brackets look like wrong exposures, and, the first time flicker is found at a
-frequency, the exposures of one flicker period or longer are moved to whole periods
-(:func:`~station.hdr.flicker.flicker_safe_exposures`), which see no flicker at all. Shorter
-exposures cannot be; the pulsing they catch is averaged out by the temporal filter
-(:mod:`station.lighting.temporal`), which learns it as the lamp's noise.
+window). Once every :data:`CHECK_S` a thread of its own makes the report again (0.1–0.3 s
+of work, which the lighting thread must not wait for: on the lighting thread it took the
+step-to-wall latency from ~0.15 s to ~0.5 s). The lighting uses the latest report: the
+flicker is divided out of the frames before the merge
+(:mod:`station.hdr.flicker_compensation`), and the bracket check allows for it, so a
+flickering lamp no longer makes good brackets look like wrong exposures. The first time
+flicker is found at a frequency, the exposures of one flicker period or longer move to whole
+periods (:func:`~station.hdr.flicker.flicker_safe_exposures`), which see none of it.
 """
 
 from __future__ import annotations
 
 import logging
-import time
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Sequence
 
 from station.core.calibration import InverseResponse
 from station.core.frames import Frame
@@ -34,29 +35,41 @@ camera rounds to its own step (V4L2's 100 µs divides every period of 100 or 120
 class FlickerWatch:
     """The detector, its latest report and the exposures it chose; see the module docstring."""
 
-    def __init__(self, response: InverseResponse, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, response: InverseResponse) -> None:
         self.detector = FlickerDetector(response)
-        self.clock = clock
         self.report: FlickerReport | None = None
         self.hz: float | None = None
         """The frequency the exposures were last moved for (None: none found yet)."""
-        self._checked_s = -float("inf")
+        self._moved: tuple[float, ...] | None = None
+        self._exposures: tuple[float, ...] = ()
+        self._lock = threading.Lock()
 
     def add(self, frame: Frame) -> None:
         self.detector.add(frame)
 
-    def check(self, exposures_s: Sequence[float]) -> tuple[float, ...] | None:
-        """Renew the report when it is due; the exposures the bracket should move to when
-        flicker was found at a new frequency, else None."""
-        now = self.clock()
-        if now - self._checked_s < CHECK_S:
-            return None
-        self._checked_s = now
-        self.report = report = self.detector.report()
+    def watch(self, exposures_s: Sequence[float], stop: threading.Event) -> threading.Thread:
+        """Renew the report every :data:`CHECK_S` in a thread of its own until ``stop``, for a
+        bracket of ``exposures_s``: the report costs 0.1–0.3 s, which the lighting thread must
+        not wait for."""
+
+        def run() -> None:
+            while not stop.wait(CHECK_S):
+                self.refresh(exposures_s)
+
+        thread = threading.Thread(target=run, name="mains-flicker", daemon=True)
+        thread.start()
+        return thread
+
+    def refresh(self, exposures_s: Sequence[float]) -> None:
+        """Make the report again; when it finds flicker at a new frequency, the exposures the
+        bracket should move to wait in :meth:`moved`."""
+        report = self.detector.report()
         hz = report.frequency_hz if report.flickering else None
-        if hz is None or hz == self.hz:
-            return None
-        self.hz = hz
+        with self._lock:
+            self.report = report
+            if hz is None or hz == self.hz:
+                return
+            self.hz = hz
         moved = flicker_safe_exposures(exposures_s, hz, *EXPOSURE_LIMITS_S)
         log.info(
             "mains flicker at %g Hz (depth %.0f%%) on the probe: %s",
@@ -64,6 +77,14 @@ class FlickerWatch:
             100 * report.depth,
             "exposures of a period or longer now take whole periods"
             if moved != tuple(exposures_s)
-            else "no exposure of the bracket is a period long; the temporal filter averages it",
+            else "no exposure of the bracket is a period long; it is divided out of the frames",
         )
-        return moved if moved != tuple(exposures_s) else None
+        if moved != tuple(exposures_s):
+            with self._lock:
+                self._moved = moved
+
+    def moved(self) -> tuple[float, ...] | None:
+        """The exposures chosen for the flicker found, once (None: keep the bracket's)."""
+        with self._lock:
+            moved, self._moved = self._moved, None
+        return moved

@@ -43,6 +43,7 @@ class FramePump:
         self._error: BaseException | None = None
         self._changed = False
         self._fresh = False
+        self._retarget: tuple[float, ...] | None = None
         self._thread = threading.Thread(target=self._run, name="probe-frames", daemon=True)
 
     def start(self) -> FramePump:
@@ -56,25 +57,33 @@ class FramePump:
     def _run(self) -> None:
         while not self._halt.is_set():
             try:
-                frame = self.cycle.grab()
-                if self.on_frame is not None:
-                    self.on_frame(frame)
+                self._step()
             except Exception as error:  # handed to the lighting thread, which knows what to do
                 with self._ready:
                     self._error = error
                     self._ready.notify_all()
                 return
-            with self._ready:
-                self.cycle.keep(frame)
-                change = self.change.observe(frame)
-                self._changed |= change is not None and change > self.threshold
-                self._fresh = True
-                self._ready.notify_all()
+
+    def _step(self) -> None:
+        with self._ready:
+            if self._retarget is not None:
+                self.cycle.retarget(self._retarget)
+                self._retarget = None
+        frame = self.cycle.grab()
+        if self.on_frame is not None:
+            self.on_frame(frame)
+        with self._ready:
+            self.cycle.keep(frame)
+            change = self.change.observe(frame)
+            self._changed |= change is not None and change > self.threshold
+            self._fresh = True
+            self._ready.notify_all()
 
     def retarget(self, exposures_s: tuple[float, ...]) -> None:
-        """Cycle through other exposures from the next frame on."""
+        """Cycle through other exposures from the pump's next frame on (the pump thread makes
+        the change, between two grabs, so no frame is kept against the wrong exposures)."""
         with self._ready:
-            self.cycle.retarget(exposures_s)
+            self._retarget = exposures_s
 
     def take(self, refresh_at: float, stop: threading.Event) -> Bracket | None:
         """The newest window once the scene changed or ``refresh_at`` (monotonic) passed, and

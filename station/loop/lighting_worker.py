@@ -33,7 +33,10 @@ from station.loop.results import RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
 
-__all__ = ["LightingWorker"]
+__all__ = ["DISCARD_WAIT_S", "LightingWorker"]
+
+DISCARD_WAIT_S = 0.5
+"""The longest the thread waits after a discarded bracket before it tries again."""
 
 
 class LightingWorker:
@@ -111,6 +114,8 @@ class LightingWorker:
         previous: Bracket | None = None
         pump: FramePump | None = None
         refresh_at = 0.0
+        if watch is not None:
+            watch.watch(cycle.requested, self.stop)
         try:
             while not self.stop.is_set():
                 if pump is None:
@@ -125,15 +130,17 @@ class LightingWorker:
                     pump = None
                     if isinstance(error, CameraDisconnected):
                         self._reconnect(error)
+                        cycle.retarget(cycle.requested)  # frames from before the outage are gone
+                        change = FrameChange(self.stages.merge.response)
                     else:
                         self._discard(f"a frame from {self.camera.source_id} failed: {error}")
                     continue
                 if bracket is None:
                     break
-                moved = None if watch is None else watch.check(cycle.requested)
+                moved = None if watch is None else watch.moved()
                 if moved is not None:
                     pump.retarget(moved)
-                if self._checked(bracket, previous):
+                if self._checked(bracket, previous, window=True):
                     previous = bracket
                     if self._light(bracket, time.time()):
                         refresh_at = time.monotonic() + self.settings.lighting_interval_s
@@ -141,10 +148,11 @@ class LightingWorker:
             if pump is not None:
                 pump.close()
 
-    def _checked(self, bracket: Bracket, previous: Bracket | None) -> bool:
-        """Whether the bracket passes its checks; a failure is discarded with a warning."""
+    def _checked(self, bracket: Bracket, previous: Bracket | None, window: bool = False) -> bool:
+        """Whether the bracket passes its checks (``window``: a sliding window of the cycle);
+        a failure is discarded with a warning."""
         report = None if self.flicker is None else self.flicker.report
-        problem = bracket_problem(bracket, previous, self.stages.merge.response, report)
+        problem = bracket_problem(bracket, previous, self.stages.merge.response, report, window=window)
         if problem is not None:
             self._discard(f"discarded a bracket from {self.camera.source_id}: {problem}")
         return problem is None
@@ -196,7 +204,7 @@ class LightingWorker:
     def _discard(self, message: str) -> None:
         self.result.brackets_discarded += 1
         self.telemetry.warn(message)
-        self.stop.wait(min(self.settings.lighting_interval_s, 0.5))
+        self.stop.wait(min(self.settings.lighting_interval_s, DISCARD_WAIT_S))
 
     def _reconnect(self, error: CameraDisconnected) -> None:
         """Reopen the camera with backoff until it answers or the loop stops."""

@@ -124,9 +124,11 @@ class LightingStages:
         self._current: Lighting | None = None
 
     def forget(self) -> None:
-        """Drop the current lighting and the temporal filter's past: the next bracket starts afresh."""
+        """Drop the current lighting, the temporal filter's past and the lights' partition: the
+        next bracket starts afresh."""
         self._current = None
         self.temporal.reset()
+        self.sample_lights.coherence = None
 
     def light(
         self, bracket: Bracket, captured_s: float | None = None, flicker: FlickerReport | None = None

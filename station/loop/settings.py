@@ -57,14 +57,15 @@ class RunSettings:
     window of the newest frame per exposure), bursts (a whole bracket at a time, waiting out
     the exposure latency), or auto (cycle where the camera can)."""
     lighting_interval_s: float = 1.0
-    """Bursts: the shortest time between brackets (one costs the other core ~40 ms here);
-    cycle: the refresh while the probe does not change."""
+    """Seconds between lightings: with bursts the shortest (one costs the other core ~40 ms
+    here), with the cycle the refresh while the probe does not change."""
     flicker_watch: bool = True
-    """Cycle: watch the probe for mains flicker (:mod:`station.loop.flicker_watch`): the bracket
-    check allows for it, and exposures of a flicker period or longer take whole periods."""
+    """Whether the cycle watches the probe for mains flicker (:mod:`station.loop.flicker_watch`):
+    it is divided out of the frames, the bracket check allows for it, and exposures of a flicker
+    period or longer take whole periods."""
     change_threshold: float = 0.01
-    """Cycle: a probe whose raw frames changed by more than this share since the last lighting
-    is lit at once (:mod:`station.hdr.frame_change`; 0: every frame)."""
+    """The share of change in the probe's raw frames since the last lighting beyond which the
+    cycle lights at once (:mod:`station.hdr.frame_change`; 0: every frame)."""
     subject_queue: int = 1
     """Frames of a paced source that may wait for shading (the newest wins)."""
     stale_lighting_s: float | None = None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from station.core.errors import StationError
 from station.drivers.exposure_cycle import ExposureCycle
 from station.drivers.fake_camera import FakeMirrorBallCamera
 
@@ -41,7 +42,6 @@ def test_every_frame_then_renews_one_exposure_of_the_window(camera):
     kept = {id(f) for f in before.frames}
     assert id(frame) in {id(f) for f in after.frames} and id(frame) not in kept
     assert sum(id(f) in kept for f in after.frames) == len(EXPOSURES) - 1
-    assert cycle.newest is frame
 
 
 def test_retargeting_forgets_the_old_window(camera):
@@ -54,3 +54,10 @@ def test_retargeting_forgets_the_old_window(camera):
         cycle.step()
     bracket = cycle.bracket()
     assert bracket is not None and bracket.exposures_s == pytest.approx((1 / 1000, 1 / 100), rel=1e-3)
+
+
+def test_two_exposures_the_camera_applies_as_one_are_refused_in_one_sentence(camera):
+    cycle = ExposureCycle(camera, (1 / 30, 1.2e-6, 1.4e-6))  # the fake's shutter: 1 µs steps
+    with pytest.raises(StationError, match="already gives; choose exposures further apart"):
+        for _ in range(3):
+            cycle.step()

@@ -43,8 +43,8 @@ def discards(frames, response, brackets: int = 100, n: int = 5) -> tuple[int, in
         detector.add(bracket)  # its one new frame
         if k % 15 == 0:  # a report twice a second
             report = detector.report()
-        plain = bracket_problem(bracket, previous, response)
-        aware = bracket_problem(bracket, previous, response, report)
+        plain = bracket_problem(bracket, previous, response, window=True)
+        aware = bracket_problem(bracket, previous, response, report, window=True)
         assert plain is None or "wrong or stale exposure" in plain
         before += plain is not None
         after += aware is not None
@@ -115,11 +115,12 @@ def test_a_sliding_bracket_is_stale_only_when_nothing_in_it_is_new(camera):
     stream = Stream(camera, seed=1)
     frames = stream.frames(0, 12)
     first, next_ = sliding_bracket(frames, 5, 5), sliding_bracket(frames, 6, 5)
-    assert bracket_problem(next_, first, stream.response) is None  # shares 4 frames, 1 new
-    assert STALE in bracket_problem(first, first, stream.response)  # handed over again
+    assert bracket_problem(next_, first, stream.response, window=True) is None  # shares 4 frames, 1 new
+    assert STALE in bracket_problem(next_, first, stream.response)  # a burst may share none
+    assert STALE in bracket_problem(first, first, stream.response, window=True)  # handed over again
     # A looped recording (or a camera reopened) numbers its frames afresh: new, not stale.
     restarted = [dataclasses.replace(f, sequence=f.sequence - 100) for f in frames[1:6]]
-    assert bracket_problem(Bracket.of(restarted), first, stream.response) is None
+    assert bracket_problem(Bracket.of(restarted), first, stream.response, window=True) is None
 
 
 def test_a_report_that_does_not_fit_is_not_used(camera):

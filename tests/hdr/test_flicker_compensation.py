@@ -3,14 +3,17 @@ at its true mean."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from station.core.colour import LUMINANCE
+from station.core.frames import Bracket
 from station.drivers.exposure_cycle import ExposureCycle
 from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.hdr.flicker import FlickerDetector
-from station.hdr.flicker_compensation import compensate_flicker
+from station.hdr.flicker_compensation import MAX_AGE_S, compensate_flicker
 from station.hdr.merge import MergeStage
 
 EXPOSURES = (1 / 30, 1 / 480, 1 / 7680, 1 / 122880)
@@ -59,3 +62,11 @@ def test_the_lamps_merged_radiance_stops_pulsing_and_keeps_its_true_mean(lit_bra
 def test_without_flicker_the_bracket_is_left_as_it_is(lit_brackets):
     _, calibration, _, brackets = lit_brackets
     assert compensate_flicker(brackets[0], calibration.response, None) is brackets[0]
+
+
+def test_a_report_too_old_for_its_phase_is_not_used(lit_brackets):
+    _, calibration, report, brackets = lit_brackets
+    late = Bracket.of(
+        [dataclasses.replace(f, timestamp_s=report.newest_s + MAX_AGE_S + 1.0) for f in brackets[-1].frames]
+    )
+    assert compensate_flicker(late, calibration.response, report) is late

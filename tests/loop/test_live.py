@@ -37,6 +37,7 @@ class RecordingWall(Wall):
         self.frames: list[WallFrame] = []
         self.shown_at: list[float] = []
         self.lightings = 0
+        self.lit_at: list[float] = []
         self.stat_records: list[dict] = []
         self.closed = False
 
@@ -47,6 +48,7 @@ class RecordingWall(Wall):
 
     def lighting(self, lighting) -> None:
         self.lightings += 1
+        self.lit_at.append(time.perf_counter())
 
     def stats(self, stats: dict) -> None:
         self.stat_records.append(stats)

@@ -48,12 +48,12 @@ def test_a_dropout_in_the_cycle_is_reconnected_and_the_cycle_goes_on(station_log
     with camera, open_subject(SMALL_SUBJECT) as subject:
         loop = _loop(camera, subject, [wall], Telemetry(period_s=0.1), lighting_interval_s=0.1, seconds=2.0)
         result = loop.run()
-        ended = time.perf_counter()
     assert result.camera_reconnects == 1
-    assert any("reconnected after" in record.getMessage() for record in station_log.records)
+    back = [r.created for r in station_log.records if "reconnected after" in r.getMessage()]
+    assert len(back) == 1
     # Lit again after the reconnection: the cycle went on with a new frame thread.
-    assert result.lighting_updates >= 4
-    assert any(ended - t < 0.5 for t in wall.shown_at)
+    since = time.perf_counter() - time.time()  # the log's epoch clock on perf_counter's
+    assert any(t > back[0] + since for t in wall.lit_at)
 
 
 def _stages(camera: FakeMirrorBallCamera, settings: Settings) -> LightingStages:

@@ -118,7 +118,7 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
             row["merged_spread"], row["map_spread"] = flicker_spread(timeline, camera)
             row["wall_change_max"] = series.largest_change()
     if "ghosting" in scene.measures:
-        row["ghost_error"], row["ghost_pixels"] = ghosting(timeline, camera)
+        row["ghost_error"], row["ghost_share"], row["ghost_pixels"] = ghosting(timeline, camera)
     return row
 
 

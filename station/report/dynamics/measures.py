@@ -7,8 +7,10 @@
   over the subject and the frames, as a share of the truth's RMS;
 - **moving nRMSE**: the wall against the truth at each wall frame's time, averaged;
 - **ghosting**: in the probe pixels that the occluder covered in some frames of a bracket
-  and not in others, the merged radiance's median relative error against the true radiance
-  of the bracket's newest frame (what the lighting should show);
+  and not in others, against the true radiance of the bracket's newest frame (what the
+  lighting should show): the merge's median relative error (noise included: a dark bar
+  measured by one frame is noisy), and the share of those pixels off by more than 4 of the
+  merge's own σ and 5%, a ghost rather than noise;
 - **flicker spread**: across brackets, the relative standard deviation of the merged
   radiance over the lamp's pixels, of the lamp's power in the map the lights came from,
   and the wall's largest frame-to-frame change.
@@ -106,38 +108,44 @@ def _luminance(image: np.ndarray) -> np.ndarray:
     return image.astype(np.float64) @ LUMINANCE
 
 
-def ghosting(timeline: Timeline, camera: FakeMirrorBallCamera) -> tuple[float, int]:
-    """Median relative error of the merge in the pixels the occluder moved over within each
-    bracket, against the truth of the bracket's newest frame; and how many pixels that was."""
-    errors = []
+def ghosting(timeline: Timeline, camera: FakeMirrorBallCamera) -> tuple[float, float, int]:
+    """In the pixels the occluder moved over within each bracket, against the truth of the
+    bracket's newest frame: the merge's median relative error, the share of those pixels
+    wrong beyond what the merge says of itself (by more than 4 of its own σ and 5%: a ghost,
+    not noise), and how many pixels that was."""
+    errors, ghosts = [], []
     ball = camera.truth.ball_mask
     for update in timeline.updates:
-        frames = update.bracket.frames
+        frames, hdr = update.bracket.frames, update.lighting.hdr
         covers = np.stack([camera.occluder_coverage(timeline.scene_s(f), f.exposure_s) for f in frames])
         moved = ball & (covers.max(axis=0) - covers.min(axis=0) > 0.05)
-        if not moved.any() or update.lighting.hdr is None:
+        if not moved.any() or hdr is None or hdr.variance is None:
             continue
         newest = max(frames, key=lambda f: (f.timestamp_s, f.sequence))
         truth = _luminance(camera.truth_radiance(timeline.scene_s(newest), newest.exposure_s))[moved]
-        merged = _luminance(update.lighting.hdr.radiance)[moved]
-        errors.append(np.abs(merged - truth) / np.maximum(truth, 1e-6))
+        merged = _luminance(hdr.radiance)[moved]
+        sigma = np.sqrt(hdr.variance[moved].astype(np.float64) @ LUMINANCE**2)
+        miss = np.abs(merged - truth)
+        errors.append(miss / np.maximum(truth, 1e-6))
+        ghosts.append(miss > np.maximum(4.0 * sigma, 0.05 * truth))
     if not errors:
-        return float("nan"), 0
+        return float("nan"), float("nan"), 0
     every = np.concatenate(errors)
-    return float(np.median(every)), len(every)
+    return float(np.median(every)), float(np.concatenate(ghosts).mean()), len(every)
 
 
 def flicker_spread(timeline: Timeline, camera: FakeMirrorBallCamera) -> tuple[float, float]:
     """Relative standard deviation across updates of (the merged radiance over the lamp's
-    pixels, the lamp's power in the map the lights came from)."""
+    pixels, the lamp's power in the maps the lights were made from, reuses left out)."""
     lamp_pixels, lamp_texels = camera.lamp_masks(timeline.updates[0].lighting.env.radiance.shape[0])
     merged, mapped = [], []
     for update in timeline.updates:
         lighting = update.lighting
         if lighting.hdr is not None:
             merged.append(_luminance(lighting.hdr.radiance)[lamp_pixels].mean())
-        env = lighting.env
-        mapped.append((_luminance(env.radiance) * env.solid_angle_sr)[lamp_texels].sum())
+        if not lighting.reused:  # a reuse shows the map it keeps again
+            env = lighting.env
+            mapped.append((_luminance(env.radiance) * env.solid_angle_sr)[lamp_texels].sum())
 
     def spread(values: list[float]) -> float:
         array = np.asarray(values)

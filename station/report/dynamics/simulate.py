@@ -6,8 +6,8 @@ exactly as :class:`~station.loop.lighting_worker.LightingWorker` runs: in ``cycl
 every frame is kept in the exposure window and tested for change, and while the thread is
 busy with one bracket the frames go on arriving; in ``bursts`` mode the thread captures a
 whole bracket, waiting out the exposure latency, then lights it, then waits
-``lighting_interval_s``. The mains-flicker watch runs in cycle mode, as in the loop (its
-report's cost counted on the lighting thread). A frame is ready one frame period after its
+``lighting_interval_s``. The mains-flicker watch runs in cycle mode, as in the loop, its
+report made every second (in the loop, on a thread of its own). A frame is ready one frame period after its
 exposure starts. The stages are the real ones; each lighting update costs, in scene time, what it cost here in
 wall-clock time (measured), or a fixed cost (``compute_s``, for tests, which must not depend
 on this machine's speed). The simulated thread has a core to itself: on the live loop it
@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+from station.core.errors import StationError
 from station.core.frames import Bracket, Frame
 from station.core.products import Lighting
 from station.drivers.exposure_cycle import ExposureCycle
@@ -26,14 +27,12 @@ from station.drivers.fake_camera import FakeMirrorBallCamera
 from station.hdr.bracket_check import bracket_problem
 from station.hdr.flicker import FlickerReport
 from station.hdr.frame_change import FrameChange
-from station.loop.flicker_watch import FlickerWatch
+from station.loop.flicker_watch import CHECK_S, FlickerWatch
+from station.loop.lighting_worker import DISCARD_WAIT_S
 from station.loop.pipeline import LightingStages
 from station.loop.settings import RunSettings
 
 __all__ = ["Timeline", "Update", "simulate"]
-
-DISCARD_WAIT_S = 0.5
-"""The longest the lighting thread waits after a discarded bracket (as the live loop's)."""
 
 
 @dataclass(frozen=True)
@@ -77,10 +76,10 @@ def simulate(
     (the camera fresh: its first grab is scene time 0)."""
     first = camera.grab()
     timeline = Timeline(duration_s, first.timestamp_s)
-    if run.bracket == "bursts":
-        _bursts(camera, stages, run, timeline, compute_s)
-    else:
+    if run.bracket == "cycle" or (run.bracket == "auto" and camera.cycles_exposures):
         _cycle(camera, stages, run, timeline, compute_s)
+    else:
+        _bursts(camera, stages, run, timeline, compute_s)
     return timeline
 
 
@@ -90,11 +89,17 @@ def _light(
     ready_s: float,
     compute_s: float | None,
     timeline: Timeline,
+    lighting_interval_s: float,
     flicker: FlickerReport | None = None,
 ) -> float:
-    """Light the bracket, record the update and return when the thread is free again."""
+    """Light the bracket, record the update and return when the thread is free again (a
+    lighting that fails is a discard, as in the loop)."""
     start = time.perf_counter()
-    lighting = stages.light(bracket, flicker=flicker)
+    try:
+        lighting = stages.light(bracket, flicker=flicker)
+    except StationError as error:
+        timeline.discarded.append(str(error))
+        return ready_s + min(lighting_interval_s, DISCARD_WAIT_S)
     cost = time.perf_counter() - start if compute_s is None else compute_s
     timeline.updates.append(Update(ready_s + cost, lighting, bracket, cost))
     return ready_s + cost
@@ -111,7 +116,8 @@ def _cycle(
     cycle = ExposureCycle(camera, run.exposures_s)
     change = FrameChange(stages.merge.response)
     free_s = refresh_s = now = 0.0
-    watch = FlickerWatch(stages.merge.response, clock=lambda: now) if run.flicker_watch else None
+    watch = FlickerWatch(stages.merge.response) if run.flicker_watch else None
+    watched_s = 0.0
     changed = False
     previous: Bracket | None = None
     while True:
@@ -128,19 +134,19 @@ def _cycle(
             continue
         changed = False
         change.mark()
-        watching = time.perf_counter()
-        if watch is not None and (exposures := watch.check(cycle.requested)) is not None:
+        if watch is not None and now - watched_s >= CHECK_S:  # its own thread in the loop
+            watch.refresh(cycle.requested)
+            watched_s = now
+        if watch is not None and (exposures := watch.moved()) is not None:
             cycle.retarget(exposures)
         report = None if watch is None else watch.report
-        problem = bracket_problem(bracket, previous, stages.merge.response, report)
-        if compute_s is None:  # the report is made on the lighting thread
-            now += time.perf_counter() - watching
+        problem = bracket_problem(bracket, previous, stages.merge.response, report, window=True)
         if problem is not None:
             timeline.discarded.append(problem)
             free_s = now + min(run.lighting_interval_s, DISCARD_WAIT_S)
             continue
         previous = bracket
-        free_s = _light(stages, bracket, now, compute_s, timeline, report)
+        free_s = _light(stages, bracket, now, compute_s, timeline, run.lighting_interval_s, report)
         refresh_s = free_s + run.lighting_interval_s
 
 
@@ -169,4 +175,5 @@ def _bursts(
             start_s = now + min(run.lighting_interval_s, DISCARD_WAIT_S)
             continue
         previous = bracket
-        start_s = _light(stages, bracket, now, compute_s, timeline) + run.lighting_interval_s
+        start_s = _light(stages, bracket, now, compute_s, timeline, run.lighting_interval_s)
+        start_s += run.lighting_interval_s
