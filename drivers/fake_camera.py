@@ -8,7 +8,8 @@ with supersampling. Each frame then goes through a sensor model:
     electrons = x · full_well + N(0, x · full_well) + N(0, read_noise²)   (shot + read noise)
     code = round(response(clip(gain · electrons / full_well, 0, 1)) · (2**bits − 1))
 
-``response`` is a filmic curve with a different gamma and shoulder per channel, so a
+``response`` is a filmic curve with a different gamma and shoulder per channel
+(:class:`~.fake_sensor.FilmicResponse`; :mod:`.fake_sensor` also holds the truth), so a
 pixel is saturated exactly when gain · x ≥ 1. ``balance`` is the camera's white balance, a
 gain per channel that makes equal codes at mid grey mean equal radiance (the
 convention ``station calibrate`` keeps, :func:`~station.core.calibration.reference_exposure`):
@@ -40,16 +41,17 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
-from station.core.calibration import Calibration, InverseResponse, NoiseModel, reference_exposure
+from station.core.calibration import Calibration, InverseResponse, NoiseModel
 from station.core.errors import CameraDisconnected, StationError
 from station.core.frames import Frame, Intrinsics
 from station.core.mirrorball import BallGeometry
 from station.drivers.camera import Camera
-from station.drivers.fake_dynamics import MovingScene, SceneTime, build_scene
+from station.drivers.fake_dynamics import MovingScene, build_scene
+from station.drivers.fake_scene_time import SceneTime
+from station.drivers.fake_sensor import FilmicResponse, MirrorBallTruth
 
 __all__ = ["FakeMirrorBallCamera", "FilmicResponse", "MirrorBallTruth"]
 
@@ -57,77 +59,6 @@ MIN_EXPOSURE_S = 1e-6
 MAX_EXPOSURE_S = 1.0
 EXPOSURE_STEP_S = 1e-6
 """The fake's shutter: 1 µs to 1 s in 1 µs steps; other requests are clamped and rounded."""
-
-
-@dataclass(frozen=True)
-class FilmicResponse:
-    """Per-channel camera response y = p + (1 − p) s(1 + a)/(s + a), s = x^(1/g), mapping [0, 1]
-    onto [p, 1]: p is a black pedestal (0 for a sensor; Memorial's scans sit at 13–18 of 255,
-    where read noise makes codes just above black that no exposure produced)."""
-
-    gamma: tuple[float, float, float] = (2.2, 1.9, 2.5)
-    shoulder: tuple[float, float, float] = (0.6, 1.0, 0.4)
-    pedestal: float = 0.0
-
-    def forward(self, x: np.ndarray) -> np.ndarray:
-        """Code fraction for sensor exposure fraction x (…, 3) in [0, 1]."""
-        g = np.asarray(self.gamma, dtype=np.float32)
-        a = np.asarray(self.shoulder, dtype=np.float32)
-        s = np.power(x, 1.0 / g)
-        return np.float32(self.pedestal) + np.float32(1.0 - self.pedestal) * (s * (1.0 + a) / (s + a))
-
-    def inverse(self, y: np.ndarray) -> np.ndarray:
-        """Sensor exposure fraction for code fraction y (…, 3) in [0, 1] (0 at or under the
-        pedestal); float64."""
-        g = np.asarray(self.gamma, dtype=np.float64)
-        a = np.asarray(self.shoulder, dtype=np.float64)
-        y = np.clip((np.asarray(y, dtype=np.float64) - self.pedestal) / (1.0 - self.pedestal), 0.0, 1.0)
-        s = y * a / (1.0 + a - y)
-        return np.power(s, g)
-
-    def balance(self, bit_depth: int) -> np.ndarray:
-        """Per-channel gain (3,) that gives equal codes at mid grey for equal radiance."""
-        codes = np.arange(1 << bit_depth, dtype=np.float64) / ((1 << bit_depth) - 1)
-        at_mid = reference_exposure(self.inverse(np.repeat(codes[:, None], 3, axis=1)))
-        return at_mid / at_mid[1]
-
-    def inverse_table(self, bit_depth: int) -> np.ndarray:
-        """Radiance × seconds per unit sensitivity of every code, shape (2**bit_depth, 3): the
-        ideal calibration, with the channels equal at the reference code."""
-        codes = np.arange(1 << bit_depth, dtype=np.float64) / ((1 << bit_depth) - 1)
-        return self.inverse(np.repeat(codes[:, None], 3, axis=1)) / self.balance(bit_depth)
-
-
-@dataclass(frozen=True)
-class MirrorBallTruth:
-    """What the fake knows and a real camera never tells: for tests and the recorded fixture."""
-
-    radiance: np.ndarray
-    """Per-pixel radiance seen by the camera (H, W, 3), float32, before any sensor effect (of a
-    moving scene: at t = 0, without the occluder)."""
-    ball_mask: np.ndarray
-    environment: np.ndarray
-    """The lat-long environment (of a moving scene: at t = 0)."""
-    response: FilmicResponse
-    ball: BallGeometry
-    intrinsics: Intrinsics
-    sensitivity: float
-    full_well: float
-    read_noise: float
-    balance: np.ndarray
-    """The camera's white balance: per-channel gain (3,), see :meth:`FilmicResponse.balance`."""
-
-    @cached_property
-    def _balanced(self) -> np.ndarray:
-        """sensitivity · balance · radiance, once: a frame then costs one multiply by its exposure."""
-        return (self.sensitivity * self.balance.astype(np.float32)) * self.radiance
-
-    def exposure_fraction(self, exposure_s: float, radiance: np.ndarray | None = None) -> np.ndarray:
-        """Noise-free sensor exposure per pixel (H, W, 3) for ``exposure_s`` of ``radiance``
-        (default: :attr:`radiance`): 1.0 is the full well."""
-        if radiance is None:
-            return np.float32(exposure_s) * self._balanced
-        return (np.float32(exposure_s) * (self.sensitivity * self.balance.astype(np.float32))) * radiance
 
 
 def _check_camera(

@@ -45,7 +45,8 @@ import numpy as np
 
 from station.core.errors import StationError
 from station.core.registry import check_choice
-from station.lighting.sampling import CUTS, Regions, Tables, Workspace
+from station.lighting.sampling import CUTS
+from station.lighting.sampling_tables import Regions, Tables, Workspace
 
 __all__ = [
     "RECUT_SHARE",

@@ -32,7 +32,8 @@ from station.lighting.coherent import (
 )
 from station.lighting.culling import CULL_THRESHOLD, check_cull_threshold, cull_lights
 from station.lighting.irradiance import IrradiancePrefilter
-from station.lighting.sampling import CUTS, SAMPLERS, Workspace
+from station.lighting.sampling import CUTS, SAMPLERS
+from station.lighting.sampling_tables import Workspace
 from station.lighting.sh9 import sh9_coefficients
 
 __all__ = ["LightsSettings", "LightsStage"]

@@ -5,7 +5,8 @@ import pytest
 
 from station.core.envmap import sample_latlong
 from station.core.errors import StaleFrameError, StationError
-from station.drivers.fake_camera import FakeMirrorBallCamera, FilmicResponse
+from station.drivers.fake_camera import FakeMirrorBallCamera
+from station.drivers.fake_sensor import FilmicResponse
 
 SMALL = {"width": 96, "height": 96, "env_height": 64, "supersample": 1}
 

@@ -29,7 +29,8 @@ from station.core.products import EnvironmentMap
 from station.drivers.environments import SUN_DIRECTION, load_environment, sky, sun_disk
 from station.lighting.coherent import CoherentCut, CutUpdate
 from station.lighting.lights import LightsSettings, LightsStage
-from station.lighting.sampling import CUTS, SAMPLERS, Tables, Workspace, partition
+from station.lighting.sampling import CUTS, SAMPLERS, partition
+from station.lighting.sampling_tables import Tables, Workspace
 from station.report.accuracy import exact_irradiance, exact_lobe, nrmse, unit_vectors
 
 HEIGHT = 180
