@@ -81,7 +81,7 @@ class MergeKernel:
         ``table`` is (frames, codes, 3, 5) float32: (w·L, w, w²σ², L, σ²) per code and channel;
         ``bounds`` (frames, 4, 3) float32 (:func:`~station.hdr.merge.frame_bounds`); both are
         uploaded only when ``tables_key`` changes. ``order``: the frames, reference first
-        (:func:`~station.hdr.merge.reference_order`; None: the longest exposure's first, then
+        (:func:`~station.hdr.deghost.reference_order`; None: the longest exposure's first, then
         the others, longest first); ``ghost``: (k, ρ). Both matter only to a deghosting kernel.
         """
         shape = pixels[0].shape

@@ -74,6 +74,8 @@ def _cell(key: str, value: Any) -> str:
         return "-"
     if isinstance(value, float) and math.isinf(value):
         return "never"
+    if isinstance(value, float) and math.isnan(value):
+        return "n/a"  # a spread of fewer than two maps: every later lighting reused the first
     if key in PERCENT:
         return f"{100 * value:.2f}%"
     if isinstance(value, float):

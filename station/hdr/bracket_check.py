@@ -42,7 +42,8 @@ import numpy as np
 
 from station.core.calibration import InverseResponse, saturation_code
 from station.core.frames import Bracket, Frame
-from station.hdr.flicker import FlickerReport, block_ids
+from station.hdr.flicker import FlickerReport
+from station.hdr.flicker_fit import block_ids
 
 __all__ = ["EXPOSURE_RATIO_TOLERANCE", "bracket_problem"]
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from station.core.calibration import InverseResponse, saturation_code
 from station.core.frames import Bracket, Frame
-from station.hdr.flicker import FlickerReport, block_ids
+from station.hdr.flicker import FlickerReport
+from station.hdr.flicker_fit import block_ids
 
 __all__ = ["MAX_AGE_S", "compensate_flicker"]
 

@@ -30,32 +30,10 @@ where the bound itself was 10–50× too bright and tinted it violet), and bound
 speckle). Either way the variance is the bound squared, so nothing leaves as a silent 0,
 inf or NaN.
 
-Deghosting (``MergeSettings.deghost``, on by default): the frames of a bracket are not taken
-at one instant (a person walks past the ball; the live loop's sliding window holds frames up
-to ~133 ms apart, stale after a lighting change), and averaging a moving edge leaves a double
-one. The reference frame r is the bracket's newest (largest ``timestamp_s``, ties by
-``sequence``; :func:`reference_order`). Per pixel, with k = ``ghost_sigmas`` and
-ρ = ``ghost_relative``:
-
-1. Where r is censored in a channel, it still says something: saturated, the radiance is at
-   least its lower bound B = x(z_sat)/(t_r g_r); dark (zero weight and its reading at most its
-   upper bound B = x(z_floor)(1 + 3/MIN_SNR)/(t_r g_r)), at most B. An estimate L_f (variance
-   σ_f²) contradicts it when it lies beyond B by more than k·sqrt(σ_f² + σ_B² + (ρB)²), σ_B²
-   being r's variance at the bound's code. A pixel of r with one channel saturated and
-   another dark says nothing (a defect, not an exposure: Memorial's scan pixels (0, 0, 255)).
-2. The reference estimate L_q comes from the first frame q in :func:`reference_order` (r,
-   then the others nearest to it in time) that is usable there (all three channels carry
-   weight) and does not contradict r's bounds.
-3. Every other usable frame f is kept only where, on every channel,
-   |L_f − L_q| ≤ k·sqrt(σ_f² + σ_q² + (ρ·L_q)²), and it does not contradict r's bounds. The
-   kept frames (q always among them) merge as above, with their variance.
-4. Where usable frames exist but every one contradicts r's bounds, r alone is kept: its
-   measured channels keep its estimate and its censored ones its own bound, flagged.
-
-Where no frame is usable the pixel merges as before, all frames kept. A pixel where some
-usable frame was left out is ``HdrImage.ghosted``. ρ covers the disagreement between frames
-that no noise model holds: response fit and exposure-time error (Memorial's film: times off by
-up to 25%; see ``MergeSettings.ghost_relative`` for the measurement that set it).
+Deghosting (``MergeSettings.deghost``, on by default) leaves out, per pixel, the frames that
+disagree with the bracket's newest (:func:`~station.hdr.deghost.reference_order`) by more than
+``ghost_sigmas`` combined σ, and flags the pixel ``HdrImage.ghosted``: averaging a moving edge
+leaves a double one. The rule, steps 1–4, is :mod:`station.hdr.deghost`'s docstring.
 
 Every estimate is tabulated per code for each (exposure, gain), so the per-frame work is
 a table lookup and a sum: an OpenCL kernel (``kernels/merge.cl``) by default, or the
@@ -66,16 +44,18 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from station.core.calibration import InverseResponse, Noise, NoiseModel, saturation_code
 from station.core.errors import StationError
-from station.core.frames import Bracket
+from station.core.frames import Bracket, Frame
 from station.core.products import HdrImage
 from station.core.registry import BACKENDS, Method, Registry, check_choice
+from station.hdr.deghost import GhostReference, LookUp, ghost_reference, reference_order
 from station.kernels.merge import MergeKernel
 from station.kernels.runtime import runtime
 
@@ -89,9 +69,11 @@ __all__ = [
     "merge_bounds",
     "merge_reference",
     "merge_tables",
-    "reference_order",
     "usable_codes",
 ]
+
+Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""One exposure's (w·L, w, w²·σ², L, σ²) per code and channel (:func:`merge_tables`)."""
 
 MIN_SNR = 5.0
 """Codes whose exposure is under this many noise σ carry no weight (see the module docstring)."""
@@ -140,7 +122,7 @@ class MergeSettings:
     """One of :data:`~station.core.registry.BACKENDS`."""
     deghost: bool = True
     """Leave out, per pixel, the frames that disagree with the bracket's newest one (a moving
-    edge, or light that changed during the bracket); see the module docstring."""
+    edge, or light that changed during the bracket); see :mod:`station.hdr.deghost`."""
     ghost_sigmas: float = 4.0
     """k: a frame disagrees when its estimate is more than k combined σ from the reference's
     (4σ: a still, noisy fake flags well under 0.1% of its pixels)."""
@@ -187,7 +169,7 @@ def usable_codes(response: InverseResponse, noise: Noise) -> np.ndarray:
 
 def merge_tables(
     response: InverseResponse, noise: Noise, weighting: str, exposure_s: float, gain: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> Tables:
     """(w·L, w, w²·σ², L, σ²) for every code and channel of one exposure, float64 (2**bits, 3);
     L, unweighted, is what a dark pixel keeps from the longest frame; σ² (0 where w is) is
     what the deghosting compares frames with."""
@@ -231,46 +213,65 @@ def merge_bounds(response: InverseResponse, noise: Noise, bracket: Bracket) -> n
     return np.concatenate([high, low])
 
 
-def reference_order(bracket: Bracket) -> tuple[int, ...]:
-    """Indices into ``bracket.frames`` (shortest exposure first): the reference frame, the newest
-    (largest ``timestamp_s``, ties by ``sequence``), then the others nearest to it in time
-    first (ties: nearest in sequence, then the shorter exposure)."""
-    frames = bracket.frames
-    r = max(range(len(frames)), key=lambda i: (frames[i].timestamp_s, frames[i].sequence))
-    t, n = frames[r].timestamp_s, frames[r].sequence
-    return tuple(
-        sorted(
-            range(len(frames)),
-            key=lambda i: (i != r, abs(frames[i].timestamp_s - t), abs(frames[i].sequence - n), i),
-        )
-    )
+def _look_up(tables: Sequence[Tables], frames: Sequence[Frame], i: int, *columns: int) -> list[np.ndarray]:
+    """Frame i's (w·L, w, w²σ², L, σ²)[columns] at its codes, (H, W, 3) each."""
+    channel = np.arange(3)
+    return [tables[i][column][frames[i].pixels, channel] for column in columns]
 
 
-class _Censored:
-    """What the reference frame r says where it is censored: per channel, saturated (the radiance
-    is at least its lower bound) or dark (at most its upper bound), and whether an estimate
-    contradicts that by more than k combined σ (float64, the rule of the module docstring).
-    A pixel of r with one channel saturated and another dark says nothing: no exposure puts
-    one colour's channels the whole code range apart, a defect does (Memorial's shortest frame
-    holds (0, 0, 255) scan pixels in 4.4% of its area, which would have kept it alone there)."""
+def _sums(
+    look_up: LookUp, count: int, shape: tuple[int, ...], ghost: GhostReference | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(per channel, joint) × (num, den, spread) × (H, W, 3) over the kept frames, and (H, W)
+    where a usable frame was left out (all False without ``ghost``)."""
+    ghosted = np.zeros(shape[:2], bool)
+    sums = np.zeros((2, 3, *shape))
+    for i in range(count):
+        value, weight, spread, *deghosting = look_up(i, 0, 1, 2, *((3, 4) if ghost is not None else ()))
+        usable = np.all(weight > 0, axis=-1)
+        kept = np.ones(shape[:2], bool)
+        if ghost is not None:
+            estimate, variance = deghosting
+            kept = ghost.kept(i, usable, estimate, variance)
+            ghosted |= usable & ~kept
+        joint = (usable & kept)[..., None]
+        sums[0] += (value, weight, spread) * kept[..., None]
+        sums[1] += (value * joint, weight * joint, spread * joint)
+    return sums, ghosted
 
-    def __init__(
-        self, weight: np.ndarray, estimate: np.ndarray, codes: np.ndarray, bounds: np.ndarray, sat_code: int
-    ) -> None:
-        saturated = (weight <= 0) & (codes >= sat_code)
-        dark = (weight <= 0) & ~saturated & (estimate <= bounds[1])
-        plain = ~(saturated.any(axis=-1, keepdims=True) & dark.any(axis=-1, keepdims=True))
-        self.saturated, self.dark = saturated & plain, dark & plain
-        self.bounds = bounds
 
-    def contradicted(self, estimate: np.ndarray, variance: np.ndarray, k2: float, rho2: float) -> np.ndarray:
-        """(H, W) bool: some channel of ``estimate`` lies beyond one of r's bounds by more than kσ."""
-        high, low, var_high, var_low = self.bounds
-        below = high - estimate
-        above = estimate - low
-        too_low = self.saturated & (below > 0) & (below**2 > k2 * (variance + var_high + rho2 * high**2))
-        too_high = self.dark & (above > 0) & (above**2 > k2 * (variance + var_low + rho2 * low**2))
-        return np.any(too_low | too_high, axis=-1)
+def _radiance(
+    sums: np.ndarray,
+    look_up: LookUp,
+    frames: Sequence[Frame],
+    bounds: Sequence[np.ndarray],
+    alone: np.ndarray,
+    r: int,
+    sat_code: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(radiance, variance, saturated, dark), (H, W, 3) each, from the :func:`_sums`: the joint
+    ones where every channel has some, and the bounds where a channel has none (r's own where
+    r is kept ``alone``)."""
+    together = np.all(sums[1, 1] > 0, axis=-1, keepdims=True)
+    num, den, spread = np.where(together, sums[1], sums[0])
+    unmeasured = den <= 0
+    safe = np.where(unmeasured, 1.0, den)
+    radiance = np.where(unmeasured, 0.0, num / safe)
+    variance = np.where(unmeasured, 0.0, spread / safe**2)
+    # The bounds: the shortest kept frame's saturated one, the longest kept frame's dark one.
+    lone = alone[..., None]
+    short_codes = np.where(lone, frames[r].pixels, frames[0].pixels)
+    high = np.where(lone, bounds[r][0], bounds[0][0])
+    low = np.where(lone, bounds[r][1], bounds[-1][1])
+    reading = look_up(len(frames) - 1, 3)[0]
+    if alone.any():
+        reading = np.where(lone, look_up(r, 3)[0], reading)
+    saturated = unmeasured & (short_codes >= sat_code)
+    dark = unmeasured & ~saturated
+    kept_reading = np.minimum(reading, low)  # the longest kept frame's own reading, at most the bound
+    radiance = np.where(saturated, high, np.where(dark, kept_reading, radiance))
+    variance = np.where(saturated, high**2, np.where(dark, low**2, variance))
+    return radiance, variance, saturated, dark
 
 
 def merge_reference(
@@ -289,75 +290,21 @@ def merge_reference(
     weighting = MergeSettings(weighting).weighting_for(noise)
     noise = noise or NoiseModel()
     frames = bracket.frames
-    channel = np.arange(3)
     sat_code = saturation_code(response.bit_depth)
     tables = [merge_tables(response, noise, weighting, f.exposure_s, f.gain) for f in frames]
     bounds = [frame_bounds(response, noise, f.exposure_s, f.gain) for f in frames]
+    look_up = partial(_look_up, tables, frames)
     order = reference_order(bracket)
-    r = order[0]
-    shape = frames[0].pixels.shape
-
-    def looked_up(i: int, *columns: int) -> list[np.ndarray]:
-        """Frame i's (w·L, w, w²σ², L, σ²)[columns] at its codes, (H, W, 3) each."""
-        return [tables[i][column][frames[i].pixels, channel] for column in columns]
-
-    deghost = settings.deghost and len(frames) > 1
-    k2, rho2 = settings.ghost_sigmas**2, settings.ghost_relative**2
-    found = np.zeros(shape[:2], bool)  # a reference estimate L_q exists
-    alone = np.zeros(shape[:2], bool)  # r alone is kept
-    if deghost:
-        weight_r, estimate_r = looked_up(r, 1, 3)
-        censored = _Censored(weight_r, estimate_r, frames[r].pixels, bounds[r], sat_code)
-        reference, reference_var = np.zeros(shape), np.zeros(shape)
-        usable_any = np.zeros(shape[:2], bool)
-        clash = {}  # per frame: (H, W) where it contradicts r's censored bounds
-        for i in order:
-            weight, estimate, variance = looked_up(i, 1, 3, 4)
-            usable = np.all(weight > 0, axis=-1)
-            clash[i] = censored.contradicted(estimate, variance, k2, rho2)
-            take = ~found & usable & ~clash[i]
-            reference[take], reference_var[take] = estimate[take], variance[take]
-            found |= take
-            usable_any |= usable
-        alone = usable_any & ~found
-    ghosted = np.zeros(shape[:2], bool)
-    sums = np.zeros((2, 3, *shape))  # (per channel, joint) × (num, den, spread)
-    for i in range(len(frames)):
-        value, weight, spread, *deghosting = looked_up(i, 0, 1, 2, *((3, 4) if deghost else ()))
-        usable = np.all(weight > 0, axis=-1)
-        kept = np.ones(shape[:2], bool)
-        if deghost:
-            estimate, variance = deghosting
-            tolerance = k2 * (variance + reference_var + rho2 * reference**2)
-            agrees = np.all((estimate - reference) ** 2 <= tolerance, axis=-1) & ~clash[i]
-            kept = np.where(found, ~usable | agrees, ~alone | (i == r))
-            ghosted |= usable & ~kept
-        joint = (usable & kept)[..., None]
-        sums[0] += (value, weight, spread) * kept[..., None]
-        sums[1] += (value * joint, weight * joint, spread * joint)
-    together = np.all(sums[1, 1] > 0, axis=-1, keepdims=True)
-    num, den, spread = np.where(together, sums[1], sums[0])
-    unmeasured = den <= 0
-    safe = np.where(unmeasured, 1.0, den)
-    radiance = np.where(unmeasured, 0.0, num / safe)
-    variance = np.where(unmeasured, 0.0, spread / safe**2)
-    # The bounds: the shortest kept frame's saturated one, the longest kept frame's dark one.
-    lone = alone[..., None]
-    first, last = frames[0], frames[-1]
-    short_codes = np.where(lone, frames[r].pixels, first.pixels)
-    high = np.where(lone, bounds[r][0], bounds[0][0])
-    low = np.where(lone, bounds[r][1], bounds[-1][1])
-    reading = tables[-1][3][last.pixels, channel]
-    if alone.any():
-        reading = np.where(lone, looked_up(r, 3)[0], reading)
-    saturated = unmeasured & (short_codes >= sat_code)
-    dark = unmeasured & ~saturated
-    kept_reading = np.minimum(reading, low)  # the longest kept frame's own reading, at most the bound
-    radiance = np.where(saturated, high, np.where(dark, kept_reading, radiance))
-    variance = np.where(saturated, high**2, np.where(dark, low**2, variance))
-    return HdrImage(
-        radiance, saturated, dark, bracket.sequence, variance, ghosted if settings.deghost else None
-    )
+    r, shape = order[0], frames[0].pixels.shape
+    ghost = None
+    if settings.deghost and len(frames) > 1:
+        k, rho = settings.ghost_sigmas, settings.ghost_relative
+        ghost = ghost_reference(look_up, order, frames[r].pixels, bounds[r], sat_code, k, rho)
+    sums, ghosted = _sums(look_up, len(frames), shape, ghost)
+    alone = np.zeros(shape[:2], bool) if ghost is None else ghost.alone
+    radiance, variance, saturated, dark = _radiance(sums, look_up, frames, bounds, alone, r, sat_code)
+    ghosts = ghosted if settings.deghost else None
+    return HdrImage(radiance, saturated, dark, bracket.sequence, variance, ghosts)
 
 
 class MergeStage:

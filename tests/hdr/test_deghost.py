@@ -13,7 +13,8 @@ import pytest
 from station.core.errors import StationError
 from station.core.frames import Bracket, Frame
 from station.drivers.fake_camera import FakeMirrorBallCamera
-from station.hdr.merge import MergeSettings, MergeStage, merge_reference, reference_order
+from station.hdr.deghost import reference_order
+from station.hdr.merge import MergeSettings, MergeStage, merge_reference
 
 PROBE = {"width": 160, "height": 160, "env_height": 128, "supersample": 2}
 TWO_STOPS = (1 / 64, 1 / 16, 1 / 4)

@@ -26,12 +26,11 @@ from station.hdr.flicker import (
     FlickerDetector,
     averaged_modulation,
     averaging_window,
-    block_ids,
     detect_flicker,
     flicker_safe_exposures,
-    modulation_regressors,
     seen_depth,
 )
+from station.hdr.flicker_fit import block_ids, modulation_regressors
 
 SIZE = 128
 SCENE = {"width": SIZE, "height": SIZE, "env_height": 64, "supersample": 1}
