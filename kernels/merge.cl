@@ -13,7 +13,7 @@
 // variances of the last and first usable codes (station.hdr.merge.frame_bounds).
 //
 // With DEGHOST=1 the frames that disagree with the reference frame are left out per pixel
-// (the rule is station.hdr.merge's docstring): rank[f] is frame f's place in the reference
+// (the rule is station.hdr.deghost's docstring): rank[f] is frame f's place in the reference
 // order (0: the reference, the newest; then by distance in time), k2 = k² and rho2 = ρ². The
 // shortest and longest kept frames give the bounds. Flag value 4 (bit 2) marks a pixel where some
 // usable frame was left out. That pass reads w, L and σ² of every frame first and forms w·L
