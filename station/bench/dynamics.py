@@ -24,49 +24,26 @@ from station.core.console import progress
 from station.kernels.runtime import runtime
 from station.report.dynamics.cases import SCENES, comparison, measure, sweeps
 
-HEADER = (
-    "scene",
-    "settings",
-    "updates",
-    "update ms",
-    "latency p50 ms",
-    "p99 ms",
-    "steps never reached",
-    "excess flicker",
-    "moving nRMSE",
-    "ghost error",
-    "ghost share",
-    "merged spread",
-    "map spread",
-    "wall max Δ",
-    "discarded",
-)
-KEYS = (
-    "scene",
-    "settings",
-    "updates",
-    "update_ms",
-    "latency_p50_ms",
-    "latency_p99_ms",
-    "missed",
-    "excess_flicker",
-    "moving_nrmse",
-    "ghost_error",
-    "ghost_share",
-    "merged_spread",
-    "map_spread",
-    "wall_change_max",
-    "discarded",
-)
-PERCENT = {
-    "excess_flicker",
-    "moving_nrmse",
-    "ghost_error",
-    "ghost_share",
-    "merged_spread",
-    "map_spread",
-    "wall_change_max",
+COLUMNS = {
+    "scene": "scene",
+    "settings": "settings",
+    "updates": "updates",
+    "update_ms": "update ms",
+    "latency_p50_ms": "latency p50 ms",
+    "latency_p99_ms": "p99 ms",
+    "missed": "steps never reached",
+    "excess_flicker": "excess flicker",
+    "moving_nrmse": "moving nRMSE",
+    "ghost_error": "ghost error",
+    "ghost_share": "ghost share",
+    "merged_spread": "merged spread",
+    "map_spread": "map spread",
+    "wall_change_max": "wall max Δ",
+    "discarded": "discarded",
 }
+"""Each figure of a row (:func:`station.report.dynamics.cases.measure`) and its column's title."""
+PERCENT = set(list(COLUMNS)[7:14])
+"""The figures that are shares, shown in per cent: excess flicker to the wall's largest change."""
 
 
 def _cell(key: str, value: Any) -> str:
@@ -106,13 +83,10 @@ def main() -> None:
             bar.step()
     cost = "measured" if compute_s is None else f"fixed at {args.compute_ms:g} ms"
     title = f"a moving Site A, 4 exposures at 30 fps, wall at 60 fps (updates {cost})"
-    print_table(title, HEADER, ([_cell(k, row.get(k)) for k in KEYS] for row in rows[: len(first)]))
+    cells = [[_cell(key, row.get(key)) for key in COLUMNS] for row in rows]
+    print_table(title, tuple(COLUMNS.values()), cells[: len(first)])
     if rest:
-        print_table(
-            "what a site can choose",
-            HEADER,
-            ([_cell(k, row.get(k)) for k in KEYS] for row in rows[len(first) :]),
-        )
+        print_table("what a site can choose", tuple(COLUMNS.values()), cells[len(first) :])
 
 
 if __name__ == "__main__":
