@@ -26,6 +26,10 @@ __all__ = ["BRACKET_S", "PRESETS", "SCENES", "Case", "Scene", "comparison", "mea
 BRACKET_S = (1 / 30, 1 / 480, 1 / 7680, 1 / 122880)
 """The 4-exposure bracket of the aims: 1/30 s down to 8 µs, four stops apart."""
 WALL_FPS = 60.0
+MAINS_FROM_S = 1.5
+"""Mains flicker is measured from here on: the flicker watch's first report comes after a
+second of frames (:data:`~station.loop.flicker_watch.CHECK_S`); before it the lamp pulses as
+it did before any of this, and the first second is start-up."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,8 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
     if {"latency", "flicker", "nrmse", "mains"} & set(scene.measures):
         wall = Wall(camera, settings.material, settings.relight)
         start = timeline.updates[0].ready_s + 1.0 / WALL_FPS
+        if "mains" in scene.measures:
+            start = max(start, MAINS_FROM_S)
         series = wall_series(timeline, lambda u: wall.shown(u.lighting), wall.truth, WALL_FPS, start)
         if "latency" in scene.measures:
             found = latencies(series, camera.step_times(timeline.duration_s))
@@ -115,7 +121,7 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
         if "nrmse" in scene.measures:
             row["moving_nrmse"] = series.moving_nrmse()
         if "mains" in scene.measures:
-            row["merged_spread"], row["map_spread"] = flicker_spread(timeline, camera)
+            row["merged_spread"], row["map_spread"] = flicker_spread(timeline, camera, MAINS_FROM_S)
             row["wall_change_max"] = series.largest_change()
     if "ghosting" in scene.measures:
         row["ghost_error"], row["ghost_share"], row["ghost_pixels"] = ghosting(timeline, camera)
@@ -161,4 +167,9 @@ def sweeps(scenes: set[str], quick: bool) -> list[Case]:
             label = f"point lights, {'coherent' if coherent else 'fresh'}"
             cases.append(Case(SCENES[name], label, _tune(points, "lights", coherent=coherent)))
     cases.append(Case(SCENES["occluder"], "after, no deghosting", _tune(after, "merge", deghost=False)))
+    busy = _tune(_tune(after, "run", lighting_interval_s=0.0), "lights", reuse_threshold=0.0)
+    for name in ("mains 100 Hz", "mains 120 Hz"):
+        cases.append(Case(SCENES[name], "interval 0 s, reuse 0", busy))
+        unwatched = _tune(_tune(busy, "run", flicker_watch=False), "temporal", smoothing_s=0.0)
+        cases.append(Case(SCENES[name], "interval 0 s, reuse 0, no flicker watch or filter", unwatched))
     return [case for case in cases if case.scene.name in scenes]

@@ -13,7 +13,7 @@
   merge's own σ and 5%, a ghost rather than noise;
 - **flicker spread**: across brackets, the relative standard deviation of the merged
   radiance over the lamp's pixels, of the lamp's power in the map the lights came from,
-  and the wall's largest frame-to-frame change.
+  and the wall's largest frame-to-frame change, from the flicker watch's first report on.
 """
 
 from __future__ import annotations
@@ -134,12 +134,13 @@ def ghosting(timeline: Timeline, camera: FakeMirrorBallCamera) -> tuple[float, f
     return float(np.median(every)), float(np.concatenate(ghosts).mean()), len(every)
 
 
-def flicker_spread(timeline: Timeline, camera: FakeMirrorBallCamera) -> tuple[float, float]:
-    """Relative standard deviation across updates of (the merged radiance over the lamp's
-    pixels, the lamp's power in the maps the lights were made from, reuses left out)."""
+def flicker_spread(timeline: Timeline, camera: FakeMirrorBallCamera, from_s: float) -> tuple[float, float]:
+    """Relative standard deviation across the updates ready from ``from_s`` on of (the merged
+    radiance over the lamp's pixels, the lamp's power in the maps the lights were made from,
+    reuses left out)."""
     lamp_pixels, lamp_texels = camera.lamp_masks(timeline.updates[0].lighting.env.radiance.shape[0])
     merged, mapped = [], []
-    for update in timeline.updates:
+    for update in (u for u in timeline.updates if u.ready_s >= from_s):
         lighting = update.lighting
         if lighting.hdr is not None:
             merged.append(_luminance(lighting.hdr.radiance)[lamp_pixels].mean())
