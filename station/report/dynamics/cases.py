@@ -21,7 +21,17 @@ from station.report.dynamics.measures import flicker_spread, ghosting, latencies
 from station.report.dynamics.simulate import simulate
 from station.report.dynamics.wall import Wall
 
-__all__ = ["BRACKET_S", "PRESETS", "SCENES", "Case", "Scene", "comparison", "measure", "sweeps"]
+__all__ = [
+    "BRACKET_S",
+    "PRESETS",
+    "SCENES",
+    "Case",
+    "Scene",
+    "base_settings",
+    "comparison",
+    "measure",
+    "sweeps",
+]
 
 BRACKET_S = (1 / 30, 1 / 480, 1 / 7680, 1 / 122880)
 """The 4-exposure bracket of the aims: 1/30 s down to 8 µs, four stops apart."""
@@ -128,7 +138,7 @@ def measure(case: Case, compute_s: float | None = None, seconds: float | None = 
     return row
 
 
-def _base() -> Settings:
+def base_settings() -> Settings:
     """The defaults with the bench's bracket."""
     settings = Settings()
     return replace(settings, run=replace(settings.run, exposures_s=BRACKET_S))
@@ -140,13 +150,13 @@ def _tune(settings: Settings, section: str, **values: Any) -> Settings:
 
 def comparison(scenes: Iterable[str]) -> list[Case]:
     """Each of ``scenes`` before and after."""
-    base = _base()
+    base = base_settings()
     return [Case(SCENES[name], label, make(base)) for name in scenes for label, make in PRESETS.items()]
 
 
 def sweeps(scenes: set[str], quick: bool) -> list[Case]:
     """The settings a site can choose, each on the scenes it is about (of ``scenes``)."""
-    after = PRESETS["after"](_base())
+    after = PRESETS["after"](base_settings())
     cases = []
     intervals = (0.0, 1.0) if quick else (0.0, 0.25, 1.0)
     reuses = (0.0, 0.03) if quick else (0.0, 0.03, 0.1)
