@@ -27,11 +27,11 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from station.core.colour import LUMINANCE32
+from station.core.colour import LUMINANCE
 from station.core.errors import StationError
 from station.core.products import EnvironmentMap
 
-__all__ = ["BLOCK", "TemporalFilter", "TemporalSettings"]
+__all__ = ["BLOCK", "TemporalFilter", "TemporalSettings", "block_power"]
 
 BLOCK = 8
 """Texels per block side: what :func:`station.loop.pipeline.probe_change` compares too."""
@@ -73,10 +73,12 @@ class TemporalSettings:
             )
 
 
-def _block_power(radiance: np.ndarray, solid: np.ndarray) -> np.ndarray:
+def block_power(radiance: np.ndarray, solid: np.ndarray, block: int = BLOCK) -> np.ndarray:
+    """Luminous power of a lat-long map on blocks of ``block``² texels, float64: blocks average
+    the camera's noise away while a sun that moves by a block still counts in full."""
     height, width = solid.shape
-    luminous = (radiance @ LUMINANCE32) * solid
-    return cv2.resize(luminous, (width // BLOCK, height // BLOCK), interpolation=cv2.INTER_AREA)
+    luminous = (radiance.astype(np.float64) @ LUMINANCE) * solid
+    return cv2.resize(luminous, (width // block, height // block), interpolation=cv2.INTER_AREA)
 
 
 class TemporalFilter:
@@ -114,7 +116,7 @@ class TemporalFilter:
         self, radiance: np.ndarray, state: np.ndarray, solid: np.ndarray, dt_s: float
     ) -> np.ndarray:
         """How far each texel moves to the new map: 1 for a block changed beyond its noise."""
-        new, old = _block_power(radiance, solid), _block_power(state, solid)
+        new, old = block_power(radiance, solid), block_power(state, solid)
         change = (new - old) / np.maximum(old, DARK_SHARE * max(float(old.mean()), 1e-30))
         squared = change.astype(np.float64) ** 2
         if self._noise_var is None:

@@ -41,7 +41,6 @@ class FlickerWatch:
         self.hz: float | None = None
         """The frequency the exposures were last moved for (None: none found yet)."""
         self._moved: tuple[float, ...] | None = None
-        self._exposures: tuple[float, ...] = ()
         self._lock = threading.Lock()
 
     def add(self, frame: Frame) -> None:

@@ -33,10 +33,15 @@ from station.loop.results import RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
 
-__all__ = ["DISCARD_WAIT_S", "LightingWorker"]
+__all__ = ["DISCARD_WAIT_S", "LightingWorker", "cycles"]
 
 DISCARD_WAIT_S = 0.5
 """The longest the thread waits after a discarded bracket before it tries again."""
+
+
+def cycles(settings: RunSettings, camera: Camera) -> bool:
+    """Whether ``settings`` capture ``camera``'s brackets by an exposure cycle, not in bursts."""
+    return settings.bracket == "cycle" or (settings.bracket == "auto" and camera.cycles_exposures)
 
 
 class LightingWorker:
@@ -81,8 +86,7 @@ class LightingWorker:
     @property
     def cycles(self) -> bool:
         """Whether brackets come from an exposure cycle (``[run] bracket``), not bursts."""
-        mode = self.settings.bracket
-        return mode == "cycle" or (mode == "auto" and self.camera.cycles_exposures)
+        return cycles(self.settings, self.camera)
 
     def _run_bursts(self) -> None:
         """A whole bracket per capture, at most every ``lighting_interval_s``."""

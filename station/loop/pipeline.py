@@ -21,11 +21,9 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-import cv2
 import numpy as np
 
 from station.core.calibration import Calibration
-from station.core.colour import LUMINANCE
 from station.core.errors import StationError
 from station.core.frames import Bracket, SubjectFrame
 from station.core.products import EnvironmentMap, Lighting, NormalMap, RelitFrame
@@ -35,7 +33,7 @@ from station.hdr.flicker_compensation import compensate_flicker
 from station.hdr.merge import MergeStage
 from station.lighting.lights import LightsStage
 from station.lighting.specular import PhongPrefilter
-from station.lighting.temporal import TemporalFilter
+from station.lighting.temporal import TemporalFilter, block_power
 from station.loop.settings import Settings
 from station.probe.unwrap import UnwrapStage
 from station.subject.normals import NormalsStage
@@ -52,14 +50,8 @@ def probe_change(new: EnvironmentMap, old: EnvironmentMap, block: int = 8) -> fl
     still scene differ by 1.5% (2.7% texel by texel), a sun twice as bright by 15%; the
     default reuse threshold, 3%, sits between.
     """
-    height, width = new.solid_angle_sr.shape
-    size = (width // block, height // block)
-
-    def power(env: EnvironmentMap) -> np.ndarray:
-        lum = (env.radiance.astype(np.float64) @ LUMINANCE) * env.solid_angle_sr
-        return cv2.resize(lum, size, interpolation=cv2.INTER_AREA)
-
-    a, b = power(new), power(old)
+    a = block_power(new.radiance, new.solid_angle_sr, block)
+    b = block_power(old.radiance, old.solid_angle_sr, block)
     return float(np.abs(a - b).sum() / max(b.sum(), 1e-300))
 
 

@@ -28,7 +28,7 @@ from station.hdr.bracket_check import bracket_problem
 from station.hdr.flicker import FlickerReport
 from station.hdr.frame_change import FrameChange
 from station.loop.flicker_watch import CHECK_S, FlickerWatch
-from station.loop.lighting_worker import DISCARD_WAIT_S
+from station.loop.lighting_worker import DISCARD_WAIT_S, cycles
 from station.loop.pipeline import LightingStages
 from station.loop.settings import RunSettings
 
@@ -76,7 +76,7 @@ def simulate(
     (the camera fresh: its first grab is scene time 0)."""
     first = camera.grab()
     timeline = Timeline(duration_s, first.timestamp_s)
-    if run.bracket == "cycle" or (run.bracket == "auto" and camera.cycles_exposures):
+    if cycles(run, camera):
         _cycle(camera, stages, run, timeline, compute_s)
     else:
         _bursts(camera, stages, run, timeline, compute_s)
