@@ -16,7 +16,15 @@ import pyopencl as cl
 
 from station.kernels.runtime import Runtime
 
-__all__ = ["CONSTANTS", "DIFFUSE_TERMS", "LIGHT_FIELDS", "SPECULAR_TERMS", "RelightBuild", "RelightKernel"]
+__all__ = [
+    "CONSTANTS",
+    "DIFFUSE_TERMS",
+    "LIGHT_FIELDS",
+    "SPECULAR_TERMS",
+    "RelightBuild",
+    "RelightKernel",
+    "power_chain",
+]
 
 DIFFUSE_TERMS = {"none": 0, "lights": 1, "sh9": 2, "irradiance": 3}
 """The diffuse term by name, as relight.cl's ``DIFFUSE`` build option."""
@@ -30,6 +38,31 @@ WORK_GROUP = 16
 """Work-items per group (8 to 32 measured the same here, within noise)."""
 BLOCK = 256
 """Lights per partial sum in the kernel's light loop."""
+
+
+def power_chain(exponent: int) -> str:
+    """OpenCL source of ``vf lobe_power(vf x)`` = x^exponent as straight-line code: the
+    binary method's squarings and multiplies (x^20: x², x⁴, x⁵, x¹⁰, x²⁰), 2·log₂ n at most.
+
+    relight.cl's loop over the exponent's bits was left rolled by PoCL's compiler although its
+    bound is a build constant; written out it gave the same output 1.5× faster at n = 20.
+    """
+    if exponent < 0:
+        raise ValueError(f"the power chain needs an exponent >= 0, not {exponent}")
+    lines: list[str] = []
+
+    def power(n: int) -> str:
+        if n <= 1:
+            return "x" if n == 1 else "(vf)(1.0f)"
+        half = power(n // 2)
+        name = f"x{n}"
+        product = f"{half} * {half}" if n % 2 == 0 else f"{power(n - 1)} * x"
+        lines.append(f"    const vf {name} = {product};")
+        return name
+
+    result = power(exponent)
+    body = list(dict.fromkeys(lines))  # a power reached twice is made once
+    return "\n".join(["inline vf lobe_power(const vf x)", "{", *body, f"    return {result};", "}", ""])
 
 
 @dataclass(frozen=True)
@@ -73,6 +106,14 @@ class RelightBuild:
             "-cl-mad-enable",
         )
 
+    @property
+    def generated(self) -> str:
+        """Source written for this build: the unrolled power of an integer Phong exponent."""
+        n = self.shininess
+        if self.specular != "lights" or not float(n).is_integer() or n < 0:
+            return ""
+        return power_chain(int(n))
+
 
 class RelightKernel:
     """Eq. 4 at compacted pixels for one :class:`RelightBuild`; lights and the specular and
@@ -85,7 +126,9 @@ class RelightKernel:
         self.lanes = lanes or rt.device.float_lanes
         self.uses_view = build.specular != "none" and build.per_pixel_view
         self.options = build.options(self.lanes)
-        self.kernel = cl.Kernel(rt.program("relight.cl", self.options), "relight")
+        self.generated = build.generated
+        program = rt.program("relight.cl", self.options, prelude=("lanes.cl",), generated=self.generated)
+        self.kernel = cl.Kernel(program, "relight")
         self._map_buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY, 16)
         self._map_set = False
         self._irr_buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY, 16)
@@ -96,6 +139,8 @@ class RelightKernel:
         self._capacity = 0
         self._pixels_buf: cl.Buffer | None = None
         self._out_buf: cl.Buffer | None = None
+        self._count = np.zeros(1, np.int32)
+        self._count_buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY, 4)
         self.kernel_ms = 0.0
         """The last call's kernel time alone, without packing and transfers."""
 
@@ -133,37 +178,59 @@ class RelightKernel:
         ``views`` is read only when :attr:`uses_view` (a specular term with per-pixel view),
         and ``albedo`` only with texture; either may be None otherwise.
         """
+        self.check_ready()
+        count = len(normals)
+        padded = -(-count // self.lanes) * self.lanes
+        if padded == 0:
+            return np.zeros((0, 3), np.float32)
+        pixels_buf, out_buf = self._upload(self._planes(normals, views, albedo, count, padded), padded)
+        q = self.rt.queue
+        self._count[0] = padded
+        cl.enqueue_copy(q, self._count_buf, self._count)
+        event = self.enqueue(q, padded, self._count_buf, pixels_buf, out_buf)
+        out = np.empty((3, padded), np.float32)
+        cl.enqueue_copy(q, out, out_buf)
+        q.finish()
+        self.kernel_ms = (event.profile.end - event.profile.start) * 1e-6
+        return out[:, :count].T
+
+    def enqueue(
+        self,
+        queue: cl.CommandQueue,
+        stride: int,
+        count: cl.Buffer,
+        pixels: cl.Buffer,
+        out: cl.Buffer,
+        wait_for: list[cl.Event] | None = None,
+    ) -> cl.Event:
+        """Shade the first ``count`` (an int on the device) of pixel planes already on the device,
+        ``stride`` floats each (a multiple of LANES), into ``out``'s planes r g b; not waited for."""
+        self.check_ready()
+        groups = stride // self.lanes
+        return self.kernel(
+            queue,
+            (-(-groups // WORK_GROUP) * WORK_GROUP,),
+            (WORK_GROUP,),
+            np.int32(stride),
+            count,
+            pixels,
+            self._lights_buf,
+            np.int32(self._light_count),
+            self._constants_buf,
+            self._map_buf,
+            self._irr_buf,
+            out,
+            wait_for=wait_for,
+        )
+
+    def check_ready(self) -> None:
+        """Refuse a call before the lights and the maps this build reads are on the device."""
         if self._lights_buf is None or self._constants_buf is None:
             raise ValueError("set_lights comes before the first call")
         if self.build.specular == "prefiltered" and not self._map_set:
             raise ValueError("the prefiltered specular path needs a specular map")
         if self.build.diffuse == "irradiance" and not self._irr_set:
             raise ValueError("the irradiance diffuse path needs an irradiance map")
-        count = len(normals)
-        padded = -(-count // self.lanes) * self.lanes
-        if padded == 0:
-            return np.zeros((0, 3), np.float32)
-        pixels_buf, out_buf = self._upload(self._planes(normals, views, albedo, count, padded), padded)
-        out = np.empty((3, padded), np.float32)
-        groups = padded // self.lanes
-        q = self.rt.queue
-        event = self.kernel(
-            q,
-            (-(-groups // WORK_GROUP) * WORK_GROUP,),
-            (WORK_GROUP,),
-            np.int32(padded),
-            pixels_buf,
-            self._lights_buf,
-            np.int32(self._light_count),
-            self._constants_buf,
-            self._map_buf,
-            self._irr_buf,
-            out_buf,
-        )
-        cl.enqueue_copy(q, out, out_buf)
-        q.finish()
-        self.kernel_ms = (event.profile.end - event.profile.start) * 1e-6
-        return out[:, :count].T
 
     def _planes(
         self,

@@ -43,16 +43,22 @@ class Runtime:
         return queue
 
     def program(
-        self, source: str, options: tuple[str, ...] = (), prelude: tuple[str, ...] = ()
+        self,
+        source: str,
+        options: tuple[str, ...] = (),
+        prelude: tuple[str, ...] = (),
+        generated: str = "",
     ) -> cl.Program:
         """The built program for ``kernels/<source>`` with ``options``, built on first use, with the
-        ``prelude`` files (definitions several kernels share) put before it as text, so that
+        ``prelude`` files (definitions several kernels share) and then the ``generated`` source
+        (code written for one build, such as an unrolled power) put before it as text, so that
         OpenCL's own program caches see every line they compile."""
-        key = (source, tuple(options))
+        key = (source, (*options, *prelude, generated))
         with self._lock:
             if key not in self._programs:
                 folder = resources.files("station.kernels")
-                text = "".join(folder.joinpath(name).read_text() for name in (*prelude, source))
+                files = [folder.joinpath(name).read_text() for name in prelude]
+                text = "".join([*files, generated, folder.joinpath(source).read_text()])
                 start = time.perf_counter()
                 self._programs[key] = cl.Program(self.context, text).build(options=list(options))
                 self.build_ms[key] = (time.perf_counter() - start) * 1e3

@@ -8,17 +8,19 @@ held to 1e-3 there.
 """
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import station.kernels
 from station.core.envmap import latlong_directions, latlong_solid_angles
 from station.core.imageio import read_image, write_image
 from station.core.lightset import LightSet
 from station.core.material import Material
 from station.drivers.environments import load_environment
 from station.drivers.fake_subject import FakeSubject
-from station.kernels.relight import DIFFUSE_TERMS, SPECULAR_TERMS
+from station.kernels.relight import DIFFUSE_TERMS, SPECULAR_TERMS, power_chain
 from station.lighting.irradiance import IrradiancePrefilter
 from station.lighting.sampling import median_cut
 from station.lighting.sh9 import sh9_coefficients
@@ -206,3 +208,40 @@ def test_a_map_of_another_height_than_the_kernel_was_built_for_is_refused():
 def test_the_kernel_knows_every_path_by_the_registries_names():
     """One vocabulary: the names the settings, the CLI and the report use are the kernel's own."""
     assert set(DIFFUSE_PATHS) <= set(DIFFUSE_TERMS) and set(SPECULAR_PATHS) <= set(SPECULAR_TERMS)
+
+
+def _evaluate_power_chain(source: str, x: float) -> tuple[float, int]:
+    """The generated lobe_power run line by line in Python: its value at x and its multiplies."""
+    values = {"x": x}
+    multiplies = 0
+    for line in source.splitlines():
+        line = line.strip()
+        if line.startswith("const vf "):
+            name, product = line.removeprefix("const vf ").rstrip(";").split(" = ")
+            left, right = product.split(" * ")
+            values[name] = values[left] * values[right]
+            multiplies += 1
+        elif line.startswith("return "):
+            result = line.removeprefix("return ").rstrip(";")
+            return (1.0 if result == "(vf)(1.0f)" else values[result]), multiplies
+    raise AssertionError("the generated power has no return")
+
+
+@pytest.mark.parametrize("exponent", [0, 1, 2, 3, 7, 20, 64, 255, 1000, 10000])
+def test_the_generated_power_is_straight_line_code_equal_to_the_power(exponent):
+    source = power_chain(exponent)
+    assert "for" not in source and "while" not in source and "if" not in source
+    value, multiplies = _evaluate_power_chain(source, 1.0001)
+    assert value == pytest.approx(1.0001**exponent, rel=1e-9)
+    assert multiplies <= 2 * max(exponent.bit_length() - 1, 0)
+
+
+def test_an_integer_exponent_builds_the_unrolled_power_and_no_loop():
+    """The source PoCL compiles (prelude, generated code, relight.cl) holds the unrolled chain
+    for n = 20 and no loop over the exponent's bits; a non-integer n takes powr."""
+    kernel = OpenClPhong(Material(shininess=20.0), diffuse="lights", specular="lights").kernel
+    assert kernel.generated == power_chain(20)
+    assert "const vf x20 = x10 * x10;" in kernel.generated
+    relight_cl = (Path(station.kernels.__file__).parent / "relight.cl").read_text()
+    assert "e >>= 1" not in relight_cl and "powr(x, (vf)(SHININESS))" in relight_cl
+    assert OpenClPhong(Material(shininess=20.5), diffuse="lights", specular="lights").kernel.generated == ""
