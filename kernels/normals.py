@@ -13,11 +13,32 @@ import pyopencl as cl
 
 from station.kernels.runtime import Runtime
 
-__all__ = ["KERNEL_METHODS", "NormalsKernel"]
+__all__ = ["KERNEL_METHODS", "NormalsKernel", "padded_layout", "stencil_options"]
 
 KERNEL_METHODS = {"four": 0, "eight": 1, "adaptive": 2}
 LANES = 8
 ROWS_PER_GROUP = 4
+
+
+def padded_layout(width: int) -> tuple[int, int]:
+    """(ROW, PITCH) of normals.cl's padded depth for an image ``width`` wide: ROW floats per
+    row of output groups, and PITCH per padded row (a NaN border, and room for the last
+    group's right neighbours)."""
+    row = -(-width // LANES) * LANES
+    return row, row + LANES
+
+
+def stencil_options(method: str, edge_threshold: float, curvature: float, width: int) -> tuple[str, ...]:
+    """normals.cl's build options for one stencil and image width."""
+    row, pitch = padded_layout(width)
+    return (
+        f"-DMETHOD={KERNEL_METHODS[method]}",
+        f"-DEDGE={edge_threshold!r}f",
+        f"-DCURVATURE={curvature!r}f",
+        f"-DPITCH={pitch}",
+        f"-DROW={row}",
+        "-cl-denorms-are-zero",
+    )
 
 
 class NormalsKernel:
@@ -30,16 +51,8 @@ class NormalsKernel:
 
     def _allocate(self, shape: tuple[int, int]) -> None:
         height, width = shape
-        row = -(-width // LANES) * LANES
-        self.pitch = row + LANES  # a NaN border, and room for the last group's right neighbours
-        options = (
-            f"-DMETHOD={KERNEL_METHODS[self.method]}",
-            f"-DEDGE={self.edge_threshold!r}f",
-            f"-DCURVATURE={self.curvature!r}f",
-            f"-DPITCH={self.pitch}",
-            f"-DROW={row}",
-            "-cl-denorms-are-zero",
-        )
+        row, self.pitch = padded_layout(width)
+        options = stencil_options(self.method, self.edge_threshold, self.curvature, width)
         self.kernel = cl.Kernel(self.rt.program("normals.cl", options), "normals")
         mf, ctx = cl.mem_flags, self.rt.context
         self.padded = np.full((height + 2) * self.pitch + LANES, np.nan, np.float32)

@@ -46,6 +46,7 @@ __all__ = [
     "bilateral_depth_reference",
     "eight_normals",
     "four_normals",
+    "points32",
 ]
 
 ADAPTIVE_CURVATURE = 0.002
@@ -258,7 +259,7 @@ class NormalsStage:
                 )
             k = frame.intrinsics
             normals, valid = self._kernel(z32, (k.fx, k.fy, k.cx, k.cy))
-            return NormalMap(normals, valid, _points32(z32, frame.intrinsics), frame.sequence)
+            return NormalMap(normals, valid, points32(z32, frame.intrinsics), frame.sequence)
         z = np.where(present, frame.depth_m, np.nan).astype(np.float64)
         if self.smooth:
             z = bilateral_depth(z)
@@ -268,7 +269,7 @@ class NormalsStage:
         return NormalMap(normals, valid, points.astype(np.float32), frame.sequence)
 
 
-def _points32(z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+def points32(z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Camera-frame points (H, W, 3) float32 for float32 depth, as :meth:`Intrinsics.back_project`."""
     height, width = z.shape
     ax = ((np.arange(width) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
