@@ -224,6 +224,10 @@ class LiveLoop:
         r.warnings = self.telemetry.warning_count
         if self._remote is not None:
             r.site_a = self._remote.report()
-        warm_at, ended_at = self._shading.warm_at, self._shading.ended_at
+        r.last = self._shading.last_frame()
+        shading = self._shading
+        warm_at, ended_at = shading.warm_at, shading.ended_at
         if warm_at is not None and ended_at is not None:
             r.warm_frames, r.warm_s = r.frames - 1, ended_at - warm_at
+            if r.warm_s > 0:
+                r.cores_used = (shading.ended_cpu_s - shading.warm_cpu_s) / r.warm_s

@@ -4,7 +4,9 @@ Lighting: Bracket → (mains flicker divided out) → merge → unwrap → tempo
 (culled for the material, with the irradiance map or SH9 when the diffuse path wants it) →
 prefiltered specular map. Every lighting update
 that is not a reuse makes a new irradiance map (1.5 ms at 360×180, ``station bench lights``).
-Subject: SubjectFrame → normals → relight.
+Subject: SubjectFrame → normals → relight → tone map, on the OpenCL device without a round
+trip to the host when both stages run there (:mod:`station.subject.device_shading`), else one
+stage after the other (:meth:`Pipeline.shade`).
 
 Each stage's first run is timed apart (:class:`WarmStageTimes`): it holds the OpenCL build and
 the first touch of every buffer, so the medians are of warm runs only. The pipeline's own
@@ -36,8 +38,11 @@ from station.lighting.specular import PhongPrefilter
 from station.lighting.temporal import TemporalFilter, block_power
 from station.loop.settings import Settings
 from station.probe.unwrap import UnwrapStage
+from station.subject.device_shading import DeviceShading
 from station.subject.normals import NormalsStage
 from station.subject.relight import RelightStage
+from station.subject.shaded import ShadedFrame, ShadedNow, Shading
+from station.subject.tonemap import auto_exposure, tonemap_srgb8
 
 __all__ = ["LightingStages", "Pipeline", "WarmStageTimes", "probe_change"]
 
@@ -157,6 +162,9 @@ class Pipeline:
         start = time.perf_counter()
         self.normals = NormalsStage(s.normals, device=s.kernels.device)
         self.relight = RelightStage(s.material, s.relight, device=s.kernels.device)
+        on_device = s.normals.backend == s.relight.backend == "opencl"
+        self.device = DeviceShading(self.normals, self.relight, self.times) if on_device else None
+        """The device-resident path of :meth:`submit` (None: a stage runs in numpy)."""
         lighting_s = {} if self.lighting is None else self.lighting.build_s
         self.build_s = {**lighting_s, "stages": lighting_s.get("stages", 0.0) + time.perf_counter() - start}
         """Seconds spent making the unwrap tables (cached on disk) and the other stages."""
@@ -165,6 +173,19 @@ class Pipeline:
         if self.lighting is None:
             raise StationError("this pipeline has no calibration: its lighting comes from Site A")
         return self.lighting.light(bracket, captured_s)
+
+    def submit(
+        self, frame: SubjectFrame, lighting: Lighting, exposure: float | None, linear: bool = False
+    ) -> Shading:
+        """The wall's frame of ``frame`` under ``lighting``, tone-mapped at ``exposure`` (None: from
+        this frame, :func:`auto_exposure`); ``linear``: with the linear frame too. On the device
+        it is still being shaded when this returns."""
+        if self.device is not None:
+            return self.device.submit(frame, lighting, exposure, linear)
+        normals, relit = self.shade(frame, lighting)
+        scale = auto_exposure(relit.linear_rgb, relit.mask) if exposure is None else exposure
+        srgb8 = self.times.run("tonemap", lambda: tonemap_srgb8(relit.linear_rgb, scale))
+        return ShadedNow(ShadedFrame(srgb8, relit.mask, relit.linear_rgb, scale), normals)
 
     def shade(self, frame: SubjectFrame, lighting: Lighting) -> tuple[NormalMap, RelitFrame]:
         normals = self.times.run("normals", lambda: self.normals(frame))

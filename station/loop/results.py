@@ -51,6 +51,8 @@ class RunResult:
     """Frames relit after start-up (all but the first)."""
     warm_s: float = 0.0
     """Seconds from the first relit frame to the last."""
+    cores_used: float | None = None
+    """The process's CPU seconds per second over the same time: how many cores the loop kept busy."""
     latency_ms: dict[str, float | None] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=dict)
     """Median milliseconds per stage, each stage's first run left out."""
@@ -102,6 +104,7 @@ class RunResult:
             "startup_steps_s": {name: round(s, 3) for name, s in self.startup.items() if name != "total"},
             "warm_frames": self.warm_frames,
             "warm_s": round(self.warm_s, 3),
+            "cores_used": _rounded(self.cores_used),
             "fps": round(self.fps, 2),
             "elapsed_s": round(self.elapsed_s, 3),
             "latency_ms": self.latency_ms,

@@ -9,6 +9,14 @@ demand). A frame whose shading fails (NaN, no depth) is skipped with a warning, 
 reaches a wall. The tone map's exposure is fixed from the first frame, so brightness changes
 on the wall are the lighting's, not the tone mapper's.
 
+On the device path (:meth:`Pipeline.submit`) one frame is in flight: the next frame is read
+and submitted before the last one is collected and handed to the walls, so the host's work
+overlaps the device's. It is read once the last frame's normals are done
+(:meth:`~station.subject.shaded.Shading.until_overlap`), not at once: read at once it waited
+behind the whole of the last frame, and the latency was two frames' time. Each frame's host
+work (the thread's own CPU time: reading, submitting, handing over, not waiting) is the
+``shading host`` stage.
+
 The first relit frame ends start-up (:attr:`ShadingWorker.warm_at`): its normals and relight
 build their OpenCL programs. ``seconds`` in the settings counts from there.
 """
@@ -18,6 +26,9 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
 
 from station.core.errors import CameraDisconnected, EndOfStream, StationError
 from station.core.frames import SubjectFrame
@@ -30,7 +41,7 @@ from station.loop.results import LastFrame, RunResult
 from station.loop.settings import RunSettings
 from station.loop.telemetry import Telemetry
 from station.loop.wall_worker import WallWorker
-from station.subject.tonemap import auto_exposure, tonemap_srgb8
+from station.subject.shaded import Shading
 from station.walls import WallFrame
 
 __all__ = ["ShadingWorker"]
@@ -57,7 +68,13 @@ class ShadingWorker:
         """``time.perf_counter()`` when the first frame was relit (the end of start-up)."""
         self.ended_at: float | None = None
         """... and when the last one was."""
+        self.warm_cpu_s = self.ended_cpu_s = 0.0
+        """``time.process_time()`` at the same two moments (all threads' CPU: the cores used)."""
         self._shown_lighting: Lighting | None = None
+        self._in_flight: _Submitted | None = None
+        self._linear = any(wall.wall.wants_linear for wall in walls)
+        self.last: _Submitted | None = None
+        """The last frame handed to the walls, whose normals stay readable (:meth:`last_frame`)."""
 
     def read_ahead(self) -> None:
         """The reader thread's body, for a paced source."""
@@ -78,23 +95,34 @@ class ShadingWorker:
         """Shade with the newest ``lighting()``; ``warm(now)`` once the first frame is relit,
         ``tick(now)`` when the telemetry is due."""
         while not (self.stop.is_set() or self._enough()):
+            if self._in_flight is not None:
+                self._in_flight.shading.until_overlap()
+            cpu = time.thread_time()
             try:
                 item = self._next()
             except Closed:
                 break
-            if item is not None and self._shade(*item, lighting()):
-                self.ended_at = done = time.perf_counter()
-                if self.warm_at is None:
-                    self.warm_at = done
-                    warm(done)
+            submitted = None if item is None else self._submit(*item, lighting())
+            self._collect(warm)  # the frame before, while the device shades this one
+            self._in_flight = submitted
+            if submitted is not None:
+                self.pipeline.times.add("shading host", (time.thread_time() - cpu) * 1e3)
             now = time.perf_counter()
             if self.telemetry.due(now):
                 tick(now)
+        self._collect(warm)
+
+    def last_frame(self) -> LastFrame | None:
+        """The final frame's lighting, normals and 8-bit image, for the contact sheet."""
+        last = self.last
+        if last is None or last.srgb8 is None:
+            return None
+        return LastFrame(last.lighting, last.shading.normal_map(), last.srgb8)
 
     def _enough(self) -> bool:
         """Whether the settings' frame count or warm seconds are reached."""
         frames, seconds = self.settings.frames, self.settings.seconds
-        if frames is not None and self.result.frames >= frames:
+        if frames is not None and self.result.frames + (self._in_flight is not None) >= frames:
             return True
         warm_at = self.warm_at
         return seconds is not None and warm_at is not None and time.perf_counter() - warm_at >= seconds
@@ -125,25 +153,50 @@ class ShadingWorker:
                 raise Closed from None
         return self.queue.get(timeout_s=0.25)
 
-    def _shade(self, frame: SubjectFrame, captured_s: float, lighting: Lighting) -> bool:
-        """Relight one frame and hand it to the walls; False when it was skipped."""
+    def _submit(self, frame: SubjectFrame, captured_s: float, lighting: Lighting) -> _Submitted | None:
+        """Start shading one frame (None when it was skipped)."""
         try:
-            normals, relit = self.pipeline.shade(frame, lighting)
+            shading = self.pipeline.submit(frame, lighting, self.result.exposure, self._linear)
         except StationError as error:
-            self.result.frames_skipped += 1
-            self.telemetry.warn(f"skipped subject frame {frame.sequence}: {error}")
-            return False
-        exposure = self.result.exposure
-        if exposure is None:
-            exposure = self.result.exposure = auto_exposure(relit.linear_rgb, relit.mask)
-        srgb8 = self.pipeline.times.run("tonemap", lambda: tonemap_srgb8(relit.linear_rgb, exposure))
-        shown = WallFrame(self.result.frames, relit.linear_rgb, srgb8, relit.mask, frame.sequence, captured_s)
+            self._skip(frame, error)
+            return None
+        self.result.exposure = shading.exposure
+        return _Submitted(frame, captured_s, lighting, shading)
+
+    def _collect(self, warm: Callable[[float], None]) -> None:
+        """Hand the frame in flight to the walls, once done (skipped when its shading failed)."""
+        submitted, self._in_flight = self._in_flight, None
+        if submitted is None:
+            return
+        try:
+            shaded = submitted.shading.result()
+        except StationError as error:
+            self._skip(submitted.frame, error)
+            return
+        frame = submitted.frame
+        submitted.srgb8 = shaded.srgb8
+        shown = WallFrame(
+            self.result.frames,
+            shaded.linear_rgb,
+            shaded.srgb8,
+            shaded.mask,
+            frame.sequence,
+            submitted.captured_s,
+        )
         for wall in self.walls:
             wall.put(shown)
         self.result.frames += 1
-        self.result.last = LastFrame(lighting, normals, srgb8)
-        self._first_use(lighting)
-        return True
+        self.last = submitted
+        self._first_use(submitted.lighting)
+        self.ended_at = done = time.perf_counter()
+        self.ended_cpu_s = time.process_time()
+        if self.warm_at is None:
+            self.warm_at, self.warm_cpu_s = done, self.ended_cpu_s
+            warm(done)
+
+    def _skip(self, frame: SubjectFrame, error: StationError) -> None:
+        self.result.frames_skipped += 1
+        self.telemetry.warn(f"skipped subject frame {frame.sequence}: {error}")
 
     def _first_use(self, lighting: Lighting) -> None:
         """The first frame shaded with a new lighting: how long after its capture it was done."""
@@ -155,3 +208,14 @@ class ShadingWorker:
         latencies = self.result.lighting_latencies_ms
         if not lighting.reused and lighting.captured_s is not None and len(latencies) < 100_000:
             latencies.append((time.time() - lighting.captured_s) * 1e3)
+
+
+@dataclass
+class _Submitted:
+    """A subject frame whose shading was started, with what it was shaded with."""
+
+    frame: SubjectFrame
+    captured_s: float
+    lighting: Lighting
+    shading: Shading
+    srgb8: np.ndarray | None = None

@@ -74,6 +74,13 @@ class OpenClPhong:
         specular_map: SpecularMap | None = None,
     ) -> np.ndarray:
         """Radiance (M, 3) float32 at M pixels from their normals, view vectors and albedo (M, 3)."""
+        return self.bind(lights, rotation, specular_map)(normals, views, albedo)
+
+    def bind(
+        self, lights: LightSet, rotation: np.ndarray, specular_map: SpecularMap | None = None
+    ) -> RelightKernel:
+        """The kernel with these lights (and maps) on the device, uploaded only when they changed,
+        for a call here or for pixels already on the device (:mod:`station.kernels.subject_chain`)."""
         key = (id(lights), rotation.tobytes())
         if self._lights_key != key:  # lights change per probe, not per frame
             self.kernel.set_lights(
@@ -90,7 +97,7 @@ class OpenClPhong:
             if specular_map is not self._map:
                 self.kernel.set_map(specular_map.radiance)
                 self._map = specular_map
-        return self.kernel(normals, views, albedo)
+        return self.kernel
 
     def _light_table(self, lights: LightSet, rotation: np.ndarray) -> np.ndarray:
         table = np.zeros((max(lights.count, 1), LIGHT_FIELDS), np.float32)

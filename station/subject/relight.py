@@ -85,8 +85,7 @@ class RelightStage:
     def __call__(
         self, frame: SubjectFrame, normals: NormalMap, lights: LightSet, specular: SpecularMap | None = None
     ) -> RelitFrame:
-        if self.settings.diffuse == "sh9":
-            sh9_of(lights)  # refused before any work, on either backend
+        self.check(lights)
         mask = normals.valid
         where = np.flatnonzero(mask)
 
@@ -94,7 +93,7 @@ class RelightStage:
             return np.take(image.reshape(-1, 3), where, axis=0)
 
         if self.settings.backend == "opencl":
-            kernel = self._kernel(specular, diffuse_path(self.settings.diffuse, lights))
+            kernel = self.opencl(lights, specular)
             view = None  # only the specular term looks at the view vector
             if kernel.uses_view:
                 points = gather(normals.points_m)
@@ -137,8 +136,15 @@ class RelightStage:
             diffuse=self.settings.diffuse,
         )
 
-    def _kernel(self, specular: SpecularMap | None, diffuse: str) -> OpenClPhong:
-        """The kernel built for this material and paths (the map's height is a build option)."""
+    def check(self, lights: LightSet) -> None:
+        """Refuse a light set the settings' paths cannot use, before any work, on either backend."""
+        if self.settings.diffuse == "sh9":
+            sh9_of(lights)
+
+    def opencl(self, lights: LightSet, specular: SpecularMap | None) -> OpenClPhong:
+        """The OpenCL kernel built for this material and the paths these lights and map take
+        (the map's height is a build option)."""
+        diffuse = diffuse_path(self.settings.diffuse, lights)
         path = "prefiltered" if specular is not None else "lights"
         key = (diffuse, path, 0 if specular is None else specular.radiance.shape[0])
         if key not in self._kernels:

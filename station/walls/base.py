@@ -22,7 +22,9 @@ class WallFrame:
     """
 
     index: int
-    linear_rgb: np.ndarray
+    linear_rgb: np.ndarray | None
+    """None unless a wall of the loop asks for it (:attr:`Wall.wants_linear`): on the device
+    path the linear frame is made and downloaded only then."""
     srgb8: np.ndarray
     mask: np.ndarray
     subject_sequence: int
@@ -39,6 +41,8 @@ class Wall(ABC):
     records_every_frame: bool = False
     """True for a recording (files, video): the loop waits for room in its queue rather than
     drop a frame, so the recording is complete and the loop runs no faster than it writes."""
+    wants_linear: bool = False
+    """True for a wall that shows the linear frame (an EXR recording), not the 8-bit one alone."""
 
     @abstractmethod
     def show(self, frame: WallFrame) -> None:

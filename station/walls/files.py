@@ -37,7 +37,7 @@ class FilesWall(Wall):
             raise StationError(f"wall folder {self.folder} exists and is not a folder")
         self.folder.mkdir(parents=True, exist_ok=True)
         self.name = f"files:{self.folder}"
-        self.exr = exr
+        self.exr = self.wants_linear = exr
         self._pool = ThreadPoolExecutor(2 * IN_FLIGHT, thread_name_prefix="files-wall")
         self._writing: deque[Future] = deque()
         self.written = 0
@@ -49,7 +49,10 @@ class FilesWall(Wall):
         stem = self.folder / f"frame_{frame.index:06d}"
         self._writing.append(self._pool.submit(write_image, stem.with_suffix(".png"), frame.srgb8))
         if self.exr:
-            self._writing.append(self._pool.submit(write_image, stem.with_suffix(".exr"), frame.linear_rgb))
+            linear = frame.linear_rgb
+            if linear is None:
+                raise StationError(f"{self.name} was given a frame without its linear radiance")
+            self._writing.append(self._pool.submit(write_image, stem.with_suffix(".exr"), linear))
         self.written += 1
 
     def close(self) -> None:

@@ -22,6 +22,7 @@ from station.loop.queues import Closed, DropOldestQueue
 from station.loop.settings import RunSettings, Settings
 from station.loop.telemetry import Telemetry
 from station.probe.unwrap import EnvmapSettings
+from station.subject.tonemap import tonemap_srgb8
 from station.walls import Wall, WallFrame
 from tests.conftest import SMALL_CAMERA, SMALL_SUBJECT
 
@@ -30,6 +31,8 @@ SETTINGS = Settings(envmap=EnvmapSettings(128, 64), lights=LightsSettings(count=
 
 class RecordingWall(Wall):
     """Keeps what it is shown (and when), optionally slowly."""
+
+    wants_linear = True
 
     def __init__(self, name: str = "recording:", delay_s: float = 0.0) -> None:
         self.name = name
@@ -90,6 +93,25 @@ def test_put_wait_waits_for_room_and_gives_up_on_stop():
     stop.set()
     queue.put_wait(4, stop)
     assert queue.get(0) == 3 and queue.get(0) is None
+
+
+class EightBitWall(RecordingWall):
+    """Shows the 8-bit frame only."""
+
+    wants_linear = False
+
+
+def test_the_linear_frame_comes_only_for_a_wall_that_asks_for_it():
+    walls = {"8-bit": EightBitWall("8-bit:"), "linear": RecordingWall()}
+    for wall in walls.values():
+        with open_camera(SMALL_CAMERA) as camera, open_subject(SMALL_SUBJECT) as subject:
+            result = _loop(camera, subject, [wall], frames=4).run()
+        assert result.frames == 4 and len(wall.frames) == 4
+    assert all(f.linear_rgb is None and f.srgb8.any() for f in walls["8-bit"].frames)
+    for frame in walls["linear"].frames:  # the device's tone map, against the host's on its linear frame
+        codes = tonemap_srgb8(frame.linear_rgb, result.exposure).astype(int)
+        assert np.abs(codes - frame.srgb8).max() <= 1
+        assert not frame.srgb8[~frame.mask].any()
 
 
 def test_loop_relights_every_frame_with_telemetry_once_a_period(tmp_path):
