@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from station.bench.common import parse_arguments, print_table
+from station.bench.normals_peer import normals_against_opencv
 from station.core.checkout import SHARED_DATA
 from station.core.console import ProgressBar, progress
 from station.core.frames import SubjectFrame
@@ -80,6 +81,14 @@ def main() -> None:
             rows,
         )
         real_frames(read[True][0], read[True][1].normals, bar)
+        peer = _person()[0][0] if PERSON.is_dir() else read[True][0]
+        height, width = peer.depth_m.shape
+        print_table(
+            f"the live loop's normals on the device against OpenCV, {width}×{height} "
+            f"({'a real Kinect frame' if PERSON.is_dir() else 'the noisy fake'}), median ms of {repeats}",
+            ("method", "ms"),
+            normals_against_opencv(peer, repeats),
+        )
 
 
 Truths = dict[bool, tuple[SubjectFrame, SubjectTruth]]
