@@ -109,7 +109,12 @@ class PlaybackCursor:
 
 
 class ReplayCamera(Camera):
-    """A camera stream of a fixture; each capture returns the next recorded bracket."""
+    """A camera stream of a fixture; each capture returns the next recorded bracket. A looping
+    replay keeps the brackets it has decoded (up to ``CACHED_BRACKETS``), as a looping subject
+    keeps its frames: decoding the fixture's PNGs again every second was 20 ms of a core that
+    the shading's kernels wanted."""
+
+    CACHED_BRACKETS = 16
 
     def __init__(
         self,
@@ -130,6 +135,9 @@ class ReplayCamera(Camera):
         )
         self._pending: list[Frame] = []
         self._recorded = sorted({float(f["exposure_s"]) for b in info["brackets"] for f in b})
+        self._decoded: dict[int, Bracket] | None = (
+            {} if loop and self._cursor.count <= self.CACHED_BRACKETS else None
+        )
 
     def factory_calibration(self) -> Calibration | None:
         """The fixture's checked ``calib.json``, when the recording kept one."""
@@ -152,7 +160,7 @@ class ReplayCamera(Camera):
 
     def capture_bracket(self, exposures_s=None) -> Bracket:
         """The next recorded bracket; ``exposures_s``, when given, must be the recorded ones."""
-        bracket = self.fixture.bracket(self.stream, self._cursor.next_index())
+        bracket = self._bracket(self._cursor.next_index())
         if exposures_s is not None:
             wanted = sorted(float(t) for t in exposures_s)
             if len(wanted) != len(bracket.exposures_s) or not all(
@@ -162,6 +170,16 @@ class ReplayCamera(Camera):
                     f"{self.source_id} recorded exposures {list(bracket.exposures_s)}, not {wanted}"
                 )
         return bracket
+
+    def _bracket(self, index: int) -> Bracket:
+        if self._decoded is None:
+            return self.fixture.bracket(self.stream, index)
+        if index not in self._decoded:
+            bracket = self.fixture.bracket(self.stream, index)
+            for frame in bracket.frames:
+                frame.pixels.setflags(write=False)  # shared by every later capture of this bracket
+            self._decoded[index] = bracket
+        return self._decoded[index]
 
     def grab(self) -> Frame:
         """Frames one by one, in recorded order."""

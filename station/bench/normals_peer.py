@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -29,6 +30,9 @@ __all__ = ["normals_against_opencv"]
 
 METHODS = ("four", "eight", "smoothed")
 NORMALS_STAGES = ("depth", "normals")
+WARM_UP = 3
+"""Runs left out at the start of each block: the OpenCL builds, first touches, caches."""
+ROUNDS = 3
 
 
 def _one_light() -> Lighting:
@@ -38,22 +42,25 @@ def _one_light() -> Lighting:
     return Lighting(None, env, lights)
 
 
-def _device_ms(frame: SubjectFrame, method: str, repeats: int) -> float:
-    """Median device ms of the chain's normals (a diffuse-only material: no view planes)."""
+def _device(frame: SubjectFrame, method: str) -> Callable[[], float]:
+    """One run of the chain's normals, timed on the device (a diffuse-only material: no view
+    planes)."""
     stage = RelightStage(Material(ks=0.0), RelightSettings(diffuse="lights", specular="lights"))
     device = DeviceShading(NormalsStage(NormalsSettings(method)), stage, StageTimes())
     lighting = _one_light()
-    times = []
-    for _ in range(repeats + 3):
+
+    def run() -> float:
         shading = device.submit(frame, lighting, 1.0)
         shading.result()
         events = shading.events
         counted = [*events["upload"][:2], *(event for name in NORMALS_STAGES for event in events[name])]
-        times.append(sum((event.profile.end - event.profile.start) * 1e-6 for event in counted))
-    return statistics.median(times[3:])
+        return sum((event.profile.end - event.profile.start) * 1e-6 for event in counted)
+
+    return run
 
 
-def _opencv_ms(frame: SubjectFrame, repeats: int) -> float:
+def _opencv(frame: SubjectFrame) -> Callable[[], float]:
+    """One run of OpenCV's whole CROSS_PRODUCT stage, timed on the host."""
     k = frame.intrinsics
     height, width = frame.depth_m.shape
     matrix = np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]])
@@ -61,16 +68,28 @@ def _opencv_ms(frame: SubjectFrame, repeats: int) -> float:
     estimator = cv2.RgbdNormals.create(height, width, cv2.CV_32F, matrix, 5, 0, method)
     estimator.cache()
     depth = np.where(frame.mask, frame.depth_m, np.nan).astype(np.float32)
-    times = []
-    for _ in range(repeats + 3):
+
+    def run() -> float:
         start = time.perf_counter()
         estimator.apply(cv2.depthTo3d(depth, matrix))
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times[3:])
+        return (time.perf_counter() - start) * 1e3
+
+    return run
 
 
 def normals_against_opencv(frame: SubjectFrame, repeats: int) -> list[tuple[str, str]]:
-    """Rows (method, median ms) of ours on the device and OpenCV's CROSS_PRODUCT on ``frame``."""
-    rows = [(f"{method} (device)", f"{_device_ms(frame, method, repeats):.2f}") for method in METHODS]
-    rows.append(("cv2 CROSS_PRODUCT (depthTo3d + apply)", f"{_opencv_ms(frame, repeats):.2f}"))
-    return rows
+    """Rows (method, median ms) of ours on the device and OpenCV's CROSS_PRODUCT on ``frame``.
+
+    Each runs ``repeats`` times in a block, after warm-up runs, and the blocks go round
+    ``ROUNDS`` times: this machine is shared, so a slow moment falls on all alike, while within
+    a block each keeps its caches warm (run in turn, one run each, OpenCV took 2.4–2.9 ms
+    against 1.0–1.7 ms in blocks).
+    """
+    runs = {f"{method} (device)": _device(frame, method) for method in METHODS}
+    runs["cv2 CROSS_PRODUCT (depthTo3d + apply)"] = _opencv(frame)
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(ROUNDS):
+        for name, run in runs.items():
+            block = [run() for _ in range(repeats + WARM_UP)]
+            times[name] += block[WARM_UP:]
+    return [(name, f"{statistics.median(values):.2f}") for name, values in times.items()]

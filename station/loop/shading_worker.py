@@ -11,7 +11,7 @@ on the wall are the lighting's, not the tone mapper's.
 
 On the device path (:meth:`Pipeline.submit`) one frame is in flight: the next frame is read
 and submitted before the last one is collected and handed to the walls, so the host's work
-overlaps the device's. It is read once the last frame's normals are done
+overlaps the device's. It is read once the last frame is nearly done
 (:meth:`~station.subject.shaded.Shading.until_overlap`), not at once: read at once it waited
 behind the whole of the last frame, and the latency was two frames' time. Each frame's host
 work (the thread's own CPU time: reading, submitting, handing over, not waiting) is the

@@ -108,9 +108,10 @@ class DeviceShaded:
         return self._pending.events
 
     def until_overlap(self) -> None:
-        """Until this frame's normals are done: the ~1.5 ms of relight, tone map and download
-        left on the device (512², here) then cover the next frame's read and submit (~0.4 ms)."""
-        self._pending.until("normals")
+        """Until this frame's relight is done: the ~0.5 ms of tone map and download left on the
+        device (512², here) then cover the next frame's read and submit (~0.4 ms). Waiting for
+        its normals instead gave the same fps and 1.2 ms more latency (p50 8.5 against 7.3 ms)."""
+        self._pending.until("relight")
 
     def normal_map(self) -> NormalMap:
         normals, depth = self._chain.normals()

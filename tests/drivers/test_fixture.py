@@ -65,6 +65,21 @@ def test_replay_loops_and_checks_requested_exposures(tmp_path):
         camera.capture_bracket((1 / 10,))
 
 
+def test_a_looping_camera_replay_decodes_each_bracket_once(tmp_path, monkeypatch):
+    brackets, _ = _write_small_fixture(tmp_path / "fx")
+    camera = ReplayCamera(str(tmp_path / "fx"), loop=True)
+    reads = []
+    original = Fixture.read
+    monkeypatch.setattr(Fixture, "read", lambda self, *a, **k: reads.append(a) or original(self, *a, **k))
+    first = [camera.capture_bracket() for _ in range(2)]
+    again = [camera.capture_bracket() for _ in range(2)]
+    assert len(reads) == sum(len(b.frames) for b in brackets)  # the second pass decodes nothing
+    for a, b in zip(first, again, strict=True):
+        assert a is b and not a.frames[0].pixels.flags.writeable
+    once = ReplayCamera(str(tmp_path / "fx"))  # a single pass keeps nothing
+    assert once.capture_bracket().frames[0].pixels.flags.writeable
+
+
 def test_paced_replay_takes_the_recorded_time(tmp_path):
     _, frames = _write_small_fixture(tmp_path / "fx")
     span = frames[-1].timestamp_s - frames[0].timestamp_s
