@@ -16,6 +16,8 @@ import pytest
 from station.core.colour import srgb8_exact
 from station.core.envmap import latlong_solid_angles
 from station.core.errors import StationError
+from station.core.frames import SubjectFrame
+from station.core.imageio import read_image
 from station.core.material import Material
 from station.core.products import EnvironmentMap, Lighting
 from station.core.timing import StageTimes
@@ -27,6 +29,7 @@ from station.subject.device_shading import DeviceShading
 from station.subject.normals import NORMAL_METHODS, NormalsSettings, NormalsStage, bilateral_depth_reference
 from station.subject.relight import RelightSettings, RelightStage
 from station.subject.tonemap import auto_exposure, tonemap_srgb8
+from tests.subject.test_depth_noise import KINECT
 
 SIZE = 160
 FRAMES = FakeSubject(width=SIZE, height=SIZE, noise=True)
@@ -172,3 +175,20 @@ def test_the_device_tone_map_is_within_one_code_of_the_exact_curve():
     assert relit.all()
     assert np.abs(codes - exact).max() <= 1
     assert np.mean(codes != exact) < 0.01
+
+
+def test_the_device_frame_matches_the_host_path_on_real_kinect_depth(shared_data):
+    """A real 640×480 Kinect frame (holes, ringed outline, disparity steps), smoothed as the loop
+    does: the same pixels relit and the 8-bit frame within one code of the host path's."""
+    path = sorted((shared_data / "person").glob("*_depth.png"))[0]
+    metres = read_image(path)[..., 0].astype(np.float32) / 1000.0
+    depth = np.where((metres > 0) & (metres < 1.5), metres, np.float32(np.nan))
+    texture = np.full((*depth.shape, 3), 0.5, np.float32)
+    frame = SubjectFrame(depth, texture, KINECT, 0.0, 0, "person")
+    normals, relight = _stages("smoothed")
+    _, relit, exposure, srgb8 = _host(normals, relight, frame, LIGHTING)
+    shaded = DeviceShading(normals, relight, StageTimes()).submit(frame, LIGHTING, exposure).result()
+    assert relit.mask.sum() > 30_000
+    assert np.array_equal(shaded.mask, relit.mask)
+    codes = np.abs(shaded.srgb8.astype(int) - srgb8)
+    assert codes.max() <= 1 and np.mean(codes > 0) < 0.01
