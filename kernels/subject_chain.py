@@ -219,13 +219,16 @@ class SubjectChain:
 
     def compact_linear(self) -> np.ndarray:
         """The shaded frame's relit pixels (N, 3) float32, in the chain's order (waits)."""
+        return self._compacted(self._linear_planes)
+
+    def _compacted(self, planes_buf: cl.Buffer) -> np.ndarray:
+        """The first three planes of ``planes_buf`` over the frame's relit pixels, as (N, 3) (waits)."""
         q = self.rt.queue
         counters = np.empty(2, np.int32)
         cl.enqueue_copy(q, counters, self._counters)
-        count = int(counters[0])
         planes = np.empty((3, self._stride), np.float32)
-        cl.enqueue_copy(q, planes, self._linear_planes)
-        return planes[:, :count].T
+        cl.enqueue_copy(q, planes, planes_buf)
+        return planes[:, : int(counters[0])].T
 
     def output(self, exposure: float, linear: bool = False) -> ChainFrame:
         """Enqueue the shaded frame's tone map at ``exposure`` and its downloads (and the linear
@@ -269,17 +272,13 @@ class SubjectChain:
         masked depth (H, W) float32, for a contact sheet (waits; the next frame overwrites them)."""
         q = self.rt.queue
         height, width = self._shape or (0, 0)
-        counters = np.empty(2, np.int32)
-        cl.enqueue_copy(q, counters, self._counters)
-        count = int(counters[0])
-        planes = np.empty((3, self._stride), np.float32)
+        compacted = self._compacted(self._pixels)  # the normal is the first three planes
         index = np.empty(self._stride, np.int32)
         pitch = padded_layout(width)[1]
         padded = np.empty((height + 2) * pitch + LANES, np.float32)
-        cl.enqueue_copy(q, planes, self._pixels)
         cl.enqueue_copy(q, index, self._index)
         cl.enqueue_copy(q, padded, self._depth)
         normals = np.full((height * width, 3), np.nan, np.float32)
-        normals[index[:count]] = planes[:, :count].T
+        normals[index[: len(compacted)]] = compacted
         depth = padded[: (height + 2) * pitch].reshape(height + 2, pitch)[1 : height + 1, 1 : width + 1]
         return normals.reshape(height, width, 3), depth.copy()
