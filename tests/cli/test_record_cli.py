@@ -26,7 +26,20 @@ def _recording(out: Path) -> subprocess.Popen:
     """A ``station record`` of 300 full-size fake brackets and frames: minutes, unless stopped."""
     argv = [sys.executable, "-m", "station", "record", "--source", "fake://mirrorball?width=360&height=360"]
     argv += ["--source", "fake://subject", "--frames", "300", "--out", str(out)]
-    return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        argv,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_interrupt,
+    )
+
+
+def _default_interrupt() -> None:
+    """The child's Ctrl-C as a terminal gives it: a suite started in the background by a shell
+    without job control inherits SIGINT ignored, and its children would never see one."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_frames(parent: Path, process: subprocess.Popen, limit_s: float = 60) -> None:
