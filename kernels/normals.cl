@@ -171,9 +171,6 @@ __kernel void normals(__global const float *depth, const float fx, const float f
 }
 
 #ifdef STRIDE
-// One work-group per image row (ROW / 8 work-items): the row's pixels with a normal take
-// consecutive slots, handed out by one atomic per row. An atomic per work-item cost 4.5 ms a
-// 512² frame on PoCL, ten times the stencil.
 // One lane's slot: its normal, view and albedo planes and its pixel index; or, without a
 // normal now but with one last frame, its 8-bit output back to black. Lane i by constant
 // index, so nothing goes through private arrays.

@@ -52,17 +52,19 @@ def power_chain(exponent: int) -> str:
     lines: list[str] = []
 
     def power(n: int) -> str:
+        """The name of x^n, its line appended after those it uses (each n is reached once)."""
         if n <= 1:
             return "x" if n == 1 else "(vf)(1.0f)"
-        half = power(n // 2)
-        name = f"x{n}"
-        product = f"{half} * {half}" if n % 2 == 0 else f"{power(n - 1)} * x"
-        lines.append(f"    const vf {name} = {product};")
-        return name
+        if n % 2:
+            product = f"{power(n - 1)} * x"
+        else:
+            half = power(n // 2)
+            product = f"{half} * {half}"
+        lines.append(f"    const vf x{n} = {product};")
+        return f"x{n}"
 
     result = power(exponent)
-    body = list(dict.fromkeys(lines))  # a power reached twice is made once
-    return "\n".join(["inline vf lobe_power(const vf x)", "{", *body, f"    return {result};", "}", ""])
+    return "\n".join(["inline vf lobe_power(const vf x)", "{", *lines, f"    return {result};", "}", ""])
 
 
 @dataclass(frozen=True)
@@ -201,7 +203,6 @@ class RelightKernel:
         count: cl.Buffer,
         pixels: cl.Buffer,
         out: cl.Buffer,
-        wait_for: list[cl.Event] | None = None,
     ) -> cl.Event:
         """Shade the first ``count`` (an int on the device) of pixel planes already on the device,
         ``stride`` floats each (a multiple of LANES), into ``out``'s planes r g b; not waited for."""
@@ -220,7 +221,6 @@ class RelightKernel:
             self._map_buf,
             self._irr_buf,
             out,
-            wait_for=wait_for,
         )
 
     def check_ready(self) -> None:

@@ -152,7 +152,7 @@ def pipelined(wall_uri: str, frames: int, scale: int = 1) -> Row:
         _number(latency["p99"]),
         _number(result.cores_used),
         _number(result.startup_s),
-        {stage: ms for stage, ms in result.stage_ms.items() if stage in STAGE_COLUMNS},
+        _columns(result.stage_ms),
     )
 
 
@@ -179,7 +179,7 @@ def sequential(frames: int, scale: int = 1) -> Row:
         cores = (time.process_time() - cpu) / (time.perf_counter() - began)
     first_ms, warm_ms = frame_ms[0], frame_ms[1:]
     latency = percentiles_ms(warm_ms)
-    stages = {stage: ms for stage, ms in pipeline.times.medians().items() if stage in STAGE_COLUMNS}
+    stages = _columns(pipeline.times.medians())
     return Row(
         frames / (sum(warm_ms) / 1e3),
         _number(latency["p50"]),
@@ -191,18 +191,21 @@ def sequential(frames: int, scale: int = 1) -> Row:
 
 
 def _median(runs: list[Row]) -> Row:
-    def middle(values: list[float]) -> float:
-        return statistics.median(values)
-
+    median = statistics.median
     stages = {stage for run in runs for stage in run.stage_ms}
     return Row(
-        middle([run.fps for run in runs]),
-        middle([run.p50_ms for run in runs]),
-        middle([run.p99_ms for run in runs]),
-        middle([run.cores for run in runs]),
-        middle([run.startup_s for run in runs]),
-        {stage: middle([run.stage_ms.get(stage, math.nan) for run in runs]) for stage in stages},
+        median(run.fps for run in runs),
+        median(run.p50_ms for run in runs),
+        median(run.p99_ms for run in runs),
+        median(run.cores for run in runs),
+        median(run.startup_s for run in runs),
+        {stage: median(run.stage_ms.get(stage, math.nan) for run in runs) for stage in stages},
     )
+
+
+def _columns(stage_ms: dict[str, float]) -> dict[str, float]:
+    """The stages the tables show (:data:`STAGE_COLUMNS`) of a run's medians."""
+    return {stage: ms for stage, ms in stage_ms.items() if stage in STAGE_COLUMNS}
 
 
 def _rss_mb() -> float:

@@ -28,8 +28,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from station.core.errors import CameraDisconnected, EndOfStream, StationError
 from station.core.frames import SubjectFrame
 from station.core.products import Lighting
@@ -115,9 +113,9 @@ class ShadingWorker:
     def last_frame(self) -> LastFrame | None:
         """The final frame's lighting, normals and 8-bit image, for the contact sheet."""
         last = self.last
-        if last is None or last.srgb8 is None:
+        if last is None:
             return None
-        return LastFrame(last.lighting, last.shading.normal_map(), last.srgb8)
+        return LastFrame(last.lighting, last.shading.normal_map(), last.shading.result().srgb8)
 
     def _enough(self) -> bool:
         """Whether the settings' frame count or warm seconds are reached."""
@@ -174,7 +172,6 @@ class ShadingWorker:
             self._skip(submitted.frame, error)
             return
         frame = submitted.frame
-        submitted.srgb8 = shaded.srgb8
         shown = WallFrame(
             self.result.frames,
             shaded.linear_rgb,
@@ -218,4 +215,3 @@ class _Submitted:
     captured_s: float
     lighting: Lighting
     shading: Shading
-    srgb8: np.ndarray | None = None

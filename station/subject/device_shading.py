@@ -41,7 +41,7 @@ class DeviceShading:
     a normals and a relight stage (both on the ``opencl`` backend)."""
 
     def __init__(self, normals: NormalsStage, relight: RelightStage, times: StageTimes) -> None:
-        self.normals, self.relight, self.times = normals, relight, times
+        self.relight, self.times = relight, times
         self.build = ChainBuild(
             method=normals.stencil,
             edge_threshold=normals.settings.edge_threshold,
@@ -94,9 +94,9 @@ class DeviceShaded:
                 if ms > 0:
                     self._times.add(stage, ms)
             if pending.nonfinite:
-                where = f"{pending.nonfinite} pixels"
                 raise StationError(
-                    f"relighting produced NaN or inf at {where}; check the lights and material"
+                    f"relighting produced NaN or inf at {pending.nonfinite} pixels; "
+                    "check the lights and material"
                 )
             mask = pending.valid.view(np.bool_)
             self._done = ShadedFrame(pending.srgb8, mask, pending.linear, self.exposure)
